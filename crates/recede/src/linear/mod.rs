@@ -1,0 +1,1 @@
+//! Linear MPC (Chapter 3, Appendix B.1.1).
