@@ -1,1 +1,9 @@
-//! recede-plants
+//! Plants for recede: the inverted pendulum on a cart (Appendix A), and (to
+//! come) the Quanser 3DOF helicopter, the guided parafoil, wind profiles and
+//! a LIDAR wind sensor.
+#![deny(missing_docs)]
+
+pub mod error;
+pub mod pendulum;
+
+pub use error::{PlantError, Result};

@@ -1,1 +1,13 @@
 //! Linear MPC (Chapter 3, Appendix B.1.1).
+//!
+//! - [`condense`]: `Psi`, `Theta`, `Phi`, `Lambda` (3.6-3.14).
+//! - [`cost`]: weights and the least-squares / QP form of the cost (3.15-3.30).
+//! - [`controller`]: the [`LinearMpc`] controller.
+
+pub mod condense;
+pub mod controller;
+pub mod cost;
+
+pub use condense::Prediction;
+pub use controller::{LinearMpc, LinearMpcSettings};
+pub use cost::{Formulation, Weights};

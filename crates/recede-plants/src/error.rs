@@ -1,0 +1,41 @@
+//! The error type of `recede-plants`.
+
+use thiserror::Error;
+
+/// Errors of plant construction and data loading.
+#[derive(Debug, Error)]
+pub enum PlantError {
+    /// A physical parameter is out of range.
+    #[error("invalid parameter {name} = {value}: {reason}")]
+    Parameter {
+        /// Parameter name.
+        name: String,
+        /// The value supplied.
+        value: f64,
+        /// What is wrong.
+        reason: String,
+    },
+    /// An error from the core library.
+    #[error(transparent)]
+    Mpc(#[from] recede::MpcError),
+}
+
+/// Result alias of this crate.
+pub type Result<T, E = PlantError> = std::result::Result<T, E>;
+
+/// Checks that a parameter is finite and positive (or non-negative when `allow_zero`).
+///
+/// # Errors
+/// [`PlantError::Parameter`].
+pub fn positive(name: &str, value: f64, allow_zero: bool) -> Result<()> {
+    let ok = value.is_finite() && (value > 0.0 || (allow_zero && value == 0.0));
+    if !ok {
+        let req = if allow_zero { "non-negative" } else { "positive" };
+        return Err(PlantError::Parameter {
+            name: name.into(),
+            value,
+            reason: format!("must be finite and {req}"),
+        });
+    }
+    Ok(())
+}

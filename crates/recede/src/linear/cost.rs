@@ -1,0 +1,282 @@
+//! The quadratic cost (3.15-3.30, B.1.1) in a general parametrisation of the
+//! decision variable.
+//!
+//! The thesis decides `U` directly. recede decides a vector `z` with
+//!
+//! ```text
+//! Y = Psi x + G z + Phi V          (G = Theta Lambda for plain MPC)
+//! U = Ux x + Gu z                  (Gu = I, Ux = 0 for plain MPC)
+//! ```
+//!
+//! which also covers a basis (`U = Phi_b c`: `G = Theta Lambda Phi_b`,
+//! `Gu = Phi_b`) and pre-stabilised predictions (`u = -K x + c`). The cost
+//!
+//! ```text
+//! J = ||Y - Yref||_Q^2 + ||U||_R^2 + ||Gamma U - T u(k-1)||_S^2
+//! ```
+//!
+//! is the squared norm of the residual `M z - b` with
+//! `M = [Sq G; Sr Gu; Ss Gamma Gu]` and
+//! `b = [Sq E; -Sr Ux x; Ss (T u(k-1) - Gamma Ux x)]`, `E = Yref - Psi x - Phi V`
+//! (3.20). The QP form is `1/2 z' H z + f' z` with `H = M'M` and `f = -M'b`
+//! (half of 3.26, same minimiser).
+
+use crate::check;
+use crate::error::{MpcError, Result};
+use nalgebra::DMatrix;
+
+/// Weights of the MPC cost, per stage.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Weights {
+    /// Output weight `Q` (ny x ny), symmetric positive semi-definite.
+    pub q: DMatrix<f64>,
+    /// Input weight `R` (nu x nu), symmetric positive semi-definite.
+    pub r: DMatrix<f64>,
+    /// Move (delta-u) weight `S` (nu x nu), positive semi-definite; `None` for no penalty.
+    pub s: Option<DMatrix<f64>>,
+    /// Weight of the last prediction stage, replacing `q` there; `None` to use `q`.
+    pub q_terminal: Option<DMatrix<f64>>,
+    /// Scale the weight of the last (held) control by `l - m + 1`, the number
+    /// of steps it is applied for (SPEC 2, optional). Default false (thesis).
+    pub scale_held_control: bool,
+}
+
+impl Weights {
+    /// Diagonal weights `Q = diag(q)`, `R = diag(r)`, no move penalty.
+    ///
+    /// ```
+    /// let w = recede::linear::Weights::diagonal(&[1.0, 1.0, 1.0, 1.0], &[1.0]);
+    /// assert_eq!(w.q.nrows(), 4);
+    /// ```
+    pub fn diagonal(q: &[f64], r: &[f64]) -> Self {
+        Weights {
+            q: DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(q)),
+            r: DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(r)),
+            s: None,
+            q_terminal: None,
+            scale_held_control: false,
+        }
+    }
+
+    /// Adds a diagonal move penalty `S = diag(s)`.
+    pub fn with_move_penalty(mut self, s: &[f64]) -> Self {
+        self.s = Some(DMatrix::from_diagonal(
+            &nalgebra::DVector::from_column_slice(s),
+        ));
+        self
+    }
+
+    /// Checks shapes and semi-definiteness against `ny` outputs and `nu` inputs.
+    ///
+    /// # Errors
+    /// [`MpcError::Dimension`], [`MpcError::NonFinite`] or [`MpcError::Weight`].
+    pub fn validate(&self, ny: usize, nu: usize) -> Result<()> {
+        check::weight("Q (output weight)", &self.q, ny, false)?;
+        check::weight("R (input weight)", &self.r, nu, false)?;
+        if let Some(s) = &self.s {
+            check::weight("S (move weight)", s, nu, false)?;
+        }
+        if let Some(qt) = &self.q_terminal {
+            check::weight("Q terminal (last-stage output weight)", qt, ny, false)?;
+        }
+        Ok(())
+    }
+}
+
+/// Symmetric square root of a symmetric positive semi-definite matrix
+/// (elementwise for diagonal matrices, as SPEC 2 notes).
+pub fn sqrt_psd(w: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = w.nrows();
+    let diagonal = (0..n).all(|i| (0..n).all(|j| i == j || w[(i, j)] == 0.0));
+    if diagonal {
+        return DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                w[(i, i)].max(0.0).sqrt()
+            } else {
+                0.0
+            }
+        });
+    }
+    let eig = w.clone().symmetric_eigen();
+    let d = eig.eigenvalues.map(|e| e.max(0.0).sqrt());
+    &eig.eigenvectors * DMatrix::from_diagonal(&d) * eig.eigenvectors.transpose()
+}
+
+/// Block-diagonal stack of `n` copies of `w` (the last replaced by `last`).
+pub fn block_diag(w: &DMatrix<f64>, n: usize, last: Option<&DMatrix<f64>>) -> DMatrix<f64> {
+    let k = w.nrows();
+    let mut out = DMatrix::zeros(n * k, n * k);
+    for i in 0..n {
+        let b = if i + 1 == n { last.unwrap_or(w) } else { w };
+        out.view_mut((i * k, i * k), (k, k)).copy_from(b);
+    }
+    out
+}
+
+/// The least-squares form of the cost for a given parametrisation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Formulation {
+    /// `G`: outputs per decision variable, `l·ny x nz`.
+    pub g: DMatrix<f64>,
+    /// `Gu`: controls per decision variable, `m·nu x nz`.
+    pub gu: DMatrix<f64>,
+    /// `Ux`: controls per state (non-zero only when pre-stabilised), `m·nu x nx`.
+    pub ux: DMatrix<f64>,
+    /// `M = [Sq G; Sr Gu; Ss Gamma Gu]`.
+    pub m: DMatrix<f64>,
+    /// `b = be E + bx x + bu u(k-1)`: the part in `E`.
+    pub be: DMatrix<f64>,
+    /// The part of `b` in `x`.
+    pub bx: DMatrix<f64>,
+    /// The part of `b` in `u(k-1)`.
+    pub bu: DMatrix<f64>,
+    /// `H = M'M`.
+    pub h: DMatrix<f64>,
+}
+
+impl Formulation {
+    /// Builds the formulation from `G`, `Gu`, `Ux` and the weights over a
+    /// horizon of `l` steps (`ny` outputs) and `m` controls (`nu` inputs).
+    ///
+    /// # Errors
+    /// [`MpcError::Dimension`] if the matrices disagree, or weight errors from
+    /// [`Weights::validate`].
+    pub fn new(
+        g: DMatrix<f64>,
+        gu: DMatrix<f64>,
+        ux: DMatrix<f64>,
+        weights: &Weights,
+        l: usize,
+        m: usize,
+    ) -> Result<Self> {
+        let nz = g.ncols();
+        let ny = g.nrows() / l.max(1);
+        let nu = gu.nrows() / m.max(1);
+        let nx = ux.ncols();
+        check::shape("G (output sensitivity)", &g, l * ny, nz)?;
+        check::shape("Gu (control parametrisation)", &gu, m * nu, nz)?;
+        check::shape("Ux (state-to-control map)", &ux, m * nu, nx)?;
+        weights.validate(ny, nu)?;
+        let sq = block_diag(
+            &sqrt_psd(&weights.q),
+            l,
+            weights.q_terminal.as_ref().map(sqrt_psd).as_ref(),
+        );
+        let sr_stage = sqrt_psd(&weights.r);
+        let mut sr = block_diag(&sr_stage, m, None);
+        if weights.scale_held_control && l > m {
+            let f = ((l - m + 1) as f64).sqrt();
+            let k = (m - 1) * nu;
+            let mut v = sr.view_mut((k, k), (nu, nu));
+            v *= f;
+        }
+        let nr_s = if weights.s.is_some() { m * nu } else { 0 };
+        let rows = l * ny + m * nu + nr_s;
+        let mut mm = DMatrix::zeros(rows, nz);
+        let mut be = DMatrix::zeros(rows, l * ny);
+        let mut bx = DMatrix::zeros(rows, nx);
+        let mut bu = DMatrix::zeros(rows, nu);
+        mm.view_mut((0, 0), (l * ny, nz)).copy_from(&(&sq * &g));
+        be.view_mut((0, 0), (l * ny, l * ny)).copy_from(&sq);
+        mm.view_mut((l * ny, 0), (m * nu, nz))
+            .copy_from(&(&sr * &gu));
+        bx.view_mut((l * ny, 0), (m * nu, nx))
+            .copy_from(&(-(&sr * &ux)));
+        if let Some(s) = &weights.s {
+            let ss = block_diag(&sqrt_psd(s), m, None);
+            let gamma = super::condense::difference_matrix(nu, m);
+            let r0 = l * ny + m * nu;
+            mm.view_mut((r0, 0), (m * nu, nz))
+                .copy_from(&(&ss * &gamma * &gu));
+            bx.view_mut((r0, 0), (m * nu, nx))
+                .copy_from(&(-(&ss * &gamma * &ux)));
+            // Ss T: the first block column of Ss.
+            bu.view_mut((r0, 0), (m * nu, nu))
+                .copy_from(&ss.columns(0, nu));
+        }
+        let h = mm.transpose() * &mm;
+        Ok(Formulation {
+            g,
+            gu,
+            ux,
+            m: mm,
+            be,
+            bx,
+            bu,
+            h,
+        })
+    }
+
+    /// Number of decision variables.
+    pub fn nz(&self) -> usize {
+        self.g.ncols()
+    }
+
+    /// True when `U = z` (no basis, no pre-stabilisation).
+    pub fn is_plain(&self) -> bool {
+        self.gu.is_square()
+            && self.ux.iter().all(|&v| v == 0.0)
+            && self.gu == DMatrix::identity(self.gu.nrows(), self.gu.ncols())
+    }
+}
+
+/// Moore-Penrose pseudoinverse by SVD with MATLAB's default tolerance
+/// `max(rows, cols) · eps · sigma_max` (the minimum-norm least-squares solver
+/// of SPEC 2; `H` is never inverted).
+///
+/// # Errors
+/// [`MpcError::Numerical`] if the SVD does not converge.
+pub fn pinv(m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    let (r, c) = m.shape();
+    if r == 0 || c == 0 {
+        return Ok(DMatrix::zeros(c, r));
+    }
+    let svd = m.clone().svd(true, true);
+    let smax = svd.singular_values.max();
+    let tol = r.max(c) as f64 * f64::EPSILON * smax;
+    svd.pseudo_inverse(tol)
+        .map_err(|e| MpcError::numerical("pseudoinverse (SVD)", e.to_string()))
+}
+
+/// 2-norm condition number `sigma_max / sigma_min` of a matrix (infinite when
+/// singular), e.g. of the QP Hessian.
+pub fn condition_number(m: &DMatrix<f64>) -> f64 {
+    if m.is_empty() {
+        return 1.0;
+    }
+    let s = m.clone().singular_values();
+    let (max, min) = (s.max(), s.min());
+    if min > 0.0 {
+        max / min
+    } else {
+        f64::INFINITY
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::dmatrix;
+
+    #[test]
+    fn sqrt_of_full_matrix_squares_back() {
+        let w = dmatrix![4.0, 1.0; 1.0, 3.0];
+        let s = sqrt_psd(&w);
+        assert!((&s * &s - &w).amax() < 1e-12);
+    }
+
+    #[test]
+    fn pinv_is_minimum_norm() {
+        // x1 + x2 = 2 has minimum-norm solution [1, 1].
+        let p = pinv(&dmatrix![1.0, 1.0]).unwrap();
+        let x = p * dmatrix![2.0];
+        assert!((x[0] - 1.0).abs() < 1e-14 && (x[1] - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn negative_weight_is_an_error() {
+        let w = Weights::diagonal(&[1.0, -1.0], &[1.0]);
+        let err = w.validate(2, 1).unwrap_err();
+        assert!(err.to_string().contains("Q (output weight)"), "{err}");
+    }
+}
