@@ -1,1 +1,62 @@
-fn main() {}
+//! The `recede` command line: run scenarios, reproduce the thesis, benchmark.
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+mod run;
+
+/// recede: Model Predictive Control toolkit (Alaniz 2004, and beyond).
+#[derive(Debug, Parser)]
+#[command(name = "recede", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run a scenario file: writes run.csv and SVG plots of states and inputs.
+    Run {
+        /// The scenario (TOML), e.g. scenarios/pendulum-linear.toml.
+        scenario: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "out/run")]
+        out: PathBuf,
+    },
+    /// Reproduce the thesis experiments: writes DIR/index.html, DIR/results.json and the figures.
+    Reproduce {
+        /// Run only these experiment IDs (see `recede list`).
+        #[arg(long, num_args = 1..)]
+        only: Vec<String>,
+        /// Output directory.
+        #[arg(long, default_value = "out/report")]
+        out: PathBuf,
+    },
+    /// List the experiment IDs.
+    List,
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run { scenario, out } => run::run(&scenario, &out),
+        Command::Reproduce { only, out } => {
+            let exps = recede_sim::experiments::run(&only, |id| eprintln!("running {id} ..."))?;
+            recede_sim::report::write_report(&out, &exps)
+                .with_context(|| format!("writing the report to {}", out.display()))?;
+            println!(
+                "wrote {} experiment(s) to {}",
+                exps.len(),
+                out.join("index.html").display()
+            );
+            Ok(())
+        }
+        Command::List => {
+            for e in recede_sim::experiments::registry() {
+                println!("{:14} {}", e.id, e.about);
+            }
+            Ok(())
+        }
+    }
+}

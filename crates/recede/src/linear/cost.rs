@@ -102,13 +102,14 @@ pub fn sqrt_psd(w: &DMatrix<f64>) -> DMatrix<f64> {
     &eig.eigenvectors * DMatrix::from_diagonal(&d) * eig.eigenvectors.transpose()
 }
 
-/// Block-diagonal stack of `n` copies of `w` (the last replaced by `last`).
+/// Block-diagonal stack of `n` copies of `w` (the last replaced by `last`, of
+/// the same shape); `w` may be rectangular.
 pub fn block_diag(w: &DMatrix<f64>, n: usize, last: Option<&DMatrix<f64>>) -> DMatrix<f64> {
-    let k = w.nrows();
-    let mut out = DMatrix::zeros(n * k, n * k);
+    let (r, c) = w.shape();
+    let mut out = DMatrix::zeros(n * r, n * c);
     for i in 0..n {
         let b = if i + 1 == n { last.unwrap_or(w) } else { w };
-        out.view_mut((i * k, i * k), (k, k)).copy_from(b);
+        out.view_mut((i * r, i * c), (r, c)).copy_from(b);
     }
     out
 }

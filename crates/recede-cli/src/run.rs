@@ -1,0 +1,56 @@
+//! `recede run`: one scenario, CSV and plots.
+
+use anyhow::{Context, Result};
+use recede_sim::output::write_csv;
+use recede_sim::plot::time_series_figure;
+use recede_sim::scenario::Scenario;
+use recede_sim::sim::{simulate, SimResult};
+use std::path::Path;
+
+pub fn run(path: &Path, out: &Path) -> Result<()> {
+    let (sc, src) = Scenario::load(path)?;
+    let mut b = sc.build(&src, path)?;
+    let res = simulate(b.plant.as_mut(), b.controller.as_mut(), b.reference.as_ref(), b.duration)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let csv = out.join(format!("{}.csv", sc.name()));
+    write_csv(&csv, &res, &b.state_names, &b.input_names)?;
+    let states = b
+        .state_names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| (n.clone(), n.clone(), vec![(n.clone(), SimResult::column(&res.x, i))]))
+        .collect();
+    let fig = time_series_figure(
+        &format!("{}-states", sc.name()),
+        &format!("{}: states", sc.name()),
+        &res.t,
+        states,
+    );
+    fig.write_svg(&out.join(format!("{}-states.svg", sc.name())))?;
+    let inputs = b
+        .input_names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| (n.clone(), n.clone(), vec![(n.clone(), SimResult::column(&res.u, i))]))
+        .collect();
+    let fig = time_series_figure(
+        &format!("{}-inputs", sc.name()),
+        &format!("{}: inputs", sc.name()),
+        &res.t,
+        inputs,
+    );
+    fig.write_svg(&out.join(format!("{}-inputs.svg", sc.name())))?;
+    let st = res.solve_times();
+    let mean = st.iter().sum::<f64>() / st.len().max(1) as f64;
+    let max = st.iter().copied().fold(0.0, f64::max);
+    println!(
+        "{}: {} samples, solve time mean {:.1} us, max {:.1} us, {} QP failure(s); wrote {}",
+        sc.name(),
+        res.t.len(),
+        mean * 1e6,
+        max * 1e6,
+        res.failures,
+        out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,92 @@
+//! The thesis experiments, each producing an [`Experiment`] for the report.
+//!
+//! Every experiment has the ID the issues and the report use (`table-3.1`,
+//! `fig-3-3`, ...). [`run`] runs a selection; [`ids`] lists them.
+
+use crate::error::{Result, SimError};
+use crate::report::Experiment;
+
+pub mod common;
+pub mod linear_ch3;
+
+/// An experiment: its ID and the function that runs it.
+pub struct Entry {
+    /// The report ID.
+    pub id: &'static str,
+    /// One-line description.
+    pub about: &'static str,
+    /// Runs it.
+    pub run: fn() -> Result<Experiment>,
+}
+
+/// All experiments, in report order.
+pub fn registry() -> Vec<Entry> {
+    vec![
+        Entry {
+            id: "table-3.1",
+            about: "open/closed-loop poles, K0 Psi and margins of the pendulum (Ts = 0.1)",
+            run: linear_ch3::table_3_1,
+        },
+        Entry {
+            id: "fig-3-3",
+            about: "sample-time sweep on the nonlinear pendulum (l Ts = 5 s)",
+            run: linear_ch3::fig_3_3,
+        },
+        Entry {
+            id: "fig-3-4",
+            about: "horizon sweep on the nonlinear pendulum (Ts = 0.1)",
+            run: linear_ch3::fig_3_4,
+        },
+        Entry {
+            id: "fig-3-7",
+            about: "Bode plot of the loop transfer L(z) with the margins",
+            run: linear_ch3::fig_3_7,
+        },
+        Entry {
+            id: "fig-3-8",
+            about: "K0 Psi against dlqr as l grows",
+            run: linear_ch3::fig_3_8,
+        },
+        Entry {
+            id: "fig-3-9",
+            about: "K0 Psi against continuous LQR as Ts shrinks (l Ts = 5 s)",
+            run: linear_ch3::fig_3_9,
+        },
+        Entry {
+            id: "fig-3-10-12",
+            about: "discrete controller with ZOH vs the same gain applied continuously",
+            run: linear_ch3::fig_3_10_12,
+        },
+    ]
+}
+
+/// The IDs of all experiments.
+pub fn ids() -> Vec<&'static str> {
+    registry().iter().map(|e| e.id).collect()
+}
+
+/// Runs the experiments with the given IDs (all when `only` is empty), in
+/// registry order, calling `progress(id)` before each.
+///
+/// # Errors
+/// [`SimError::UnknownExperiment`] for an unknown ID (listing the known ones),
+/// or the first error an experiment returns.
+pub fn run(only: &[String], mut progress: impl FnMut(&str)) -> Result<Vec<Experiment>> {
+    let reg = registry();
+    for id in only {
+        if !reg.iter().any(|e| e.id == id) {
+            return Err(SimError::UnknownExperiment {
+                id: id.clone(),
+                known: ids().join(", "),
+            });
+        }
+    }
+    let mut out = Vec::new();
+    for e in reg {
+        if only.is_empty() || only.iter().any(|id| id == e.id) {
+            progress(e.id);
+            out.push((e.run)()?);
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,412 @@
+//! Scenarios: a TOML file that names a plant, a controller, a reference and a
+//! duration. Plain data; [`Scenario::build`] turns it into executors.
+//!
+//! ```toml
+//! name = "pendulum-linear"
+//! [plant]
+//! kind = "pendulum"
+//! initial_state = [0.0, 0.0, 0.5235987755982988, 0.0]   # theta = 30 deg
+//! [controller]
+//! kind = "linear"
+//! dt = 0.1
+//! horizon = 40
+//! q = [1.0, 1.0, 1.0, 1.0]
+//! r = [1.0]
+//! [simulation]
+//! duration = 10.0
+//! ```
+
+use crate::error::{Result, SimError};
+use crate::plant::{Plant, SimulatedPlant};
+use crate::sim::{Constant, Reference};
+use recede::linear::{LinearMpc, LinearMpcSettings, Weights};
+use recede::model::{linearize, LinearizeSettings};
+use recede::{Controller, Dynamics, LinearModel};
+use recede_plants::pendulum::{Pendulum, PendulumParams};
+use serde::Deserialize;
+use std::path::Path;
+
+/// A whole scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name (defaults to the file stem).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// One line saying what the scenario shows.
+    #[serde(default)]
+    pub description: Option<String>,
+    /// The plant.
+    pub plant: PlantSpec,
+    /// The controller.
+    pub controller: ControllerSpec,
+    /// Duration and plant integration.
+    pub simulation: SimulationSpec,
+    /// The output reference (default: zero).
+    #[serde(default)]
+    pub reference: ReferenceSpec,
+}
+
+/// Which plant, with its parameters and initial state.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum PlantSpec {
+    /// The inverted pendulum on a cart (Appendix A).
+    Pendulum {
+        /// Physical parameters (Table A.1 defaults).
+        #[serde(default)]
+        params: PendulumParams,
+        /// `[x, xdot, theta, thetadot]` in ft, ft/s, rad, rad/s.
+        initial_state: Vec<f64>,
+    },
+}
+
+/// How the controller's linear model is obtained.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Linearization {
+    /// Numerical Jacobians of the nonlinear plant at the operating point (`dlinmod`).
+    #[default]
+    Numerical,
+    /// The plant's analytic linear model (A.17 for the pendulum).
+    Analytic,
+}
+
+/// How the continuous model is discretised.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Discretization {
+    /// Zero-order hold (matrix exponential).
+    #[default]
+    Zoh,
+    /// Forward Euler.
+    Euler,
+}
+
+/// The controller.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// `"linear"` (linear MPC).
+    pub kind: String,
+    /// Sample time Ts (s).
+    pub dt: f64,
+    /// Prediction horizon l (steps).
+    pub horizon: usize,
+    /// Control horizon m (default: l).
+    #[serde(default)]
+    pub control_horizon: Option<usize>,
+    /// Diagonal of Q (one per output).
+    pub q: Vec<f64>,
+    /// Diagonal of R (one per input).
+    pub r: Vec<f64>,
+    /// Diagonal of the move penalty S (optional).
+    #[serde(default)]
+    pub s: Option<Vec<f64>>,
+    /// Controls applied per solve, N (default 1).
+    #[serde(default)]
+    pub applied: Option<usize>,
+    /// Linear model source (default numerical).
+    #[serde(default)]
+    pub linearization: Linearization,
+    /// Discretisation (default ZOH).
+    #[serde(default)]
+    pub discretization: Discretization,
+    /// Operating point state for the linearisation (default: zero).
+    #[serde(default)]
+    pub operating_state: Option<Vec<f64>>,
+    /// Constraints; absent for the unconstrained (least-squares) controller.
+    #[serde(default)]
+    pub constraints: Option<ConstraintSpec>,
+}
+
+/// Limits of a constrained controller; `inf`/`-inf` and absent mean none.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConstraintSpec {
+    /// Input lower limits (nu).
+    #[serde(default)]
+    pub u_min: Option<Vec<f64>>,
+    /// Input upper limits (nu).
+    #[serde(default)]
+    pub u_max: Option<Vec<f64>>,
+    /// Lower limits on `u(k+i) - u(k+i-1)` (nu).
+    #[serde(default)]
+    pub du_min: Option<Vec<f64>>,
+    /// Upper limits on the moves (nu).
+    #[serde(default)]
+    pub du_max: Option<Vec<f64>>,
+    /// Output lower limits over the horizon (ny).
+    #[serde(default)]
+    pub y_min: Option<Vec<f64>>,
+    /// Output upper limits (ny).
+    #[serde(default)]
+    pub y_max: Option<Vec<f64>>,
+    /// Soften the output limits (slack variables) so an infeasible QP never stops the loop.
+    #[serde(default)]
+    pub soft: bool,
+    /// QP backend: "builtin" (default), "clarabel", "osqp".
+    #[serde(default)]
+    pub backend: Option<String>,
+}
+
+/// Duration and plant integration.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSpec {
+    /// Simulated time (s).
+    pub duration: f64,
+    /// Plant integration steps per controller sample (default 10).
+    #[serde(default)]
+    pub substeps: Option<usize>,
+}
+
+/// A constant output reference.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceSpec {
+    /// The reference (ny); default zero.
+    #[serde(default)]
+    pub value: Option<Vec<f64>>,
+}
+
+/// A scenario made runnable.
+pub struct Built {
+    /// The plant at its initial state.
+    pub plant: Box<dyn Plant>,
+    /// The controller.
+    pub controller: Box<dyn Controller>,
+    /// The reference.
+    pub reference: Box<dyn Reference>,
+    /// Duration (s).
+    pub duration: f64,
+    /// Names of the states (for CSV headers and plots).
+    pub state_names: Vec<String>,
+    /// Names of the inputs.
+    pub input_names: Vec<String>,
+}
+
+impl Scenario {
+    /// Reads and parses a scenario file.
+    ///
+    /// # Errors
+    /// [`SimError::Io`] if the file cannot be read, [`SimError::Scenario`]
+    /// with the line and key of the problem if it is malformed or invalid.
+    pub fn load(path: &Path) -> Result<(Scenario, String)> {
+        let src = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let sc = Self::parse(&src, path)?;
+        Ok((sc, src))
+    }
+
+    /// Parses scenario text; `path` is used in error messages.
+    ///
+    /// # Errors
+    /// [`SimError::Scenario`] naming the line and key.
+    pub fn parse(src: &str, path: &Path) -> Result<Scenario> {
+        let mut sc: Scenario = toml::from_str(src).map_err(|e| {
+            let line = e
+                .span()
+                .map(|s| src[..s.start.min(src.len())].matches('\n').count() + 1)
+                .unwrap_or(0);
+            let key = e
+                .span()
+                .map(|s| {
+                    src[s.start.min(src.len())..s.end.min(src.len())]
+                        .split('=')
+                        .next()
+                        .unwrap_or("")
+                        .trim()
+                        .to_string()
+                })
+                .unwrap_or_default();
+            SimError::Scenario {
+                path: path.to_path_buf(),
+                line,
+                key,
+                reason: e.message().to_string(),
+            }
+        })?;
+        if sc.name.is_none() {
+            sc.name = path.file_stem().map(|s| s.to_string_lossy().into_owned());
+        }
+        sc.validate(src, path)?;
+        Ok(sc)
+    }
+
+    fn validate(&self, src: &str, path: &Path) -> Result<()> {
+        let err = |key: &str, reason: String| SimError::Scenario {
+            path: path.to_path_buf(),
+            line: line_of(src, key),
+            key: key.to_string(),
+            reason,
+        };
+        let c = &self.controller;
+        if c.kind != "linear" {
+            return Err(err(
+                "controller.kind",
+                format!("unknown controller kind {:?} (expected \"linear\")", c.kind),
+            ));
+        }
+        if !(c.dt.is_finite() && c.dt > 0.0) {
+            return Err(err("controller.dt", format!("must be positive, got {}", c.dt)));
+        }
+        let d = self.simulation.duration;
+        if !(d.is_finite() && d > 0.0) {
+            return Err(err("simulation.duration", format!("must be positive, got {d}")));
+        }
+        if self.simulation.substeps == Some(0) {
+            return Err(err("simulation.substeps", "must be at least 1".into()));
+        }
+        let PlantSpec::Pendulum { initial_state, .. } = &self.plant;
+        if initial_state.len() != 4 {
+            return Err(err(
+                "plant.initial_state",
+                format!("the pendulum has 4 states, got {}", initial_state.len()),
+            ));
+        }
+        if let Some(i) = initial_state.iter().position(|v| !v.is_finite()) {
+            return Err(err("plant.initial_state", format!("entry {i} is not finite")));
+        }
+        Ok(())
+    }
+
+    /// Builds the plant, controller and reference.
+    ///
+    /// # Errors
+    /// [`SimError::Scenario`] for settings the core library rejects (weights,
+    /// dimensions), with the line of the offending key; plant errors.
+    pub fn build(&self, src: &str, path: &Path) -> Result<Built> {
+        let wrap = |key: &str, e: recede::MpcError| SimError::Scenario {
+            path: path.to_path_buf(),
+            line: line_of(src, key),
+            key: key.to_string(),
+            reason: e.to_string(),
+        };
+        let PlantSpec::Pendulum {
+            params,
+            initial_state,
+        } = &self.plant;
+        let pend = Pendulum::new(*params)?;
+        let c = &self.controller;
+        let substeps = self.simulation.substeps.unwrap_or(10);
+        let plant = SimulatedPlant::new(pend, initial_state, c.dt / substeps as f64);
+        let x_op = c.operating_state.clone().unwrap_or_else(|| vec![0.0; 4]);
+        let cont = match c.linearization {
+            Linearization::Analytic => pend.linear_upright(),
+            Linearization::Numerical => linearize(
+                &pend,
+                0.0,
+                &x_op,
+                &vec![0.0; pend.nu()],
+                &[],
+                LinearizeSettings::default(),
+            ),
+        }
+        .map_err(|e| wrap("controller.operating_state", e))?;
+        let model = discretize(&cont, c.dt, c.discretization).map_err(|e| wrap("controller.dt", e))?;
+        let ny = model.ny();
+        if c.q.len() != ny {
+            return Err(wrap("controller.q", recede::MpcError::dim("Q diagonal", ny, c.q.len())));
+        }
+        if c.r.len() != model.nu() {
+            return Err(wrap(
+                "controller.r",
+                recede::MpcError::dim("R diagonal", model.nu(), c.r.len()),
+            ));
+        }
+        let mut weights = Weights::diagonal(&c.q, &c.r);
+        if let Some(s) = &c.s {
+            weights = weights.with_move_penalty(s);
+        }
+        weights.validate(ny, model.nu()).map_err(|e| {
+            let key = match &e {
+                recede::MpcError::Weight { what, .. } if what.starts_with('R') => "controller.r",
+                recede::MpcError::Weight { what, .. } if what.starts_with('S') => "controller.s",
+                _ => "controller.q",
+            };
+            wrap(key, e)
+        })?;
+        let settings = LinearMpcSettings {
+            horizon: c.horizon,
+            control_horizon: c.control_horizon.unwrap_or(c.horizon),
+            weights: Some(weights),
+            applied: c.applied.unwrap_or(1),
+            prestabilize: None,
+        };
+        let controller = LinearMpc::new(model, settings).map_err(|e| {
+            let key = match &e {
+                recede::MpcError::Setting { name, .. } => format!("controller.{name}"),
+                _ => "controller".into(),
+            };
+            wrap(&key, e)
+        })?;
+        let reference = Constant(self.reference.value.clone().unwrap_or_else(|| vec![0.0; ny]));
+        if reference.0.len() != ny {
+            return Err(wrap(
+                "reference.value",
+                recede::MpcError::dim("reference", ny, reference.0.len()),
+            ));
+        }
+        Ok(Built {
+            plant: Box::new(plant),
+            controller: Box::new(controller),
+            reference: Box::new(reference),
+            duration: self.simulation.duration,
+            state_names: ["x (ft)", "xdot (ft/s)", "theta (rad)", "thetadot (rad/s)"]
+                .map(String::from)
+                .to_vec(),
+            input_names: vec!["u (lbf)".into()],
+        })
+    }
+
+    /// The path-less name of the scenario.
+    pub fn name(&self) -> &str {
+        self.name.as_deref().unwrap_or("scenario")
+    }
+}
+
+/// Discretises a continuous model.
+///
+/// # Errors
+/// As [`LinearModel::zoh`].
+pub fn discretize(model: &LinearModel, dt: f64, how: Discretization) -> recede::Result<LinearModel> {
+    match how {
+        Discretization::Zoh => model.zoh(dt),
+        Discretization::Euler => model.euler(dt),
+    }
+}
+
+/// The 1-based line on which the dotted `key` (e.g. "controller.q") is set in
+/// `src`, or 0 if it is not found (a missing key).
+pub fn line_of(src: &str, key: &str) -> usize {
+    let (table, leaf) = match key.rsplit_once('.') {
+        Some((t, l)) => (t, l),
+        None => ("", key),
+    };
+    let mut current = String::new();
+    let mut table_line = 0;
+    for (i, line) in src.lines().enumerate() {
+        let s = line.trim();
+        if let Some(h) = s.strip_prefix('[') {
+            current = h.trim_end_matches(']').trim().to_string();
+            if current == key {
+                return i + 1;
+            }
+            if current == table {
+                table_line = i + 1;
+            }
+            continue;
+        }
+        if current == table {
+            if let Some((k, _)) = s.split_once('=') {
+                if k.trim() == leaf {
+                    return i + 1;
+                }
+            }
+        }
+    }
+    table_line
+}

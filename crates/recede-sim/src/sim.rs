@@ -1,0 +1,143 @@
+//! The closed-loop simulator: the controller runs every `N·Ts`, its controls
+//! are held (zero-order hold) for `Ts` each, the plant integrates finely.
+
+use crate::error::Result;
+use crate::plant::Plant;
+use recede::{Controller, MpcError};
+use serde::Serialize;
+
+/// A reference signal: the output reference at time `t`, written into `r` (ny).
+pub trait Reference: Send + Sync {
+    /// Writes `yref(t)` into `r`.
+    fn at(&self, t: f64, r: &mut [f64]);
+}
+
+/// A constant reference.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Constant(pub Vec<f64>);
+
+impl Reference for Constant {
+    fn at(&self, _t: f64, r: &mut [f64]) {
+        r.copy_from_slice(&self.0);
+    }
+}
+
+impl<F: Fn(f64, &mut [f64]) + Send + Sync> Reference for F {
+    fn at(&self, t: f64, r: &mut [f64]) {
+        self(t, r)
+    }
+}
+
+/// Everything recorded in a closed-loop run, one entry per sample `k·Ts`.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SimResult {
+    /// Sample times (s).
+    pub t: Vec<f64>,
+    /// True plant states at the samples.
+    pub x: Vec<Vec<f64>>,
+    /// Measured outputs the controller saw.
+    pub y: Vec<Vec<f64>>,
+    /// Controls applied from each sample on.
+    pub u: Vec<Vec<f64>>,
+    /// Output reference at the samples.
+    pub reference: Vec<Vec<f64>>,
+    /// Controller computation time (s) at samples where it ran, NaN elsewhere.
+    pub solve_time: Vec<f64>,
+    /// QP iterations where the controller ran (0 elsewhere).
+    pub iterations: Vec<usize>,
+    /// Number of control computations whose QP was not solved to tolerance.
+    pub failures: usize,
+    /// Largest relaxation of a soft constraint over the run.
+    pub max_relaxation: f64,
+}
+
+impl SimResult {
+    /// The column `i` of a recorded signal (e.g. `result.column(&result.x, 2)`).
+    pub fn column(rows: &[Vec<f64>], i: usize) -> Vec<f64> {
+        rows.iter().map(|r| r[i]).collect()
+    }
+
+    /// Solve times of the samples where the controller ran.
+    pub fn solve_times(&self) -> Vec<f64> {
+        self.solve_time
+            .iter()
+            .copied()
+            .filter(|t| !t.is_nan())
+            .collect()
+    }
+}
+
+/// Runs `controller` against `plant` for `duration` seconds from the plant's
+/// current state. The controller's horizon and `Ts` come from the controller.
+///
+/// A per-step hook `observe(k, t, u_applied)` is not offered; everything is
+/// recorded in the [`SimResult`].
+///
+/// # Errors
+/// Controller errors (dimension mismatches between plant and controller, NaN
+/// states from a diverging plant) are returned with the time they occurred.
+pub fn simulate(
+    plant: &mut dyn Plant,
+    controller: &mut dyn Controller,
+    reference: &dyn Reference,
+    duration: f64,
+) -> Result<SimResult> {
+    let ts = controller.dt();
+    let (ny, nu) = (plant.ny(), plant.nu());
+    if controller.nu() != nu {
+        return Err(MpcError::dim("controller inputs (nu) vs plant", nu, controller.nu()).into());
+    }
+    if controller.nx() != ny {
+        return Err(MpcError::dim(
+            "controller states (nx) vs plant measurements",
+            ny,
+            controller.nx(),
+        )
+        .into());
+    }
+    let l = controller.horizon();
+    let nr = controller.ny();
+    let steps = (duration / ts).round() as usize;
+    let mut res = SimResult::default();
+    let mut y = vec![0.0; ny];
+    let mut preview = vec![0.0; l * nr];
+    let mut r_now = vec![0.0; nr];
+    let mut pending: Vec<f64> = Vec::new();
+    let mut next = 0usize;
+    for k in 0..=steps {
+        let t = k as f64 * ts;
+        plant.measure(&mut y);
+        reference.at(t, &mut r_now);
+        res.t.push(t);
+        res.x.push(plant.state().to_vec());
+        res.y.push(y.clone());
+        res.reference.push(r_now.clone());
+        if next * nu >= pending.len() {
+            for i in 0..l {
+                reference.at(t + i as f64 * ts, &mut preview[i * nr..(i + 1) * nr]);
+            }
+            let out = controller
+                .control(t, &y, &preview, &[])
+                .map_err(|e| crate::error::SimError::At { t, source: e })?;
+            pending.clear();
+            pending.extend_from_slice(out.u);
+            res.solve_time.push(out.stats.solve_time);
+            res.iterations.push(out.stats.iterations);
+            if !out.stats.status.is_solved() {
+                res.failures += 1;
+            }
+            res.max_relaxation = res.max_relaxation.max(out.stats.max_relaxation);
+            next = 0;
+        } else {
+            res.solve_time.push(f64::NAN);
+            res.iterations.push(0);
+        }
+        let u = &pending[next * nu..(next + 1) * nu];
+        res.u.push(u.to_vec());
+        next += 1;
+        if k < steps {
+            plant.advance(t, ts, u);
+        }
+    }
+    Ok(res)
+}
