@@ -1,0 +1,100 @@
+//! The error type of the `recede-sim` crate.
+
+use std::path::PathBuf;
+
+use thiserror::Error;
+
+/// Everything that can go wrong in `recede-sim`: file I/O, plotting,
+/// JSON, scenario parsing, CSV data and errors of the `recede` library.
+#[derive(Debug, Error)]
+pub enum SimError {
+    /// Reading or writing a file (or creating a directory) failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or directory concerned.
+        path: PathBuf,
+        /// The underlying I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A figure could not be drawn or is malformed (e.g. a bad file name).
+    #[error("{}: cannot draw figure: {reason}", path.display())]
+    Plot {
+        /// The SVG file that was being written.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// An existing report file (e.g. `results.json`) does not have the
+    /// expected form.
+    #[error("{}: malformed report file: {reason}", path.display())]
+    Report {
+        /// The report file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// JSON (de)serialisation failed.
+    #[error("JSON error: {0}")]
+    Json(#[from] serde_json::Error),
+    /// The MPC library rejected its input.
+    #[error("MPC error: {0}")]
+    Mpc(#[from] recede::MpcError),
+    /// A scenario file has a bad entry.
+    #[error("{}:{line}: key `{key}`: {reason}", path.display())]
+    Scenario {
+        /// The scenario file.
+        path: PathBuf,
+        /// The 1-based line of the offending entry (0 when unknown).
+        line: usize,
+        /// The key (dotted path, e.g. `controller.horizon`).
+        key: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A CSV data file (e.g. a wind profile) could not be read or parsed.
+    #[error("{}: CSV error: {reason}", path.display())]
+    Csv {
+        /// The CSV file.
+        path: PathBuf,
+        /// What went wrong (with the record number where known).
+        reason: String,
+    },
+}
+
+impl SimError {
+    /// Wraps an I/O error with the path it concerns.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        SimError::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}
+
+/// The result type of `recede-sim`.
+pub type Result<T> = std::result::Result<T, SimError>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_name_the_path() {
+        let e = SimError::io(
+            "/tmp/x.svg",
+            std::io::Error::new(std::io::ErrorKind::NotFound, "gone"),
+        );
+        assert_eq!(e.to_string(), "/tmp/x.svg: gone");
+        let e = SimError::Scenario {
+            path: "s.toml".into(),
+            line: 7,
+            key: "controller.horizon".into(),
+            reason: "must be positive".into(),
+        };
+        assert_eq!(
+            e.to_string(),
+            "s.toml:7: key `controller.horizon`: must be positive"
+        );
+    }
+}

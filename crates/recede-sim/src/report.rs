@@ -1,0 +1,1 @@
+//! Experiment records and the HTML report (in progress).
