@@ -48,7 +48,7 @@ mod tests {
     fn four_significant_digits() {
         assert_eq!(sig(0.0, 4), "0");
         assert_eq!(sig(1.0, 4), "1");
-        assert_eq!(sig(3.14159265, 4), "3.142");
+        assert_eq!(sig(1.23456789, 4), "1.235");
         assert_eq!(sig(-123.456, 4), "-123.5");
         assert_eq!(sig(99999.0, 4), "99999");
         assert_eq!(sig(0.000123456, 4), "0.0001235");

@@ -270,6 +270,10 @@ impl Figure {
     }
 }
 
+/// One panel of a [`time_series_figure`]: `(panel title, y label,
+/// [(series label, values)])`.
+pub type TimePanel = (String, String, Vec<(String, Vec<f64>)>);
+
 /// A figure of time histories sharing the time axis `t`, one panel per
 /// entry of `panels`: `(panel title, y label, [(series label, values)])`.
 ///
@@ -289,7 +293,7 @@ pub fn time_series_figure(
     name: impl Into<String>,
     title: impl Into<String>,
     t: &[f64],
-    panels: Vec<(String, String, Vec<(String, Vec<f64>)>)>,
+    panels: Vec<TimePanel>,
 ) -> Figure {
     let mut fig = Figure::new(name, title);
     for (panel_title, y_label, series) in panels {
