@@ -34,6 +34,15 @@ pub enum SimError {
         /// What is wrong with it.
         reason: String,
     },
+    /// An experiment record is inconsistent with the others (a repeated
+    /// id, a figure name used twice).
+    #[error("experiment `{id}`: {reason}")]
+    Experiment {
+        /// The experiment's id.
+        id: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// JSON (de)serialisation failed.
     #[error("JSON error: {0}")]
     Json(#[from] serde_json::Error),

@@ -1,1 +1,214 @@
-//! Experiment records and the HTML report (in progress).
+//! Experiment records and the report writer.
+//!
+//! An [`Experiment`] holds what one reproduction produced (our numbers,
+//! the thesis numbers under the same keys, figures, tables, remarks);
+//! [`write_report`] writes a set of them to a directory:
+//!
+//! - `<figure.name>.svg` for every figure;
+//! - `results.json`, exactly
+//!   `{"experiments": {ID: {"title": ..., "values": {...}, "thesis": {...}}}}`,
+//!   the machine-readable record (non-finite numbers become `null`);
+//! - `index.html`, a self-contained page (inline CSS, figures referenced as
+//!   `<img src="name.svg">` beside it) with a table of contents and one
+//!   section per experiment, anchored by its id;
+//! - `report.json`, the text, tables and figure names of each experiment
+//!   in page order, so that a later run can rebuild the page.
+//!
+//! **Merging.** When `dir` already holds a report, experiments that are not
+//! passed again are kept: `write_report(dir, &[a])` after
+//! `write_report(dir, &[a, b])` re-renders `a` and keeps `b` (its entry in
+//! `results.json`, its section, its SVG files). So a run of a few
+//! experiments (`--only`) adds to the existing report. An experiment
+//! passed again replaces the old one in place; new ones are appended.
+//! `results.json` is the record of which experiments exist: an experiment
+//! deleted from it is dropped from the page too.
+//!
+//! **Formatting in the page.** Numbers show 4 significant digits; lists
+//! and nested arrays are written compactly (long lists are elided in the
+//! middle). A `[re, im]` pair (see [`complex_json`]) is shown as `a+bi`
+//! when the key names complex quantities: it contains `pole`, `eig`,
+//! `zeros` or `complex` (case-insensitive). Under such keys write every
+//! entry as a pair, real ones too, e.g. `[[-0.5, 0.0], [-2.0, 1.0]]`.
+//!
+//! ```
+//! use recede_sim::report::{num, write_report, Experiment};
+//!
+//! let e = Experiment::new("table-3.1", "Closed-loop poles")
+//!     .summary("Poles of the unconstrained loop.")
+//!     .value("settling_time", num(2.41))
+//!     .thesis("settling_time", num(2.4));
+//! let dir = std::env::temp_dir().join("recede-sim-doc-report");
+//! write_report(&dir, &[e]).unwrap();
+//! assert!(dir.join("index.html").exists());
+//! ```
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+use crate::error::{Result, SimError};
+use crate::plot::Figure;
+
+mod html;
+mod store;
+
+/// A free-form table shown in an experiment's section.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Table {
+    /// The caption above the table.
+    pub caption: String,
+    /// The column headings.
+    pub header: Vec<String>,
+    /// The rows; a row may be shorter or longer than the header.
+    pub rows: Vec<Vec<String>>,
+}
+
+/// The record of one experiment (e.g. one thesis table or figure).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Experiment {
+    /// The identifier and HTML anchor, e.g. `"table-3.1"`.
+    pub id: String,
+    /// A one-line title.
+    pub title: String,
+    /// One paragraph of plain text (it is escaped).
+    pub summary: String,
+    /// Our numbers, by quantity name.
+    pub values: Map<String, Value>,
+    /// The thesis numbers, under the same keys where comparable.
+    pub thesis: Map<String, Value>,
+    /// Figures, written as `<name>.svg`.
+    pub figures: Vec<Figure>,
+    /// Extra free-form tables.
+    pub tables: Vec<Table>,
+    /// Remarks: decisions, discrepancies.
+    pub notes: Vec<String>,
+}
+
+impl Experiment {
+    /// An experiment with an id and a title and nothing else yet.
+    ///
+    /// ```
+    /// let e = recede_sim::report::Experiment::new("figure-3.2", "Step response");
+    /// assert!(e.values.is_empty());
+    /// ```
+    pub fn new(id: impl Into<String>, title: impl Into<String>) -> Self {
+        Experiment {
+            id: id.into(),
+            title: title.into(),
+            ..Experiment::default()
+        }
+    }
+
+    /// Sets the summary paragraph.
+    pub fn summary(mut self, text: impl Into<String>) -> Self {
+        self.summary = text.into();
+        self
+    }
+
+    /// Records one of our numbers.
+    pub fn value(mut self, key: impl Into<String>, value: Value) -> Self {
+        self.values.insert(key.into(), value);
+        self
+    }
+
+    /// Records a thesis number.
+    pub fn thesis(mut self, key: impl Into<String>, value: Value) -> Self {
+        self.thesis.insert(key.into(), value);
+        self
+    }
+
+    /// Adds a figure.
+    pub fn figure(mut self, figure: Figure) -> Self {
+        self.figures.push(figure);
+        self
+    }
+
+    /// Adds a table.
+    pub fn table(mut self, table: Table) -> Self {
+        self.tables.push(table);
+        self
+    }
+
+    /// Adds a remark.
+    pub fn note(mut self, text: impl Into<String>) -> Self {
+        self.notes.push(text.into());
+        self
+    }
+}
+
+/// A JSON number, or `null` when `x` is NaN or infinite.
+///
+/// ```
+/// use recede_sim::report::num;
+/// assert_eq!(num(1.5), serde_json::json!(1.5));
+/// assert!(num(f64::NAN).is_null());
+/// ```
+pub fn num(x: f64) -> Value {
+    serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number)
+}
+
+/// A JSON array of numbers (non-finite entries become `null`).
+///
+/// ```
+/// assert_eq!(recede_sim::report::nums(&[1.0, 2.0]), serde_json::json!([1.0, 2.0]));
+/// ```
+pub fn nums(xs: &[f64]) -> Value {
+    Value::Array(xs.iter().map(|x| num(*x)).collect())
+}
+
+/// A complex number as the JSON pair `[re, im]`.
+///
+/// ```
+/// assert_eq!(recede_sim::report::complex_json(-0.5, 0.25), serde_json::json!([-0.5, 0.25]));
+/// ```
+pub fn complex_json(re: f64, im: f64) -> Value {
+    Value::Array(vec![num(re), num(im)])
+}
+
+/// A list of complex numbers as `[[re, im], ...]`.
+///
+/// ```
+/// let v = recede_sim::report::complexes(&[(-1.0, 0.0), (-0.5, 2.0)]);
+/// assert_eq!(v, serde_json::json!([[-1.0, 0.0], [-0.5, 2.0]]));
+/// ```
+pub fn complexes(zs: &[(f64, f64)]) -> Value {
+    Value::Array(zs.iter().map(|&(re, im)| complex_json(re, im)).collect())
+}
+
+/// Writes the report for `experiments` into `dir` (created if needed),
+/// keeping the experiments of an earlier report in `dir` that are not
+/// passed again (see the [module docs](self)).
+///
+/// # Errors
+/// [`SimError::Experiment`] for two experiments with the same id or two
+/// figures with the same name; [`SimError::Report`] when an existing
+/// `results.json` or `report.json` is malformed; [`SimError::Plot`] when
+/// a figure cannot be drawn; [`SimError::Io`] when a file cannot be
+/// written.
+pub fn write_report(dir: &Path, experiments: &[Experiment]) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| SimError::io(dir, e))?;
+    let mut pages = store::load(dir)?;
+    for (i, e) in experiments.iter().enumerate() {
+        if experiments[..i].iter().any(|o| o.id == e.id) {
+            return Err(SimError::Experiment {
+                id: e.id.clone(),
+                reason: "passed twice to write_report".into(),
+            });
+        }
+        let page = store::Page::from(e);
+        match pages.iter_mut().find(|p| p.id == e.id) {
+            Some(old) => *old = page,
+            None => pages.push(page),
+        }
+    }
+    store::check_figure_names(&pages)?;
+    for e in experiments {
+        for f in &e.figures {
+            f.write_svg(&dir.join(format!("{}.svg", f.name)))?;
+        }
+    }
+    store::save(dir, &pages)?;
+    let index = dir.join("index.html");
+    std::fs::write(&index, html::render(&pages)).map_err(|e| SimError::io(&index, e))
+}

@@ -1,0 +1,174 @@
+//! What a report keeps on disk between runs: `results.json` (the record)
+//! and `report.json` (the page text), and merging with them.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+use super::{Experiment, Table};
+use crate::error::{Result, SimError};
+
+/// The file with the machine-readable results.
+pub(super) const RESULTS: &str = "results.json";
+/// The file with the page text of each experiment, in page order.
+pub(super) const PAGES: &str = "report.json";
+
+/// A figure as the page refers to it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(super) struct FigureRef {
+    /// The file stem of the SVG.
+    pub name: String,
+    /// The caption.
+    pub title: String,
+}
+
+/// One experiment as the page shows it (an [`Experiment`] without the
+/// figure data).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub(super) struct Page {
+    pub id: String,
+    pub title: String,
+    #[serde(default)]
+    pub summary: String,
+    #[serde(default)]
+    pub values: Map<String, Value>,
+    #[serde(default)]
+    pub thesis: Map<String, Value>,
+    #[serde(default)]
+    pub figures: Vec<FigureRef>,
+    #[serde(default)]
+    pub tables: Vec<Table>,
+    #[serde(default)]
+    pub notes: Vec<String>,
+}
+
+impl From<&Experiment> for Page {
+    fn from(e: &Experiment) -> Self {
+        Page {
+            id: e.id.clone(),
+            title: e.title.clone(),
+            summary: e.summary.clone(),
+            values: e.values.clone(),
+            thesis: e.thesis.clone(),
+            figures: e
+                .figures
+                .iter()
+                .map(|f| FigureRef {
+                    name: f.name.clone(),
+                    title: f.title.clone(),
+                })
+                .collect(),
+            tables: e.tables.clone(),
+            notes: e.notes.clone(),
+        }
+    }
+}
+
+fn malformed(path: &Path, reason: impl Into<String>) -> SimError {
+    SimError::Report {
+        path: path.to_path_buf(),
+        reason: reason.into(),
+    }
+}
+
+fn read_json(path: &Path) -> Result<Option<Value>> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => serde_json::from_str(&text)
+            .map(Some)
+            .map_err(|e| malformed(path, e.to_string())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(SimError::io(path, e)),
+    }
+}
+
+/// The pages of the report already in `dir`: those listed in
+/// `results.json`, in the order of `report.json`, then any others in id
+/// order. Title and numbers come from `results.json`.
+pub(super) fn load(dir: &Path) -> Result<Vec<Page>> {
+    let results_path = dir.join(RESULTS);
+    let Some(results) = read_json(&results_path)? else {
+        return Ok(Vec::new());
+    };
+    let entries = results
+        .get("experiments")
+        .and_then(Value::as_object)
+        .ok_or_else(|| malformed(&results_path, "no object \"experiments\""))?;
+    let pages_path = dir.join(PAGES);
+    let mut stored: Vec<Page> = match read_json(&pages_path)? {
+        Some(v) => serde_json::from_value(v).map_err(|e| malformed(&pages_path, e.to_string()))?,
+        None => Vec::new(),
+    };
+    stored.retain(|p| entries.contains_key(&p.id));
+    for id in entries.keys() {
+        if !stored.iter().any(|p| &p.id == id) {
+            stored.push(Page {
+                id: id.clone(),
+                ..Page::default()
+            });
+        }
+    }
+    for page in &mut stored {
+        let entry = entries[&page.id].as_object().ok_or_else(|| {
+            malformed(
+                &results_path,
+                format!("entry {:?} is not an object", page.id),
+            )
+        })?;
+        let map = |key: &str| -> Result<Map<String, Value>> {
+            match entry.get(key) {
+                None | Some(Value::Null) => Ok(Map::new()),
+                Some(Value::Object(m)) => Ok(m.clone()),
+                Some(_) => Err(malformed(
+                    &results_path,
+                    format!("{:?}.{key} is not an object", page.id),
+                )),
+            }
+        };
+        page.values = map("values")?;
+        page.thesis = map("thesis")?;
+        if let Some(title) = entry.get("title").and_then(Value::as_str) {
+            page.title = title.to_string();
+        }
+    }
+    Ok(stored)
+}
+
+/// Writes `results.json` and `report.json` for `pages`.
+pub(super) fn save(dir: &Path, pages: &[Page]) -> Result<()> {
+    let mut experiments = Map::new();
+    for p in pages {
+        let mut entry = Map::new();
+        entry.insert("title".into(), Value::String(p.title.clone()));
+        entry.insert("values".into(), Value::Object(p.values.clone()));
+        entry.insert("thesis".into(), Value::Object(p.thesis.clone()));
+        experiments.insert(p.id.clone(), Value::Object(entry));
+    }
+    let mut root = Map::new();
+    root.insert("experiments".into(), Value::Object(experiments));
+    write_json(&dir.join(RESULTS), &Value::Object(root))?;
+    write_json(&dir.join(PAGES), &serde_json::to_value(pages)?)
+}
+
+fn write_json(path: &Path, value: &Value) -> Result<()> {
+    let mut text = serde_json::to_string_pretty(value)?;
+    text.push('\n');
+    std::fs::write(path, text).map_err(|e| SimError::io(path, e))
+}
+
+/// Two experiments must not write the same SVG file.
+pub(super) fn check_figure_names(pages: &[Page]) -> Result<()> {
+    let mut seen: Vec<(&str, &str)> = Vec::new();
+    for p in pages {
+        for f in &p.figures {
+            if let Some((_, other)) = seen.iter().find(|(name, _)| *name == f.name) {
+                return Err(SimError::Experiment {
+                    id: p.id.clone(),
+                    reason: format!("figure name {:?} is also used by `{other}`", f.name),
+                });
+            }
+            seen.push((&f.name, &p.id));
+        }
+    }
+    Ok(())
+}
