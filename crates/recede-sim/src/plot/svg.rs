@@ -463,10 +463,10 @@ where
     Ok(())
 }
 
-/// The corner of the panel that holds the fewest data points, for the
-/// legend (upper right when there is a tie).
+/// The corner (or middle of a side) of the panel that holds the fewest
+/// data points, for the legend (upper right when there is a tie).
 fn legend_corner(panel: &Panel, xa: Axis, ya: Axis) -> SeriesLabelPosition {
-    let mut count = [0usize; 4]; // UR, UL, LR, LL
+    let mut count = [0usize; 6]; // UR, UL, LR, LL, MR, ML
     let unit = |a: Axis, v: f64| (a.t(v) - a.t(a.lo)) / (a.t(a.hi) - a.t(a.lo));
     for s in &panel.series {
         for (&x, &y) in s.x.iter().zip(s.y.iter()) {
@@ -474,22 +474,28 @@ fn legend_corner(panel: &Panel, xa: Axis, ya: Axis) -> SeriesLabelPosition {
                 continue;
             }
             let (u, v) = (unit(xa, x), unit(ya, y));
-            let right = u > 0.55;
-            let left = u < 0.45;
+            let (right, left) = (usize::from(u > 0.55), usize::from(u < 0.45));
             if v > 0.6 {
-                count[0] += usize::from(right);
-                count[1] += usize::from(left);
-            } else if v < 0.4 {
-                count[2] += usize::from(right);
-                count[3] += usize::from(left);
+                count[0] += right;
+                count[1] += left;
+            }
+            if v < 0.4 {
+                count[2] += right;
+                count[3] += left;
+            }
+            if (0.25..0.75).contains(&v) {
+                count[4] += right;
+                count[5] += left;
             }
         }
     }
-    let best = (0..4).min_by_key(|&i| (count[i], i)).unwrap_or(0);
+    let best = (0..6).min_by_key(|&i| (count[i], i)).unwrap_or(0);
     match best {
         1 => SeriesLabelPosition::UpperLeft,
         2 => SeriesLabelPosition::LowerRight,
         3 => SeriesLabelPosition::LowerLeft,
+        4 => SeriesLabelPosition::MiddleRight,
+        5 => SeriesLabelPosition::MiddleLeft,
         _ => SeriesLabelPosition::UpperRight,
     }
 }
