@@ -1,46 +1,129 @@
-//! The error type of `recede-sim` (provisional; merged with the report branch).
+//! The error type of the `recede-sim` crate.
 
 use std::path::PathBuf;
+
 use thiserror::Error;
 
-/// Errors of simulation, scenarios and reports.
+/// Everything that can go wrong in `recede-sim`: file I/O, plotting,
+/// JSON, scenario parsing, CSV data and errors of the `recede` library.
 #[derive(Debug, Error)]
 pub enum SimError {
-    /// A file could not be read or written.
+    /// Reading or writing a file (or creating a directory) failed.
     #[error("{}: {source}", path.display())]
     Io {
-        /// The file.
+        /// The file or directory concerned.
         path: PathBuf,
-        /// The cause.
+        /// The underlying I/O error.
+        #[source]
         source: std::io::Error,
     },
-    /// A scenario file is malformed.
+    /// A figure could not be drawn or is malformed (e.g. a bad file name).
+    #[error("{}: cannot draw figure: {reason}", path.display())]
+    Plot {
+        /// The SVG file that was being written.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// An existing report file (e.g. `results.json`) does not have the
+    /// expected form.
+    #[error("{}: malformed report file: {reason}", path.display())]
+    Report {
+        /// The report file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// An experiment record is inconsistent with the others (a repeated
+    /// id, a figure name used twice).
+    #[error("experiment `{id}`: {reason}")]
+    Experiment {
+        /// The experiment's id.
+        id: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// JSON (de)serialisation failed.
+    #[error("JSON error: {0}")]
+    Json(#[from] serde_json::Error),
+    /// The MPC library rejected its input.
+    #[error("MPC error: {0}")]
+    Mpc(#[from] recede::MpcError),
+    /// A scenario file has a bad entry.
     #[error("{}:{line}: key `{key}`: {reason}", path.display())]
     Scenario {
-        /// The file.
+        /// The scenario file.
         path: PathBuf,
-        /// 1-based line.
+        /// The 1-based line of the offending entry (0 when unknown).
         line: usize,
-        /// The key (dotted path).
+        /// The key (dotted path, e.g. `controller.horizon`).
         key: String,
-        /// What is wrong.
+        /// What is wrong with it.
         reason: String,
     },
     /// A controller failed during a run.
     #[error("at t = {t} s: {source}")]
     At {
-        /// Simulation time.
+        /// Simulation time (s).
         t: f64,
         /// The cause.
+        #[source]
         source: recede::MpcError,
     },
-    /// A core-library error.
-    #[error(transparent)]
-    Mpc(#[from] recede::MpcError),
-    /// A plant error.
-    #[error(transparent)]
+    /// An unknown experiment ID was requested.
+    #[error("unknown experiment `{id}`; known: {known}")]
+    UnknownExperiment {
+        /// The requested ID.
+        id: String,
+        /// The known IDs, comma-separated.
+        known: String,
+    },
+    /// A plant rejected its parameters.
+    #[error("plant: {0}")]
     Plant(#[from] recede_plants::PlantError),
+    /// A CSV data file (e.g. a wind profile) could not be read or parsed.
+    #[error("{}: CSV error: {reason}", path.display())]
+    Csv {
+        /// The CSV file.
+        path: PathBuf,
+        /// What went wrong (with the record number where known).
+        reason: String,
+    },
 }
 
-/// Result alias of this crate.
+impl SimError {
+    /// Wraps an I/O error with the path it concerns.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        SimError::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}
+
+/// The result type of `recede-sim`.
 pub type Result<T, E = SimError> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_name_the_path() {
+        let e = SimError::io(
+            "/tmp/x.svg",
+            std::io::Error::new(std::io::ErrorKind::NotFound, "gone"),
+        );
+        assert_eq!(e.to_string(), "/tmp/x.svg: gone");
+        let e = SimError::Scenario {
+            path: "s.toml".into(),
+            line: 7,
+            key: "controller.horizon".into(),
+            reason: "must be positive".into(),
+        };
+        assert_eq!(
+            e.to_string(),
+            "s.toml:7: key `controller.horizon`: must be positive"
+        );
+    }
+}
