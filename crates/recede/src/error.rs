@@ -24,7 +24,7 @@ pub enum MpcError {
     NonFinite {
         /// Which matrix or vector.
         what: String,
-        /// Where, e.g. "(2, 3)" or "[5]".
+        /// Where, e.g. `(2, 3)` or `[5]`.
         index: String,
     },
     /// A weighting matrix is not (semi-)definite as required.

@@ -214,3 +214,137 @@ fn dedup(w: &mut Vec<f64>) {
     w.sort_by(f64::total_cmp);
     w.dedup_by(|b, a| (*b - *a).abs() <= 1e-9 * a.abs().max(*b).max(PI * 1e-9));
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{dmatrix, DMatrix};
+
+    const DT: f64 = 0.1;
+
+    /// `L(z) = k / (z - a)`.
+    fn lag(k: f64, a: f64) -> SisoDiscrete {
+        SisoDiscrete::new(
+            &dmatrix![a],
+            &dmatrix![1.0],
+            &dmatrix![k],
+            &dmatrix![0.0],
+            DT,
+        )
+        .unwrap()
+    }
+
+    /// `L(z) = k z^-n` as a delay line.
+    fn delay(k: f64, n: usize) -> SisoDiscrete {
+        let mut a = DMatrix::zeros(n, n);
+        for i in 1..n {
+            a[(i, i - 1)] = 1.0;
+        }
+        let mut b = DMatrix::zeros(n, 1);
+        b[(0, 0)] = 1.0;
+        let mut c = DMatrix::zeros(1, n);
+        c[(0, n - 1)] = k;
+        SisoDiscrete::new(&a, &b, &c, &dmatrix![0.0], DT).unwrap()
+    }
+
+    fn db(x: f64) -> f64 {
+        20.0 * x.log10()
+    }
+
+    /// Phase margin of `k / (e^{j t} - a)` at the gain crossover
+    /// `cos t = (1 + a^2 - k^2) / (2a)`: `180 - angle(e^{j t} - a)`.
+    fn lag_phase_margin(k: f64, a: f64) -> (f64, f64) {
+        let t = ((1.0 + a * a - k * k) / (2.0 * a)).acos();
+        let pm = 180.0 - (t.sin()).atan2(t.cos() - a).to_degrees();
+        (pm, t / DT)
+    }
+
+    #[test]
+    fn nyquist_end_point_is_the_only_phase_crossover() {
+        // k/(z - a), 0 < a < 1: the phase falls from 0 to -180 deg, reached
+        // only at w = pi/dt, where L = -k/(1 + a). A crossing search alone
+        // finds no gain margin here.
+        let (k, a) = (1.2, 0.5);
+        let m = margins(&lag(k, a), &FreqGrid::default()).unwrap();
+        assert_eq!(m.gain_margins.len(), 1, "{m:?}");
+        assert_eq!(m.gain_margins[0].omega, PI / DT);
+        assert!((m.gain_margin_db - db((1.0 + a) / k)).abs() < 1e-12);
+        let (pm, w) = lag_phase_margin(k, a);
+        assert_eq!(m.phase_margins.len(), 1);
+        assert!(
+            (m.phase_margin_deg - pm).abs() < 1e-9,
+            "{} vs {pm}",
+            m.phase_margin_deg
+        );
+        assert!((m.phase_margin_omega.unwrap() - w).abs() < 1e-9 * w);
+        assert!(m.closed_loop_stable);
+    }
+
+    #[test]
+    fn unstable_plant_has_reduction_and_upper_margins() {
+        // k/(z - 1.5), k = 1: closed-loop pole 0.5, stable for 0.5 < k < 2.5.
+        // Phase crossovers at w = 0 (L = -2, GM = -6.02 dB, a reduction
+        // margin) and at Nyquist (L = -0.4, GM = +7.96 dB).
+        let (k, a) = (1.0, 1.5);
+        let m = margins(&lag(k, a), &FreqGrid::default()).unwrap();
+        assert_eq!(m.gain_margins.len(), 2, "{m:?}");
+        assert_eq!(m.gain_margins[0].omega, 0.0);
+        assert!((m.gain_margins[0].db - db((a - 1.0) / k)).abs() < 1e-12);
+        assert!((m.gain_margins[1].db - db((a + 1.0) / k)).abs() < 1e-12);
+        // The reported one is the smaller in magnitude: the reduction margin.
+        assert!((m.gain_margin_db - db(0.5)).abs() < 1e-12);
+        assert_eq!(m.gain_margin_omega, Some(0.0));
+        let (pm, _) = lag_phase_margin(k, a);
+        assert!(
+            (m.phase_margin_deg - pm).abs() < 1e-9,
+            "{} vs {pm}",
+            m.phase_margin_deg
+        );
+        assert!((pm - 41.40962210927086).abs() < 1e-9);
+        assert!(m.closed_loop_stable);
+    }
+
+    #[test]
+    fn two_step_delay_crosses_at_quarter_sample_rate() {
+        // 0.5 z^-2: phase -2 w dt = -180 at w = pi/(2 dt); |L| = 0.5 < 1, so no
+        // gain crossover; L(-1) = +0.5 is not a crossover.
+        let m = margins(&delay(0.5, 2), &FreqGrid::default()).unwrap();
+        assert_eq!(m.gain_margins.len(), 1, "{m:?}");
+        let w = PI / (2.0 * DT);
+        assert!((m.gain_margins[0].omega - w).abs() < 1e-12 * w);
+        assert!((m.gain_margin_db - db(2.0)).abs() < 1e-10);
+        assert!(m.phase_margins.is_empty() && m.phase_margin_deg.is_infinite());
+        assert!(m.closed_loop_stable);
+        // Gain 2: unstable closed loop (z^2 = -2), margin -6.02 dB.
+        let m = margins(&delay(2.0, 2), &FreqGrid::default()).unwrap();
+        assert!((m.gain_margin_db + db(2.0)).abs() < 1e-10);
+        assert!(!m.closed_loop_stable);
+    }
+
+    #[test]
+    fn three_step_delay_has_interior_and_end_point_crossovers() {
+        // 0.8 z^-3: -180 at w dt = pi/3 and -540 at w dt = pi (end point).
+        let m = margins(&delay(0.8, 3), &FreqGrid::default()).unwrap();
+        let w: Vec<f64> = m.gain_margins.iter().map(|g| g.omega * DT).collect();
+        assert_eq!(w.len(), 2, "{m:?}");
+        assert!((w[0] - PI / 3.0).abs() < 1e-12 && w[1] == PI);
+        for g in &m.gain_margins {
+            assert!((g.db - db(1.25)).abs() < 1e-10);
+        }
+        // Equal margins: the lower frequency is reported.
+        assert_eq!(m.gain_margin_omega, Some(m.gain_margins[0].omega));
+    }
+
+    #[test]
+    fn integrator_loop_with_pole_on_the_unit_circle() {
+        // k/(z - 1): pole at w = 0 (no DC end point), phase -90 - w dt/2 deg
+        // reaching -180 at Nyquist where L = -k/2: GM = 20 log10(2/k).
+        // Gain crossover |e^{jt} - 1| = 2 sin(t/2) = k; PM = 90 - t/2 (deg).
+        let k = 0.6;
+        let m = margins(&lag(k, 1.0), &FreqGrid::default()).unwrap();
+        assert_eq!(m.gain_margins.len(), 1);
+        assert!((m.gain_margin_db - db(2.0 / k)).abs() < 1e-12);
+        let t = 2.0 * (k / 2.0).asin();
+        assert!((m.phase_margin_deg - (90.0 - t.to_degrees() / 2.0)).abs() < 1e-9);
+    }
+}
