@@ -208,9 +208,12 @@ pub fn fig_3_7() -> Result<Experiment> {
     let mut ph = Panel::new("Phase", "omega (rad/s)", "angle L (deg)")
         .line("L(z)", b.omega.clone(), b.phase_deg.clone())
         .log_x()
-        .hline(-180.0, "-180 deg");
+        .hline(180.0, "+-180 deg")
+        .hline(-180.0, "");
     for p in &m.phase_margins {
-        ph = ph.marker(p.omega, p.deg - 180.0, format!("PM {:.1} deg", p.deg));
+        // Mark the margin on the (unwrapped) curve at the nearest grid frequency.
+        let i = nearest(&b.omega, p.omega);
+        ph = ph.marker(b.omega[i], b.phase_deg[i], format!("PM {:.1} deg", p.deg));
     }
     let fig = Figure::new("fig-3-7", "Fig 3-7: loop transfer L(z), Ts = 0.1 s, l = m = 40")
         .panel(mag)
@@ -242,6 +245,13 @@ pub fn fig_3_7() -> Result<Experiment> {
         tables: vec![],
         notes: vec![],
     })
+}
+
+fn nearest(grid: &[f64], w: f64) -> usize {
+    grid.iter()
+        .enumerate()
+        .min_by(|a, b| (a.1 - w).abs().total_cmp(&(b.1 - w).abs()))
+        .map_or(0, |(i, _)| i)
 }
 
 /// Fig 3-8: `K0 Psi` against the dlqr gain as l = m grows, Ts = 0.1.
@@ -306,7 +316,7 @@ pub fn fig_3_9() -> Result<Experiment> {
     let q = nalgebra::DMatrix::identity(4, 4);
     let r = nalgebra::DMatrix::identity(1, 1);
     let lqr = analysis::lqr(&cont.a, &cont.b, &q, &r)?;
-    let tss = [0.5, 0.25, 0.2, 0.1, 0.05, 0.025, 0.02, 0.01];
+    let tss: [f64; 8] = [0.5, 0.25, 0.2, 0.1, 0.05, 0.025, 0.02, 0.01];
     let mut gains = Vec::new();
     for &ts in &tss {
         let l = (5.0 / ts).round() as usize;

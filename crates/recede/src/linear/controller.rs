@@ -133,13 +133,18 @@ impl LinearMpc {
         }
         let weights = settings.weights.clone().unwrap_or_else(|| unreachable!());
         let prediction = Prediction::new(&model, l, m)?;
-        let (g, gu, ux, psi_pred) = match &settings.prestabilize {
-            None => (
-                prediction.theta_lambda.clone(),
-                DMatrix::identity(m * nu, m * nu),
-                DMatrix::zeros(m * nu, nx),
-                prediction.psi.clone(),
-            ),
+        let Parametrisation {
+            g,
+            gu,
+            ux,
+            psi: psi_pred,
+        } = match &settings.prestabilize {
+            None => Parametrisation {
+                g: prediction.theta_lambda.clone(),
+                gu: DMatrix::identity(m * nu, m * nu),
+                ux: DMatrix::zeros(m * nu, nx),
+                psi: prediction.psi.clone(),
+            },
             Some(k) => prestabilized(&model, k, l, m)?,
         };
         let form = Formulation::new(g, gu, ux, &weights, l, m)?;
@@ -334,6 +339,14 @@ impl Controller for LinearMpc {
     }
 }
 
+/// The decision-variable maps of [`Formulation`] plus the free-response `Psi`.
+struct Parametrisation {
+    g: DMatrix<f64>,
+    gu: DMatrix<f64>,
+    ux: DMatrix<f64>,
+    psi: DMatrix<f64>,
+}
+
 fn unconstrained_gains(form: &Formulation) -> Result<Gains> {
     let p = pinv(&form.m)?;
     Ok(Gains {
@@ -352,7 +365,7 @@ fn prestabilized(
     k: &DMatrix<f64>,
     l: usize,
     m: usize,
-) -> Result<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
+) -> Result<Parametrisation> {
     let (nx, nu) = (model.nx(), model.nu());
     check::shape("pre-stabilising gain K", k, nu, nx)?;
     check::finite_matrix("pre-stabilising gain K", k)?;
@@ -373,5 +386,5 @@ fn prestabilized(
     let lam_m = super::condense::hold_matrix(nu, m, m);
     let gu = &lam_m - &kbar * &theta_x * &lam_m;
     let ux = -(&kbar * &psi_x);
-    Ok((g, gu, ux, psi))
+    Ok(Parametrisation { g, gu, ux, psi })
 }
