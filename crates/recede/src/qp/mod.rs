@@ -14,6 +14,24 @@
 use crate::error::Result;
 use nalgebra::{DMatrix, DVector};
 
+mod backend;
+#[cfg(feature = "clarabel")]
+pub mod clarabel;
+pub mod dense;
+mod kkt;
+#[cfg(feature = "osqp")]
+pub mod osqp;
+pub mod soft;
+
+pub use backend::{make_solver, Backend};
+#[cfg(feature = "clarabel")]
+pub use clarabel::{ClarabelSettings, ClarabelSolver};
+pub use dense::{DenseSettings, DenseSolver, Infeasibility};
+pub use kkt::{kkt_residuals, KktResiduals};
+#[cfg(feature = "osqp")]
+pub use osqp::{OsqpSettings, OsqpSolver};
+pub use soft::{SoftRow, SoftenedProblem};
+
 /// A dense QP, as plain data. Solvers are built from it and own copies.
 #[derive(Debug, Clone, PartialEq)]
 pub struct QpProblem {
