@@ -1,0 +1,82 @@
+//! A solve of the built-in QP solver does not allocate: a counting global
+//! allocator around `update_linear`, `update_bounds` and `solve`.
+#![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition
+
+mod common;
+
+use recede::qp::{DenseSettings, DenseSolver, QpSolver};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn update_and_solve_do_not_allocate() {
+    // one test in this binary, so no other thread allocates meanwhile
+    let mut total_iters = 0;
+    for seed in 0..50u64 {
+        let mut r = common::rng(seed);
+        let shape = [common::Shape::Generic, common::Shape::Degenerate][seed as usize % 2];
+        let p = common::feasible(&mut r, 12, 20, 100.0, shape);
+        let q = common::feasible(&mut r, 12, 20, 100.0, shape);
+        let mut infeasible = p.clone();
+        common::make_infeasible(&mut r, &mut infeasible, seed as usize);
+        let mut s = DenseSolver::new(&p, DenseSettings::default()).expect("valid");
+        let (f2, lb, ub, bl, bu) = (
+            q.f.as_slice().to_vec(),
+            q.lb.as_slice().to_vec(),
+            q.ub.as_slice().to_vec(),
+            q.bl.as_slice().to_vec(),
+            q.bu.as_slice().to_vec(),
+        );
+        let mut cold = DenseSolver::new(
+            &p,
+            DenseSettings {
+                warm_start: false,
+                ..Default::default()
+            },
+        )
+        .expect("valid");
+        let mut inf = DenseSolver::new(&infeasible, DenseSettings::default()).expect("valid");
+        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        total_iters += s.solve().iterations;
+        s.update_linear(&f2).expect("ok");
+        s.update_bounds(&lb, &ub, &bl, &bu).expect("ok");
+        total_iters += s.solve().iterations;
+        total_iters += s.solve().iterations;
+        total_iters += cold.solve().iterations;
+        let st = inf.solve().status;
+        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        assert_eq!(
+            after - before,
+            0,
+            "seed {seed}: allocations during update/solve"
+        );
+        assert_eq!(st, recede::qp::QpStatus::Infeasible);
+    }
+    assert!(total_iters > 0);
+}

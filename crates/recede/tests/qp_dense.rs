@@ -1,0 +1,370 @@
+//! Targeted tests of the built-in dense solver: warm start, bad input,
+//! degenerate cases, soft constraints, backend selection.
+
+mod common;
+
+use common::{feasible, rng, Shape};
+use nalgebra::{dmatrix, dvector, DMatrix, DVector};
+use recede::qp::dense::{ConstraintKind, Side};
+use recede::qp::{
+    kkt_residuals, make_solver, Backend, DenseSettings, DenseSolver, QpProblem, QpSolver, QpStatus,
+    SoftRow, SoftenedProblem,
+};
+use recede::MpcError;
+
+/// Worst KKT residual over many random problems, printed for the record
+/// (`cargo test --test qp_dense -- --nocapture`).
+#[test]
+fn kkt_residual_magnitudes() {
+    let mut worst = 0.0f64;
+    for seed in 0..2000u64 {
+        let mut r = rng(seed);
+        let shape = [Shape::Generic, Shape::Degenerate, Shape::Vertex][seed as usize % 3];
+        let p = feasible(
+            &mut r,
+            1 + seed as usize % 15,
+            seed as usize % 23,
+            1e4,
+            shape,
+        );
+        let mut s = DenseSolver::new(&p, DenseSettings::default()).expect("valid");
+        assert_eq!(s.solve().status, QpStatus::Solved, "seed {seed}");
+        worst = worst.max(kkt_residuals(&p, s.solution(), s.multipliers()).max());
+    }
+    eprintln!("worst relative KKT residual over 2000 problems (cond 1e4): {worst:e}");
+    // exact method: round-off only (see qp_prop.rs)
+    assert!(worst < 1e-8);
+}
+
+/// An MPC-like sequence: f drifts slowly, so the active set changes little.
+fn drift_sequence(warm: bool) -> (usize, Vec<Vec<f64>>) {
+    let mut r = rng(42);
+    let (n, m) = (20, 30);
+    let p = feasible(&mut r, n, m, 100.0, Shape::Generic);
+    let settings = DenseSettings {
+        warm_start: warm,
+        ..Default::default()
+    };
+    let mut s = DenseSolver::new(&p, settings).expect("valid");
+    let mut total = 0;
+    let mut sols = Vec::new();
+    for k in 0..100 {
+        let t = k as f64 * 0.05;
+        let f: Vec<f64> = (0..n)
+            .map(|i| p.f[i] * (1.0 + 0.3 * (t + i as f64).sin()))
+            .collect();
+        s.update_linear(&f).expect("ok");
+        let info = s.solve();
+        assert_eq!(info.status, QpStatus::Solved);
+        total += info.iterations;
+        sols.push(s.solution().to_vec());
+    }
+    (total, sols)
+}
+
+#[test]
+fn warm_start_lowers_iterations_on_a_drifting_sequence() {
+    let (warm, ws) = drift_sequence(true);
+    let (cold, cs) = drift_sequence(false);
+    eprintln!("total iterations over 100 solves: warm {warm}, cold {cold}");
+    assert!(warm < cold, "warm {warm} cold {cold}");
+    for (a, b) in ws.iter().zip(&cs) {
+        for (x, y) in a.iter().zip(b) {
+            // the same unique solution, reached along different paths: round-off
+            assert!((x - y).abs() < 1e-9 * (1.0 + x.abs()));
+        }
+    }
+}
+
+#[test]
+fn reset_gives_a_cold_start() {
+    let mut r = rng(7);
+    let p = feasible(&mut r, 10, 15, 10.0, Shape::Generic);
+    let mut s = DenseSolver::new(&p, DenseSettings::default()).expect("valid");
+    let cold = s.solve().iterations;
+    assert_eq!(
+        s.solve().iterations,
+        0,
+        "unchanged problem re-solves in 0 iterations"
+    );
+    s.reset();
+    assert_eq!(s.solve().iterations, cold);
+}
+
+#[test]
+fn update_matrices_refactorises_and_keeps_working() {
+    let mut r = rng(3);
+    let p = feasible(&mut r, 8, 10, 10.0, Shape::Generic);
+    let q = feasible(&mut r, 8, 10, 10.0, Shape::Generic);
+    let mut s = DenseSolver::new(&p, DenseSettings::default()).expect("valid");
+    s.solve();
+    s.update_matrices(&q.h, &p.a).expect("pd");
+    let pq = QpProblem {
+        h: q.h.clone(),
+        ..p.clone()
+    };
+    assert_eq!(s.solve().status, QpStatus::Solved);
+    assert!(kkt_residuals(&pq, s.solution(), s.multipliers()).max() < 1e-9);
+    // a non-PD H is refused and the solver keeps the old one
+    let bad = -DMatrix::<f64>::identity(8, 8);
+    assert!(matches!(
+        s.update_matrices(&bad, &p.a),
+        Err(MpcError::Weight { .. })
+    ));
+    assert_eq!(s.solve().status, QpStatus::Solved);
+    assert!(kkt_residuals(&pq, s.solution(), s.multipliers()).max() < 1e-9);
+}
+
+fn small() -> QpProblem {
+    let mut p = QpProblem::unconstrained(dmatrix![2.0, 0.0; 0.0, 1.0], dvector![-2.0, -5.0]);
+    p.a = dmatrix![1.0, 1.0];
+    p.bl = dvector![f64::NEG_INFINITY];
+    p.bu = dvector![1.0];
+    p
+}
+
+#[test]
+fn bad_input_gives_typed_errors() {
+    let p = small();
+    let mut q = p.clone();
+    q.f = dvector![1.0];
+    assert!(matches!(
+        DenseSolver::new(&q, DenseSettings::default()),
+        Err(MpcError::Dimension { .. })
+    ));
+    let mut q = p.clone();
+    q.h[(0, 1)] = f64::NAN;
+    assert!(matches!(
+        DenseSolver::new(&q, DenseSettings::default()),
+        Err(MpcError::NonFinite { .. })
+    ));
+    let mut q = p.clone();
+    q.lb[0] = 2.0;
+    q.ub[0] = 1.0;
+    assert!(matches!(
+        DenseSolver::new(&q, DenseSettings::default()),
+        Err(MpcError::Bounds { .. })
+    ));
+    let mut q = p.clone();
+    q.h = dmatrix![1.0, 0.0; 0.0, 0.0];
+    assert!(matches!(
+        DenseSolver::new(&q, DenseSettings::default()),
+        Err(MpcError::Weight { .. })
+    ));
+    let mut q = p.clone();
+    q.h = dmatrix![1.0, 0.5; 0.0, 1.0];
+    assert!(matches!(
+        DenseSolver::new(&q, DenseSettings::default()),
+        Err(MpcError::Weight { .. })
+    ));
+    let bad = DenseSettings {
+        primal_tol: -1.0,
+        ..Default::default()
+    };
+    assert!(matches!(
+        DenseSolver::new(&p, bad),
+        Err(MpcError::Setting { .. })
+    ));
+
+    let mut s = DenseSolver::new(&p, DenseSettings::default()).expect("valid");
+    assert!(matches!(
+        s.update_linear(&[1.0]),
+        Err(MpcError::Dimension { .. })
+    ));
+    assert!(matches!(
+        s.update_linear(&[1.0, f64::NAN]),
+        Err(MpcError::NonFinite { .. })
+    ));
+    let inf = f64::INFINITY;
+    assert!(matches!(
+        s.update_bounds(&[0.0, 0.0], &[1.0, -1.0], &[-inf], &[inf]),
+        Err(MpcError::Bounds { .. })
+    ));
+    assert!(matches!(
+        s.update_bounds(&[0.0, f64::NAN], &[1.0, 1.0], &[-inf], &[inf]),
+        Err(MpcError::NonFinite { .. })
+    ));
+    assert!(matches!(
+        s.update_bounds(&[0.0, 0.0], &[1.0, 1.0], &[], &[]),
+        Err(MpcError::Dimension { .. })
+    ));
+    assert!(matches!(
+        s.update_matrices(&DMatrix::identity(3, 3), &p.a),
+        Err(MpcError::Dimension { .. })
+    ));
+    // still usable after the refused updates
+    assert!(s.solve().status.is_solved());
+}
+
+#[test]
+fn multipliers_follow_the_sign_convention() {
+    let p = small();
+    let mut s = DenseSolver::new(&p, DenseSettings::default()).expect("valid");
+    assert!(s.solve().status.is_solved());
+    // row x1 + x2 <= 1 active: y_row > 0
+    assert!(s.multipliers()[2] > 0.0);
+    let mut q = p.clone();
+    q.lb[1] = 10.0; // x2 >= 10: lower bound active, y < 0
+    q.bu[0] = f64::INFINITY;
+    let mut s = DenseSolver::new(&q, DenseSettings::default()).expect("valid");
+    assert!(s.solve().status.is_solved());
+    assert!(s.multipliers()[1] < 0.0);
+    assert!(kkt_residuals(&q, s.solution(), s.multipliers()).max() < 1e-12);
+}
+
+#[test]
+fn infeasibility_names_the_culprit() {
+    // x >= 1 (bound) and x <= 0 (row)
+    let mut p = QpProblem::unconstrained(dmatrix![1.0], dvector![0.0]);
+    p.lb[0] = 1.0;
+    p.a = dmatrix![1.0];
+    p.bl = dvector![f64::NEG_INFINITY];
+    p.bu = dvector![0.0];
+    let mut s = DenseSolver::new(&p, DenseSettings::default()).expect("valid");
+    assert_eq!(s.solve().status, QpStatus::Infeasible);
+    let info = s.infeasibility_info().expect("diagnostic");
+    // x0 = 0 violates the bound first (by 1), which is added; then the row
+    // (violated by 1 at x = 1) is dependent with no blocking multiplier
+    assert_eq!(info.constraint.kind, ConstraintKind::Row);
+    assert_eq!(info.constraint.side, Side::Upper);
+    assert!((info.violation - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn iteration_limit_is_a_status() {
+    let mut r = rng(11);
+    let p = feasible(&mut r, 10, 20, 10.0, Shape::Vertex);
+    let settings = DenseSettings {
+        max_iter: 1,
+        ..Default::default()
+    };
+    let mut s = DenseSolver::new(&p, settings).expect("valid");
+    assert_eq!(s.solve().status, QpStatus::MaxIterations);
+}
+
+#[test]
+fn duplicate_rows_and_more_active_than_variables() {
+    // x in R^2, minimise |x - (3,3)|^2 with x1 <= 1 given four times (two as
+    // scaled copies), x2 <= 1 twice, x1 + x2 <= 2 (active at the same vertex)
+    let mut p = QpProblem::unconstrained(DMatrix::identity(2, 2), dvector![-3.0, -3.0]);
+    p.a = dmatrix![1.0, 0.0; 2.0, 0.0; 1.0, 0.0; 0.0, 1.0; 0.0, 3.0; 1.0, 1.0; 0.5, 0.0];
+    p.bl = DVector::from_element(7, f64::NEG_INFINITY);
+    p.bu = dvector![1.0, 2.0, 1.0, 1.0, 3.0, 2.0, 0.5];
+    p.ub = dvector![1.0, 1.0];
+    let mut s = DenseSolver::new(&p, DenseSettings::default()).expect("valid");
+    assert!(s.solve().status.is_solved());
+    assert!((s.solution()[0] - 1.0).abs() < 1e-12 && (s.solution()[1] - 1.0).abs() < 1e-12);
+    assert!(kkt_residuals(&p, s.solution(), s.multipliers()).max() < 1e-12);
+    assert!(s.active_set().count() <= 2);
+}
+
+#[test]
+fn soft_rows_make_an_infeasible_problem_feasible() {
+    let mut r = rng(5);
+    let mut p = feasible(&mut r, 6, 8, 10.0, Shape::Generic);
+    common::make_infeasible(&mut r, &mut p, 0);
+    let m = p.m();
+    let mut s = DenseSolver::new(&p, DenseSettings::default()).expect("valid");
+    assert_eq!(s.solve().status, QpStatus::Infeasible);
+    let soft = [
+        SoftRow {
+            row: m - 2,
+            l1: 100.0,
+            quadratic: 1.0,
+        },
+        SoftRow {
+            row: m - 1,
+            l1: 100.0,
+            quadratic: 1.0,
+        },
+    ];
+    let sp = SoftenedProblem::new(&p, &soft).expect("valid");
+    let mut s = DenseSolver::new(sp.problem(), DenseSettings::default()).expect("pd");
+    assert_eq!(s.solve().status, QpStatus::Solved);
+    assert!(kkt_residuals(sp.problem(), s.solution(), s.multipliers()).max() < 1e-9);
+    let mut x = vec![0.0; 6];
+    let mut relax = vec![0.0; 2];
+    sp.extract(s.solution(), &mut x, &mut relax);
+    assert!(
+        relax.iter().sum::<f64>() > 0.05,
+        "the contradiction (gap >= 0.1) is relaxed: {relax:?}"
+    );
+}
+
+#[test]
+fn exact_penalty_reproduces_the_hard_solution() {
+    for seed in 0..200u64 {
+        let mut r = rng(seed);
+        let (n, m) = (6, 9);
+        let p = feasible(&mut r, n, m, 100.0, Shape::Generic);
+        let mut hard = DenseSolver::new(&p, DenseSettings::default()).expect("valid");
+        assert!(hard.solve().status.is_solved());
+        let ymax = hard
+            .multipliers()
+            .iter()
+            .fold(0.0f64, |a, v| a.max(v.abs()));
+        // rho > |y*| makes the L1 penalty exact
+        let soft: Vec<SoftRow> = (0..m)
+            .step_by(2)
+            .map(|row| SoftRow {
+                row,
+                l1: 2.0 * ymax + 1.0,
+                quadratic: 0.1,
+            })
+            .collect();
+        let mut sp = SoftenedProblem::new(&p, &soft).expect("valid");
+        let mut s = DenseSolver::new(sp.problem(), DenseSettings::default()).expect("pd");
+        // exercise the in-place update path too
+        sp.update_linear(p.f.as_slice()).expect("ok");
+        sp.apply(&mut s).expect("ok");
+        assert!(s.solve().status.is_solved());
+        let mut x = vec![0.0; n];
+        let mut relax = vec![0.0; soft.len()];
+        sp.extract(s.solution(), &mut x, &mut relax);
+        for (a, b) in x.iter().zip(hard.solution()) {
+            // both exact active-set solutions of the same QP: round-off
+            assert!(
+                (a - b).abs() < 1e-9 * (1.0 + b.abs()),
+                "seed {seed}: {a} vs {b}"
+            );
+        }
+        assert!(relax.iter().all(|&v| v < 1e-12));
+        let mut y = vec![0.0; n + m];
+        sp.hard_multipliers(s.multipliers(), &mut y);
+        for (a, b) in y.iter().zip(hard.multipliers()) {
+            assert!(
+                (a - b).abs() < 1e-7 * (1.0 + b.abs()),
+                "seed {seed}: y {a} vs {b}"
+            );
+        }
+    }
+}
+
+#[test]
+fn make_solver_builds_the_compiled_backends() {
+    let p = small();
+    let mut s = make_solver(Backend::Builtin, &p).expect("builtin");
+    assert_eq!(s.name(), "builtin");
+    assert!(s.solve().status.is_solved());
+    // x = (-2/3, 5/3), y_row = 10/3 (by hand from the KKT system)
+    let want = [-2.0 / 3.0, 5.0 / 3.0];
+    for (x, y) in s.solution().iter().zip(want) {
+        assert!((x - y).abs() < 1e-14);
+    }
+    for b in [Backend::Clarabel, Backend::Osqp] {
+        match make_solver(b, &p) {
+            Ok(mut s) => {
+                assert!(b.is_available());
+                assert!(s.solve().status.is_solved());
+                // both backends run to ~1e-9 tolerances here (see their settings)
+                for (x, y) in s.solution().iter().zip(want) {
+                    assert!((x - y).abs() < 1e-6, "{b}: {x} vs {y}");
+                }
+            }
+            Err(e) => {
+                assert!(!b.is_available());
+                assert!(matches!(e, MpcError::Setting { .. }));
+            }
+        }
+    }
+}
