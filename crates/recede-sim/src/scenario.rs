@@ -19,7 +19,8 @@
 use crate::error::{Result, SimError};
 use crate::plant::{Plant, SimulatedPlant};
 use crate::sim::{Constant, Reference};
-use recede::linear::{LinearMpc, LinearMpcSettings, Weights};
+use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
+use recede::qp::Backend;
 use recede::model::{linearize, LinearizeSettings};
 use recede::{Controller, Dynamics, LinearModel};
 use recede_plants::pendulum::{Pendulum, PendulumParams};
@@ -148,6 +149,30 @@ pub struct ConstraintSpec {
     /// QP backend: "builtin" (default), "clarabel", "osqp".
     #[serde(default)]
     pub backend: Option<String>,
+}
+
+impl ConstraintSpec {
+    /// The library constraints (validated against the model later, by the controller).
+    ///
+    /// # Errors
+    /// [`recede::MpcError::Setting`] for an unknown backend name.
+    pub fn build(&self) -> recede::Result<Constraints> {
+        let v = |o: &Option<Vec<f64>>| o.clone().unwrap_or_default();
+        let backend = match &self.backend {
+            Some(name) => name.parse::<Backend>()?,
+            None => Backend::default(),
+        };
+        Ok(Constraints {
+            u_min: v(&self.u_min),
+            u_max: v(&self.u_max),
+            du_min: v(&self.du_min),
+            du_max: v(&self.du_max),
+            y_min: v(&self.y_min),
+            y_max: v(&self.y_max),
+            soft_outputs: self.soft.then(SoftPenalty::default),
+            backend,
+        })
+    }
 }
 
 /// Duration and plant integration.
@@ -335,6 +360,10 @@ impl Scenario {
             weights: Some(weights),
             applied: c.applied.unwrap_or(1),
             prestabilize: None,
+            constraints: match &c.constraints {
+                Some(spec) => Some(spec.build().map_err(|e| wrap("controller.constraints", e))?),
+                None => None,
+            },
         };
         let controller = LinearMpc::new(model, settings).map_err(|e| {
             let key = match &e {

@@ -82,4 +82,10 @@ pub trait Controller: Send {
 
     /// Forgets the warm start and the previous control (e.g. after a jump).
     fn reset(&mut self);
+
+    /// The QP of the last step, for controllers that solve one with fixed
+    /// `H` and `A` (used to record QP sequences); `None` by default.
+    fn last_qp(&self) -> Option<crate::linear::QpView<'_>> {
+        None
+    }
 }

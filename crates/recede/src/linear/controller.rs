@@ -2,6 +2,7 @@
 //! or constrained by a QP) behind the [`Controller`] trait.
 
 use super::condense::{stack, Prediction};
+use super::constraints::{Constraints, QpStage};
 use super::cost::{pinv, Formulation, Weights};
 use crate::check;
 use crate::controller::{ControlOutput, Controller, SolveStats};
@@ -25,6 +26,9 @@ pub struct LinearMpcSettings {
     /// the decision variables are `c` (better conditioned for unstable plants).
     /// With `m = l` this is an exact reparametrisation of the same problem.
     pub prestabilize: Option<DMatrix<f64>>,
+    /// Input, rate and output limits; `None` for the unconstrained controller
+    /// (least squares, the gain `K0`). With limits every step solves a QP.
+    pub constraints: Option<Constraints>,
 }
 
 impl Default for LinearMpcSettings {
@@ -35,6 +39,7 @@ impl Default for LinearMpcSettings {
             weights: None,
             applied: 1,
             prestabilize: None,
+            constraints: None,
         }
     }
 }
@@ -69,6 +74,28 @@ impl LinearMpcSettings {
     }
 }
 
+/// A borrowed view of a constrained controller's QP
+/// (`min 1/2 z'Hz + f'z`, `lb <= z <= ub`, `bl <= A z <= bu`).
+#[derive(Debug, Clone, Copy)]
+pub struct QpView<'a> {
+    /// Hessian.
+    pub h: &'a DMatrix<f64>,
+    /// Constraint rows.
+    pub a: &'a DMatrix<f64>,
+    /// Linear term of the last step.
+    pub f: &'a [f64],
+    /// Variable lower bounds of the last step.
+    pub lb: &'a [f64],
+    /// Variable upper bounds.
+    pub ub: &'a [f64],
+    /// Row lower bounds.
+    pub bl: &'a [f64],
+    /// Row upper bounds.
+    pub bu: &'a [f64],
+    /// Name of the QP backend.
+    pub backend: &'static str,
+}
+
 /// The unconstrained solution `z = Ke E + Kx x + Ku u(k-1)` (3.62).
 #[derive(Debug, Clone)]
 struct Gains {
@@ -90,7 +117,7 @@ struct Gains {
 /// let out = mpc.control(0.0, &[1.0, 0.0], &[0.0, 0.0], &[]).unwrap();
 /// assert!(out.u[0] < 0.0); // pushes the position back towards zero
 /// ```
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct LinearMpc {
     model: LinearModel,
     settings: LinearMpcSettings,
@@ -98,6 +125,8 @@ pub struct LinearMpc {
     form: Formulation,
     gains: Gains,
     plain: bool,
+    qp: Option<QpStage>,
+    warm: DVector<f64>,
     // Workspace (allocated once).
     x: DVector<f64>,
     yref: DVector<f64>,
@@ -153,6 +182,10 @@ impl LinearMpc {
         prediction.psi = psi_pred;
         let gains = unconstrained_gains(&form)?;
         let _ = nv;
+        let qp = match &settings.constraints {
+            Some(c) => Some(QpStage::new(&form, c, l, m)?),
+            None => None,
+        };
         Ok(LinearMpc {
             x: DVector::zeros(nx),
             yref: DVector::zeros(l * ny),
@@ -160,6 +193,8 @@ impl LinearMpc {
             free: DVector::zeros(l * ny),
             e: DVector::zeros(l * ny),
             z: DVector::zeros(form.nz()),
+            warm: DVector::zeros(form.nz()),
+            qp,
             u_full: DVector::zeros(m * nu),
             y_pred: DVector::zeros(l * ny),
             u_prev: DVector::zeros(nu),
@@ -214,6 +249,24 @@ impl LinearMpc {
         let zx = -(&self.gains.ke * &self.prediction.psi) + &self.gains.kx;
         let ux = &self.form.ux + &self.form.gu * zx;
         -ux.rows(0, nu).into_owned()
+    }
+
+    /// The QP of the last control step (`None` for the unconstrained
+    /// controller): `H` and `A` (fixed), and the step's `f` and bounds.
+    pub fn last_qp(&self) -> Option<QpView<'_>> {
+        self.qp.as_ref().map(|q| {
+            let (h, a) = q.matrices();
+            QpView {
+                h,
+                a,
+                f: q.f.as_slice(),
+                lb: q.lb.as_slice(),
+                ub: q.ub.as_slice(),
+                bl: q.bl.as_slice(),
+                bu: q.bu.as_slice(),
+                backend: q.backend(),
+            }
+        })
     }
 
     /// Sets the previous control `u(k-1)` used by the move penalty.
@@ -309,22 +362,44 @@ impl Controller for LinearMpc {
     ) -> Result<ControlOutput<'_>> {
         let start = Instant::now();
         self.load(x, reference, disturbance)?;
-        self.z.gemv(1.0, &self.gains.ke, &self.e, 0.0);
-        if !self.plain {
-            self.z.gemv(1.0, &self.gains.kx, &self.x, 1.0);
-        }
-        if self.settings.weights.as_ref().is_some_and(|w| w.s.is_some()) {
-            self.z.gemv(1.0, &self.gains.ku, &self.u_prev, 1.0);
+        let nu = self.model.nu();
+        let mut stats = SolveStats::default();
+        if let Some(qp) = &mut self.qp {
+            // Warm start: the previous plan shifted by the applied controls,
+            // the last value held (3.43); coefficients of a basis are reused as they are.
+            let n = self.z.len();
+            let shift = if self.plain { self.settings.applied * nu } else { 0 };
+            for i in 0..n {
+                let j = if i + shift < n { i + shift } else { n - nu + i % nu };
+                self.warm[i] = self.z[j];
+            }
+            let out = qp.solve(
+                &self.e,
+                &self.x,
+                &self.u_prev,
+                &self.free,
+                &self.form,
+                self.warm.as_slice(),
+                &mut self.z,
+            )?;
+            stats.status = out.status;
+            stats.iterations = out.iterations;
+            stats.relaxed = out.relaxed;
+            stats.max_relaxation = out.max_relaxation;
+        } else {
+            self.z.gemv(1.0, &self.gains.ke, &self.e, 0.0);
+            if !self.plain {
+                self.z.gemv(1.0, &self.gains.kx, &self.x, 1.0);
+            }
+            if self.settings.weights.as_ref().is_some_and(|w| w.s.is_some()) {
+                self.z.gemv(1.0, &self.gains.ku, &self.u_prev, 1.0);
+            }
         }
         self.expand();
-        let nu = self.model.nu();
         let n_apply = self.settings.applied * nu;
         self.u_prev
             .copy_from(&self.u_full.rows(n_apply - nu, nu));
-        let stats = SolveStats {
-            solve_time: start.elapsed().as_secs_f64(),
-            ..SolveStats::default()
-        };
+        stats.solve_time = start.elapsed().as_secs_f64();
         Ok(ControlOutput {
             u: &self.u_full.as_slice()[..n_apply],
             plan: self.u_full.as_slice(),
@@ -336,6 +411,10 @@ impl Controller for LinearMpc {
     fn reset(&mut self) {
         self.u_prev.fill(0.0);
         self.z.fill(0.0);
+    }
+
+    fn last_qp(&self) -> Option<QpView<'_>> {
+        LinearMpc::last_qp(self)
     }
 }
 

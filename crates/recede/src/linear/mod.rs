@@ -5,9 +5,11 @@
 //! - [`controller`]: the [`LinearMpc`] controller.
 
 pub mod condense;
+pub mod constraints;
 pub mod controller;
 pub mod cost;
 
 pub use condense::Prediction;
-pub use controller::{LinearMpc, LinearMpcSettings};
+pub use constraints::{Constraints, SoftPenalty};
+pub use controller::{LinearMpc, LinearMpcSettings, QpView};
 pub use cost::{Formulation, Weights};

@@ -1,0 +1,372 @@
+//! Constrained linear MPC (3.41-3.43): input, rate and output limits as a QP
+//! in the decision variable of [`super::cost::Formulation`], with optional
+//! soft output limits (SPEC 2, infeasibility).
+
+use super::cost::Formulation;
+use crate::check;
+use crate::error::{MpcError, Result};
+use crate::qp::{make_solver, Backend, QpProblem, QpSolver, QpStatus, SoftRow, SoftenedProblem};
+use nalgebra::{DMatrix, DVector};
+
+/// Limits of a constrained controller. An empty vector means "no limit";
+/// otherwise one value per input (`u_*`, `du_*`) or output (`y_*`), held over
+/// the horizon. Infinite entries are allowed and mean no limit.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Constraints {
+    /// Input lower limits `Umin` (nu or empty).
+    pub u_min: Vec<f64>,
+    /// Input upper limits `Umax` (nu or empty).
+    pub u_max: Vec<f64>,
+    /// Move lower limits on `u(k+i) - u(k+i-1)` (nu or empty).
+    pub du_min: Vec<f64>,
+    /// Move upper limits (nu or empty).
+    pub du_max: Vec<f64>,
+    /// Output lower limits `Ymin` over the horizon (ny or empty).
+    pub y_min: Vec<f64>,
+    /// Output upper limits `Ymax` (ny or empty).
+    pub y_max: Vec<f64>,
+    /// Soften the output limits when the hard QP is infeasible (`None`: hard).
+    pub soft_outputs: Option<SoftPenalty>,
+    /// The QP backend (default: the built-in dual active-set solver).
+    pub backend: Backend,
+}
+
+/// Penalty of a softened output limit: `l1 · s + 1/2 quadratic · s^2` per
+/// slack `s >= 0` (in output units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SoftPenalty {
+    /// Exact (L1) weight; larger than the hard multipliers keeps feasible
+    /// solutions unchanged. Default 1e5.
+    pub l1: f64,
+    /// Quadratic weight (> 0 for the built-in solver). Default 1e3.
+    pub quadratic: f64,
+}
+
+impl Default for SoftPenalty {
+    fn default() -> Self {
+        SoftPenalty {
+            l1: 1e5,
+            quadratic: 1e3,
+        }
+    }
+}
+
+impl Constraints {
+    /// Symmetric input limits `|u_j| <= limit_j`.
+    pub fn input_limits(limit: &[f64]) -> Self {
+        Constraints {
+            u_min: limit.iter().map(|v| -v).collect(),
+            u_max: limit.to_vec(),
+            ..Default::default()
+        }
+    }
+
+    /// Checks lengths against `nu`, `ny` and that no lower limit exceeds its upper.
+    ///
+    /// # Errors
+    /// [`MpcError::Dimension`], [`MpcError::Bounds`], [`MpcError::NonFinite`] (NaN).
+    pub fn validate(&self, nu: usize, ny: usize) -> Result<()> {
+        let pair = |what: &str, lo: &[f64], hi: &[f64], n: usize| -> Result<()> {
+            for (side, v) in [("min", lo), ("max", hi)] {
+                if !v.is_empty() {
+                    check::len(&format!("{what}_{side}"), v, n)?;
+                }
+            }
+            let lo = expand(lo, n, f64::NEG_INFINITY);
+            let hi = expand(hi, n, f64::INFINITY);
+            check::bounds(what, &lo, &hi)
+        };
+        pair("u", &self.u_min, &self.u_max, nu)?;
+        pair("du", &self.du_min, &self.du_max, nu)?;
+        pair("y", &self.y_min, &self.y_max, ny)?;
+        if let Some(p) = self.soft_outputs {
+            if !(p.l1.is_finite() && p.l1 >= 0.0 && p.quadratic.is_finite() && p.quadratic > 0.0) {
+                return Err(MpcError::setting(
+                    "soft_outputs",
+                    format!("need l1 >= 0 and quadratic > 0, got {p:?}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn expand(v: &[f64], n: usize, fill: f64) -> Vec<f64> {
+    if v.is_empty() {
+        vec![fill; n]
+    } else {
+        v.to_vec()
+    }
+}
+
+fn tile(v: &[f64], n: usize, times: usize, fill: f64) -> DVector<f64> {
+    let e = expand(v, n, fill);
+    DVector::from_fn(n * times, |i, _| e[i % n])
+}
+
+/// What the last constrained solve did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpOutcome {
+    /// Status of the QP whose solution was used.
+    pub status: QpStatus,
+    /// Iterations (hard plus soft attempt).
+    pub iterations: usize,
+    /// Number of output limits relaxed.
+    pub relaxed: usize,
+    /// Largest relaxation (output units).
+    pub max_relaxation: f64,
+}
+
+/// The QP of a constrained controller, with its workspace.
+pub(crate) struct QpStage {
+    solver: Box<dyn QpSolver>,
+    soft: Option<(SoftenedProblem, Box<dyn QpSolver>)>,
+    /// `f = fe E + fx x + fu u(k-1)`.
+    fe: DMatrix<f64>,
+    fx: DMatrix<f64>,
+    fu: DMatrix<f64>,
+    plain: bool,
+    out_rows: Vec<usize>,
+    in_rows: Vec<usize>,
+    rate_rows: Vec<usize>,
+    gamma_ux: DMatrix<f64>,
+    y_lo: DVector<f64>,
+    y_hi: DVector<f64>,
+    u_lo: DVector<f64>,
+    u_hi: DVector<f64>,
+    du_lo: DVector<f64>,
+    du_hi: DVector<f64>,
+    h: DMatrix<f64>,
+    a: DMatrix<f64>,
+    // Per-step buffers.
+    pub(crate) f: DVector<f64>,
+    pub(crate) lb: DVector<f64>,
+    pub(crate) ub: DVector<f64>,
+    pub(crate) bl: DVector<f64>,
+    pub(crate) bu: DVector<f64>,
+    ux_x: DVector<f64>,
+    gux_x: DVector<f64>,
+    z_soft: Vec<f64>,
+    relax: Vec<f64>,
+    nu: usize,
+}
+
+impl std::fmt::Debug for QpStage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("QpStage")
+            .field("backend", &self.solver.name())
+            .field("n", &self.solver.n())
+            .field("rows", &self.solver.m())
+            .field("soft", &self.soft.is_some())
+            .finish()
+    }
+}
+
+impl QpStage {
+    pub(crate) fn new(form: &Formulation, c: &Constraints, l: usize, m: usize) -> Result<Self> {
+        let nz = form.nz();
+        let ny = form.g.nrows() / l;
+        let nu = form.gu.nrows() / m;
+        c.validate(nu, ny)?;
+        let plain = form.is_plain();
+        let y_lo = tile(&c.y_min, ny, l, f64::NEG_INFINITY);
+        let y_hi = tile(&c.y_max, ny, l, f64::INFINITY);
+        let u_lo = tile(&c.u_min, nu, m, f64::NEG_INFINITY);
+        let u_hi = tile(&c.u_max, nu, m, f64::INFINITY);
+        let du_lo = tile(&c.du_min, nu, m, f64::NEG_INFINITY);
+        let du_hi = tile(&c.du_max, nu, m, f64::INFINITY);
+        let bounded = |lo: &DVector<f64>, hi: &DVector<f64>, i: usize| {
+            lo[i].is_finite() || hi[i].is_finite()
+        };
+        // Output rows the controls can move (a zero row of G, e.g. y(k) with
+        // D = 0, is either satisfied or infeasible whatever U is: dropped).
+        let out_rows: Vec<usize> = (0..l * ny)
+            .filter(|&i| bounded(&y_lo, &y_hi, i) && form.g.row(i).iter().any(|&v| v != 0.0))
+            .collect();
+        let in_rows: Vec<usize> = if plain {
+            Vec::new()
+        } else {
+            (0..m * nu).filter(|&i| bounded(&u_lo, &u_hi, i)).collect()
+        };
+        let rate_rows: Vec<usize> = (0..m * nu).filter(|&i| bounded(&du_lo, &du_hi, i)).collect();
+        let gamma = super::condense::difference_matrix(nu, m);
+        let gamma_gu = &gamma * &form.gu;
+        let nrows = out_rows.len() + in_rows.len() + rate_rows.len();
+        let mut a = DMatrix::zeros(nrows, nz);
+        let mut r = 0;
+        for &i in &out_rows {
+            a.row_mut(r).copy_from(&form.g.row(i));
+            r += 1;
+        }
+        for &i in &in_rows {
+            a.row_mut(r).copy_from(&form.gu.row(i));
+            r += 1;
+        }
+        for &i in &rate_rows {
+            a.row_mut(r).copy_from(&gamma_gu.row(i));
+            r += 1;
+        }
+        let mt = form.m.transpose();
+        let h = form.h.clone();
+        let (lb, ub) = if plain {
+            (u_lo.clone(), u_hi.clone())
+        } else {
+            (
+                DVector::from_element(nz, f64::NEG_INFINITY),
+                DVector::from_element(nz, f64::INFINITY),
+            )
+        };
+        let problem = QpProblem {
+            h: h.clone(),
+            f: DVector::zeros(nz),
+            a: a.clone(),
+            bl: DVector::from_element(nrows, f64::NEG_INFINITY),
+            bu: DVector::from_element(nrows, f64::INFINITY),
+            lb: lb.clone(),
+            ub: ub.clone(),
+        };
+        let solver = make_solver(c.backend, &problem)?;
+        let soft = match c.soft_outputs {
+            Some(p) if !out_rows.is_empty() => {
+                let rows: Vec<SoftRow> = (0..out_rows.len())
+                    .map(|row| SoftRow {
+                        row,
+                        l1: p.l1,
+                        quadratic: p.quadratic,
+                    })
+                    .collect();
+                let sp = SoftenedProblem::new(&problem, &rows)?;
+                let s = make_solver(c.backend, sp.problem())?;
+                Some((sp, s))
+            }
+            _ => None,
+        };
+        let n_out = out_rows.len();
+        let z_len = soft.as_ref().map_or(0, |(sp, _)| sp.n());
+        Ok(QpStage {
+            solver,
+            soft,
+            fe: -(&mt * &form.be),
+            fx: -(&mt * &form.bx),
+            fu: -(&mt * &form.bu),
+            plain,
+            out_rows,
+            in_rows,
+            rate_rows,
+            gamma_ux: &gamma * &form.ux,
+            y_lo,
+            y_hi,
+            u_lo,
+            u_hi,
+            du_lo,
+            du_hi,
+            h,
+            a,
+            f: DVector::zeros(nz),
+            lb,
+            ub,
+            bl: DVector::zeros(nrows),
+            bu: DVector::zeros(nrows),
+            ux_x: DVector::zeros(m * nu),
+            gux_x: DVector::zeros(m * nu),
+            z_soft: vec![0.0; z_len],
+            relax: vec![0.0; n_out],
+            nu,
+        })
+    }
+
+    /// The shared QP matrices `(H, A)`.
+    pub(crate) fn matrices(&self) -> (&DMatrix<f64>, &DMatrix<f64>) {
+        (&self.h, &self.a)
+    }
+
+    /// The backend's name.
+    pub(crate) fn backend(&self) -> &'static str {
+        self.solver.name()
+    }
+
+    /// Forms `f` and the bounds for this step and solves; writes `z`.
+    /// `free = Psi x + Phi V`; does not allocate.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn solve(
+        &mut self,
+        e: &DVector<f64>,
+        x: &DVector<f64>,
+        u_prev: &DVector<f64>,
+        free: &DVector<f64>,
+        form: &Formulation,
+        warm: &[f64],
+        z: &mut DVector<f64>,
+    ) -> Result<QpOutcome> {
+        self.f.gemv(1.0, &self.fe, e, 0.0);
+        self.f.gemv(1.0, &self.fu, u_prev, 1.0);
+        if !self.plain {
+            self.f.gemv(1.0, &self.fx, x, 1.0);
+            self.ux_x.gemv(1.0, &form.ux, x, 0.0);
+            self.gux_x.gemv(1.0, &self.gamma_ux, x, 0.0);
+        }
+        let mut r = 0;
+        for &i in &self.out_rows {
+            self.bl[r] = self.y_lo[i] - free[i];
+            self.bu[r] = self.y_hi[i] - free[i];
+            r += 1;
+        }
+        for &i in &self.in_rows {
+            self.bl[r] = self.u_lo[i] - self.ux_x[i];
+            self.bu[r] = self.u_hi[i] - self.ux_x[i];
+            r += 1;
+        }
+        for &i in &self.rate_rows {
+            // Gamma U - T u(k-1) in [du_lo, du_hi], U = Ux x + Gu z.
+            let prev = if i < self.nu { u_prev[i] } else { 0.0 };
+            self.bl[r] = self.du_lo[i] + prev - self.gux_x[i];
+            self.bu[r] = self.du_hi[i] + prev - self.gux_x[i];
+            r += 1;
+        }
+        self.solver.update_linear(self.f.as_slice())?;
+        self.solver.update_bounds(
+            self.lb.as_slice(),
+            self.ub.as_slice(),
+            self.bl.as_slice(),
+            self.bu.as_slice(),
+        )?;
+        self.solver.warm_start(warm);
+        let info = self.solver.solve();
+        let mut out = QpOutcome {
+            status: info.status,
+            iterations: info.iterations,
+            relaxed: 0,
+            max_relaxation: 0.0,
+        };
+        if info.status.is_solved() {
+            z.copy_from_slice(self.solver.solution());
+            return Ok(out);
+        }
+        if info.status == QpStatus::Infeasible {
+            if let Some((sp, s)) = &mut self.soft {
+                sp.update_linear(self.f.as_slice())?;
+                sp.update_bounds(
+                    self.lb.as_slice(),
+                    self.ub.as_slice(),
+                    self.bl.as_slice(),
+                    self.bu.as_slice(),
+                )?;
+                sp.apply(s.as_mut())?;
+                let si = s.solve();
+                out.iterations += si.iterations;
+                out.status = si.status;
+                if si.status.is_solved() {
+                    self.z_soft.copy_from_slice(s.solution());
+                    sp.extract(&self.z_soft, z.as_mut_slice(), &mut self.relax);
+                    // Slacks below 1e-9 are solver round-off, not relaxations.
+                    out.relaxed = self.relax.iter().filter(|&&v| v > 1e-9).count();
+                    out.max_relaxation = self.relax.iter().copied().fold(0.0, f64::max);
+                    return Ok(out);
+                }
+            }
+        }
+        // No usable solution: keep the warm start (the shifted previous plan).
+        z.copy_from_slice(warm);
+        Ok(out)
+    }
+}
