@@ -395,8 +395,9 @@ mod tests {
     #[test]
     fn zoh_of_scalar_system_is_exact() {
         // xdot = -2x + u: A = e^{-2 dt}, B = (1 - e^{-2 dt})/2 (analytic).
-        let m = LinearModel::continuous(dmatrix![-2.0], dmatrix![1.0], dmatrix![1.0], dmatrix![0.0])
-            .unwrap();
+        let m =
+            LinearModel::continuous(dmatrix![-2.0], dmatrix![1.0], dmatrix![1.0], dmatrix![0.0])
+                .unwrap();
         let d = m.zoh(0.3).unwrap();
         let e = (-0.6f64).exp();
         assert!((d.a[(0, 0)] - e).abs() < 1e-14);
@@ -429,8 +430,14 @@ mod tests {
 
     #[test]
     fn zoh_rejects_discrete_model() {
-        let m = LinearModel::discrete(dmatrix![1.0], dmatrix![1.0], dmatrix![1.0], dmatrix![0.0], 0.1)
-            .unwrap();
+        let m = LinearModel::discrete(
+            dmatrix![1.0],
+            dmatrix![1.0],
+            dmatrix![1.0],
+            dmatrix![0.0],
+            0.1,
+        )
+        .unwrap();
         assert!(m.zoh(0.1).is_err());
     }
 }

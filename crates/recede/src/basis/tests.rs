@@ -1,0 +1,371 @@
+//! Tests of the basis module.
+
+use super::*;
+use proptest::prelude::*;
+
+const POLYS: [BasisKind; 4] = [
+    BasisKind::Legendre,
+    BasisKind::Chebyshev,
+    BasisKind::Laguerre,
+    BasisKind::Hermite,
+];
+
+fn gram_error(q: &DMatrix<f64>) -> f64 {
+    (q.transpose() * q - DMatrix::identity(q.ncols(), q.ncols())).amax()
+}
+
+#[test]
+fn every_family_is_orthonormal_after_orthonormalisation() {
+    let mut kinds: Vec<BasisKind> = POLYS.to_vec();
+    kinds.push(BasisKind::Fourier);
+    for kind in &kinds {
+        for (m, n) in [(20, 5), (20, 15), (40, 30), (40, 39), (7, 6)] {
+            if *kind == BasisKind::Fourier && n + 1 >= m {
+                continue; // dependent on the closed grid, tested below
+            }
+            let q = orthonormal_columns(kind, m, n).unwrap();
+            assert!(
+                gram_error(&q) < 1e-12,
+                "{kind} m={m} n={n}: {}",
+                gram_error(&q)
+            );
+        }
+    }
+    let q = orthonormal_columns(&BasisKind::MoveBlocking(vec![3, 1, 4, 2]), 10, 4).unwrap();
+    assert!(gram_error(&q) < 1e-15);
+    let b = Basis::new(&BasisSpec::new(BasisKind::Hermite, 30), 40, 2).unwrap();
+    assert!(gram_error(b.matrix()) < 1e-12);
+}
+
+#[test]
+fn recurrences_match_closed_forms() {
+    type Closed = fn(f64) -> f64;
+    let cases: [(BasisKind, usize, Closed); 8] = [
+        (BasisKind::Legendre, 2, |x| (3.0 * x * x - 1.0) / 2.0),
+        (BasisKind::Legendre, 3, |x| {
+            (5.0 * x.powi(3) - 3.0 * x) / 2.0
+        }),
+        (BasisKind::Chebyshev, 2, |x| 2.0 * x * x - 1.0),
+        (BasisKind::Chebyshev, 3, |x| 4.0 * x.powi(3) - 3.0 * x),
+        (BasisKind::Laguerre, 2, |x| (x * x - 4.0 * x + 2.0) / 2.0),
+        (BasisKind::Laguerre, 3, |x| {
+            (-x.powi(3) + 9.0 * x * x - 18.0 * x + 6.0) / 6.0
+        }),
+        (BasisKind::Hermite, 2, |x| x * x - 1.0),
+        (BasisKind::Hermite, 3, |x| x.powi(3) - 3.0 * x),
+    ];
+    for (kind, degree, closed) in cases {
+        let m = 21;
+        let raw = raw_columns(&kind, m, 4).unwrap();
+        let x = grid(&kind, m).unwrap();
+        for (i, &xi) in x.iter().enumerate() {
+            let want = closed(xi);
+            let got = raw[(i, degree)];
+            assert!(
+                (got - want).abs() <= 1e-12 * want.abs().max(1.0),
+                "{kind} degree {degree} at x = {xi}: {got} vs {want}"
+            );
+        }
+    }
+    // Fourier: 1, sin x, cos x, sin 2x, cos 2x.
+    let f = raw_columns(&BasisKind::Fourier, 9, 5).unwrap();
+    let x = grid(&BasisKind::Fourier, 9).unwrap();
+    for (i, &xi) in x.iter().enumerate() {
+        let want = [1.0, xi.sin(), xi.cos(), (2.0 * xi).sin(), (2.0 * xi).cos()];
+        for (k, w) in want.iter().enumerate() {
+            assert!((f[(i, k)] - w).abs() < 1e-15);
+        }
+    }
+}
+
+#[test]
+fn grids_follow_d3() {
+    let l = grid(&BasisKind::Laguerre, 20).unwrap();
+    assert_eq!((l[0], l[19]), (1.0 / 19.0, 50.0));
+    let h = grid(&BasisKind::Hermite, 40).unwrap();
+    assert_eq!((h[0], h[39]), (-25.0, 25.0));
+    let f = grid(&BasisKind::Fourier, 5).unwrap();
+    assert_eq!((f[0], f[4]), (-std::f64::consts::PI, std::f64::consts::PI));
+}
+
+#[test]
+fn orthonormalisation_is_the_qr_of_the_raw_columns() {
+    // Where Householder QR of the raw block is accurate (Legendre, Chebyshev
+    // at moderate n), the Arnoldi Q agrees with it (positive diag(R)).
+    for kind in [BasisKind::Legendre, BasisKind::Chebyshev] {
+        let raw = raw_columns(&kind, 20, 10).unwrap();
+        let qr = raw.qr();
+        let (mut q, r) = (qr.q(), qr.r());
+        for k in 0..10 {
+            if r[(k, k)] < 0.0 {
+                q.column_mut(k).neg_mut();
+            }
+        }
+        let arnoldi = orthonormal_columns(&kind, 20, 10).unwrap();
+        assert!((q - arnoldi).amax() < 1e-10, "{kind}");
+    }
+}
+
+#[test]
+fn polynomial_families_span_the_same_space() {
+    for (m, n) in [(20, 5), (20, 15), (40, 30)] {
+        let p = orthonormal_columns(&BasisKind::Legendre, m, n).unwrap();
+        let proj = &p * p.transpose();
+        for kind in &POLYS[1..] {
+            let q = orthonormal_columns(kind, m, n).unwrap();
+            let other = &q * q.transpose();
+            assert!((&proj - other).amax() < 1e-10, "{kind} m={m} n={n}");
+        }
+    }
+}
+
+#[test]
+fn full_count_spans_everything() {
+    // With n = m every polynomial family spans R^m: projection = I.
+    for kind in &POLYS {
+        for m in [5, 20, 40] {
+            let q = orthonormal_columns(kind, m, m).unwrap();
+            let proj = &q * q.transpose();
+            assert!(
+                (proj - DMatrix::identity(m, m)).amax() < 1e-9,
+                "{kind} m={m}"
+            );
+        }
+    }
+    // Basis::new gives the identity for a full count of any family (D.3).
+    let mut kinds: Vec<BasisKind> = POLYS.to_vec();
+    kinds.extend([
+        BasisKind::Fourier,
+        BasisKind::Pulse,
+        BasisKind::MoveBlocking(vec![1; 6]),
+    ]);
+    for kind in kinds {
+        let b = Basis::new(&BasisSpec::new(kind.clone(), 6), 6, 1).unwrap();
+        assert!(b.is_identity(), "{kind}");
+        assert_eq!(b.matrix(), &DMatrix::<f64>::identity(6, 6));
+    }
+}
+
+#[test]
+fn fourier_columns_alias_on_the_closed_grid() {
+    // Regression: both ends of [-pi, pi] are in the grid, so m Fourier
+    // columns have rank m - 1 (and m - 1 columns rank m - 2 for odd m).
+    let raw = raw_columns(&BasisKind::Fourier, 10, 10).unwrap();
+    assert_eq!(raw.rank(1e-9), 9);
+    assert!(orthonormal_columns(&BasisKind::Fourier, 10, 10).is_err());
+    assert!(orthonormal_columns(&BasisKind::Fourier, 11, 10).is_err());
+    assert!(orthonormal_columns(&BasisKind::Fourier, 10, 9).is_ok());
+}
+
+#[test]
+fn rows_are_time_major_for_two_inputs() {
+    let spec = BasisSpec::per_input(BasisKind::Chebyshev, vec![2, 3]);
+    let b = Basis::new(&spec, 5, 2).unwrap();
+    let phi = b.matrix();
+    assert_eq!(phi.shape(), (10, 5));
+    let q0 = orthonormal_columns(&BasisKind::Chebyshev, 5, 2).unwrap();
+    let q1 = orthonormal_columns(&BasisKind::Chebyshev, 5, 3).unwrap();
+    for i in 0..5 {
+        for c in 0..2 {
+            assert_eq!(phi[(2 * i, c)], q0[(i, c)]);
+            assert_eq!(phi[(2 * i + 1, c)], 0.0);
+        }
+        for c in 0..3 {
+            assert_eq!(phi[(2 * i + 1, 2 + c)], q1[(i, c)]);
+            assert_eq!(phi[(2 * i, 2 + c)], 0.0);
+        }
+    }
+    // expand agrees with the matrix product.
+    let c = [1.0, -2.0, 0.5, 3.0, -1.0];
+    let mut u = [0.0; 10];
+    b.expand(&c, &mut u).unwrap();
+    let want = phi * nalgebra::DVector::from_column_slice(&c);
+    for (a, w) in u.iter().zip(want.iter()) {
+        assert!((a - w).abs() < 1e-14);
+    }
+    assert!(b.expand(&c[..4], &mut u).is_err());
+}
+
+#[test]
+fn bad_counts_are_clear_errors() {
+    let err = Basis::new(&BasisSpec::new(BasisKind::Pulse, 4), 5, 1).unwrap_err();
+    assert!(err.to_string().contains("pulse"), "{err}");
+    let err = Basis::new(&BasisSpec::new(BasisKind::Legendre, 6), 5, 1).unwrap_err();
+    assert!(err.to_string().contains("n <= m"), "{err}");
+    assert!(Basis::new(&BasisSpec::new(BasisKind::Legendre, 0), 5, 1).is_err());
+    assert!(Basis::new(&BasisSpec::new(BasisKind::Legendre, 2), 0, 1).is_err());
+    assert!(Basis::new(&BasisSpec::new(BasisKind::Legendre, 2), 5, 0).is_err());
+    let err = Basis::new(&BasisSpec::move_blocking(vec![2, 2]), 5, 1).unwrap_err();
+    assert!(err.to_string().contains("sum to 4"), "{err}");
+    let mut spec = BasisSpec::move_blocking(vec![2, 3]);
+    spec.counts = Counts::Same(3);
+    assert!(spec.validate().is_err());
+    let err = Basis::new(&BasisSpec::per_input(BasisKind::Legendre, vec![2]), 5, 2).unwrap_err();
+    assert!(matches!(err, MpcError::Dimension { .. }));
+}
+
+#[test]
+fn kinds_parse_and_serialise_in_lowercase() {
+    for (s, kind) in [
+        ("pulse", BasisKind::Pulse),
+        ("Legendre", BasisKind::Legendre),
+        ("chebyshev", BasisKind::Chebyshev),
+        ("laguerre", BasisKind::Laguerre),
+        ("hermite", BasisKind::Hermite),
+        ("fourier", BasisKind::Fourier),
+        (
+            "move_blocking:2,3,5",
+            BasisKind::MoveBlocking(vec![2, 3, 5]),
+        ),
+    ] {
+        let parsed: BasisKind = s.parse().unwrap();
+        assert_eq!(parsed, kind);
+        assert_eq!(kind.to_string().parse::<BasisKind>().unwrap(), kind);
+    }
+    assert!("bessel".parse::<BasisKind>().is_err());
+    assert!("move_blocking:2,x".parse::<BasisKind>().is_err());
+    assert_eq!(
+        serde_json::to_string(&BasisKind::Hermite).unwrap(),
+        "\"hermite\""
+    );
+    let spec: BasisSpec =
+        serde_json::from_str(r#"{"kind": {"move_blocking": [2, 3]}, "counts": 2}"#).unwrap();
+    assert_eq!(spec, BasisSpec::move_blocking(vec![2, 3]));
+    let spec: BasisSpec = serde_json::from_str(r#"{"kind": "fourier", "counts": [4, 2]}"#).unwrap();
+    assert!(spec.orthonormalize);
+    assert_eq!(spec.counts, Counts::PerInput(vec![4, 2]));
+}
+
+proptest! {
+    #[test]
+    fn move_blocking_expands_to_piecewise_constant(
+        blocks in proptest::collection::vec(1usize..5, 1..6),
+        coeffs in proptest::collection::vec(-10.0f64..10.0, 6),
+        nu in 1usize..3,
+        orthonormalize in proptest::bool::ANY,
+    ) {
+        let m: usize = blocks.iter().sum();
+        let mut spec = BasisSpec::move_blocking(blocks.clone());
+        spec.orthonormalize = orthonormalize;
+        let b = Basis::new(&spec, m, nu).unwrap();
+        let n = blocks.len() * nu;
+        let c: Vec<f64> = (0..n).map(|k| coeffs[k % coeffs.len()] + k as f64).collect();
+        let mut u = vec![0.0; m * nu];
+        b.expand(&c, &mut u).unwrap();
+        for j in 0..nu {
+            let mut step = 0;
+            for (blk, &len) in blocks.iter().enumerate() {
+                let scale = if orthonormalize { 1.0 / (len as f64).sqrt() } else { 1.0 };
+                let want = c[j * blocks.len() + blk] * scale;
+                for i in step..step + len {
+                    prop_assert!((u[i * nu + j] - want).abs() < 1e-12);
+                }
+                step += len;
+            }
+        }
+    }
+}
+
+#[test]
+fn full_count_gives_cost_ratio_one() {
+    let e: Vec<f64> = (0..12).map(|i| ((i * 7) % 5) as f64 / 5.0).collect();
+    let mut kinds: Vec<BasisKind> = POLYS.to_vec();
+    kinds.extend([BasisKind::Fourier, BasisKind::Pulse]);
+    for kind in kinds {
+        for orthonormalize in [true, false] {
+            let mut spec = BasisSpec::new(kind.clone(), 12);
+            spec.orthonormalize = orthonormalize;
+            let r = cost_ratio_with(&spec, 12, &e).unwrap();
+            assert!((r - 1.0).abs() < 1e-9, "{kind}: {r}");
+        }
+    }
+    let r = cost_ratio(&BasisKind::MoveBlocking(vec![1; 12]), 12, 12, &e).unwrap();
+    assert!((r - 1.0).abs() < 1e-9);
+    // And a reduced basis costs more, never less.
+    assert!(cost_ratio(&BasisKind::Legendre, 12, 4, &e).unwrap() > 1.0);
+}
+
+#[test]
+fn polynomial_families_give_equal_cost_ratios() {
+    for (m, frac) in [(20, 0.75), (20, 0.25), (40, 0.5)] {
+        let r0 = mean_cost_ratio(&BasisKind::Legendre, m, frac, 200, 3).unwrap();
+        for kind in &POLYS[1..] {
+            let r = mean_cost_ratio(kind, m, frac, 200, 3).unwrap();
+            assert!(
+                (r - r0).abs() < 1e-10,
+                "{kind} m={m} frac={frac}: {r} vs {r0}"
+            );
+        }
+    }
+}
+
+#[test]
+fn cost_ratio_rejects_bad_input() {
+    assert!(cost_ratio(&BasisKind::Legendre, 5, 2, &[1.0; 4]).is_err());
+    assert!(cost_ratio(&BasisKind::Legendre, 5, 2, &[1.0, 1.0, f64::NAN, 1.0, 1.0]).is_err());
+    assert!(mean_cost_ratio(&BasisKind::Legendre, 20, 0.0, 10, 0).is_err());
+    assert!(mean_cost_ratio(&BasisKind::Legendre, 20, 0.5, 0, 0).is_err());
+}
+
+/// Tables 4.1 and 4.2: `cargo test -p recede --release cost_ratio_table -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn cost_ratio_table() {
+    let mut kinds: Vec<BasisKind> = POLYS.to_vec();
+    kinds.push(BasisKind::Fourier);
+    for draws in [500, 100_000] {
+        for orthonormalize in [true, false] {
+            println!("draws {draws}, seed 0, orthonormalize {orthonormalize}");
+            for m in [20, 40] {
+                for kind in &kinds {
+                    let row: Vec<String> = [0.75, 0.5, 0.25]
+                        .iter()
+                        .map(|&fraction| {
+                            let exp = CostRatioExperiment {
+                                kind: kind.clone(),
+                                m,
+                                fraction,
+                                draws,
+                                seed: 0,
+                                orthonormalize,
+                            };
+                            format!("{:.4}", exp.run().unwrap())
+                        })
+                        .collect();
+                    println!("  m={m:2} {:10} {}", kind.to_string(), row.join("  "));
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn raw_hermite_loses_rank_under_matlab_tolerance() {
+    // Raw Hermite on [-25, 25], m = 20, n = 15: norm([Theta Phi; Phi]) is
+    // about 2e20, so MATLAB's pinv tolerance (about 1.7e6) keeps 8 of the 15
+    // singular values and the ratio rises from 1.085 to about 1.37. The
+    // thesis reports 1.086, so it cannot have used raw columns this way.
+    let raw = CostRatioExperiment {
+        kind: BasisKind::Hermite,
+        fraction: 0.75,
+        orthonormalize: false,
+        draws: 100,
+        ..Default::default()
+    };
+    let ortho = CostRatioExperiment {
+        orthonormalize: true,
+        ..raw.clone()
+    };
+    let (r, o) = (raw.run().unwrap(), ortho.run().unwrap());
+    assert!(r > 1.3 && o < 1.1, "raw {r}, orthonormal {o}");
+    // Legendre is well conditioned: raw and orthonormal agree.
+    let leg = CostRatioExperiment {
+        kind: BasisKind::Legendre,
+        ..raw.clone()
+    };
+    let leg_o = CostRatioExperiment {
+        kind: BasisKind::Legendre,
+        ..ortho
+    };
+    assert!((leg.run().unwrap() - leg_o.run().unwrap()).abs() < 1e-9);
+}
