@@ -124,7 +124,7 @@ impl Factor {
                 }
             }
             let pivot = l[jc * n + jc];
-            if !(pivot > tiny) || !pivot.is_finite() {
+            if pivot.is_nan() || pivot <= tiny || !pivot.is_finite() {
                 return Err(NotPositiveDefinite { index: jc, pivot });
             }
             let d = pivot.sqrt();
