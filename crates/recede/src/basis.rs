@@ -271,9 +271,17 @@ impl BasisSpec {
 }
 
 /// A built basis: the `m·nu x n` matrix `Phi_b` of (4.27), rows time-major.
+///
+/// Besides the matrix it keeps its pseudoinverse, so that a control history
+/// can be projected onto the basis ([`Basis::project`], the least-squares
+/// coefficients of 4.25) without allocating. Nonlinear MPC perturbs the
+/// nominal history along the columns ([`Basis::add_column`], SPEC 6).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Basis {
     matrix: DMatrix<f64>,
+    /// `Phi_b^+` (n x m·nu): the transpose for orthonormal blocks.
+    pinv: DMatrix<f64>,
+    identity: bool,
     m: usize,
     nu: usize,
     counts: Vec<usize>,
@@ -322,8 +330,30 @@ impl Basis {
             }
             col += nj;
         }
+        let orthonormal = spec.orthonormalize || counts.iter().all(|&nj| nj == m);
+        Basis::from_parts(matrix, m, nu, counts, orthonormal)
+    }
+
+    /// Assembles a basis from its matrix; `orthonormal` says the columns are
+    /// known to be orthonormal (then `Phi_b^+ = Phi_b'`).
+    pub(crate) fn from_parts(
+        matrix: DMatrix<f64>,
+        m: usize,
+        nu: usize,
+        counts: Vec<usize>,
+        orthonormal: bool,
+    ) -> Result<Basis> {
+        let pinv = if orthonormal {
+            matrix.transpose()
+        } else {
+            crate::linear::cost::pinv(&matrix)?
+        };
+        let identity =
+            matrix.is_square() && matrix == DMatrix::identity(matrix.nrows(), matrix.ncols());
         Ok(Basis {
             matrix,
+            pinv,
+            identity,
             m,
             nu,
             counts,
@@ -350,9 +380,93 @@ impl Basis {
     pub fn counts(&self) -> &[usize] {
         &self.counts
     }
-    /// True when the matrix is the identity (every count equals m).
+    /// True when the matrix is the identity (from [`Basis::new`]: every
+    /// count equals m).
     pub fn is_identity(&self) -> bool {
-        self.n() == self.m * self.nu
+        self.identity
+    }
+
+    /// The pseudoinverse `Phi_b^+` (n x m·nu); the transpose of
+    /// [`Basis::matrix`] when the blocks are orthonormal.
+    pub fn pseudo_inverse(&self) -> &DMatrix<f64> {
+        &self.pinv
+    }
+
+    /// Column `h` of the basis matrix (m·nu entries, time-major): the
+    /// direction of coefficient `h` in control-history space, `None` if
+    /// `h >= n`.
+    pub fn column(&self, h: usize) -> Option<&[f64]> {
+        let rows = self.matrix.nrows();
+        (h < self.n()).then(|| &self.matrix.as_slice()[h * rows..(h + 1) * rows])
+    }
+
+    /// Adds `scale` times column `h` to the control history `u` (length
+    /// m·nu) without allocating: the perturbed history `Ubar + eps·Phi_b e_h`
+    /// of nonlinear MPC (7.29-7.31, SPEC 6).
+    ///
+    /// ```
+    /// use recede::basis::{Basis, BasisKind, BasisSpec};
+    /// let b = Basis::new(&BasisSpec::new(BasisKind::Legendre, 2), 4, 1).unwrap();
+    /// let mut u = vec![0.0; 4];
+    /// b.add_column(0, 2.0, &mut u).unwrap();
+    /// // Column 0 is the constant 1/sqrt(4).
+    /// assert!(u.iter().all(|&v| (v - 1.0).abs() < 1e-15));
+    /// ```
+    ///
+    /// # Errors
+    /// [`MpcError::Setting`] if `h >= n`, [`MpcError::Dimension`] if `u` is
+    /// not m·nu long.
+    pub fn add_column(&self, h: usize, scale: f64, u: &mut [f64]) -> Result<()> {
+        let rows = self.matrix.nrows();
+        if u.len() != rows {
+            return Err(MpcError::dim("control history U", rows, u.len()));
+        }
+        let n = self.n();
+        let col = self.column(h).ok_or_else(|| {
+            MpcError::setting(
+                "basis column",
+                format!("column {h} does not exist; the basis has n = {n} columns"),
+            )
+        })?;
+        for (ui, &p) in u.iter_mut().zip(col) {
+            *ui += scale * p;
+        }
+        Ok(())
+    }
+
+    /// Writes the least-squares coefficients `c = Phi_b^+ U` (4.25) of the
+    /// control history `u` (length m·nu) into `coeffs` (length n) without
+    /// allocating; `Phi_b c` is then the projection of `u` onto the basis
+    /// (4.26). Used to warm-start a solver from a shifted history.
+    ///
+    /// ```
+    /// use recede::basis::{Basis, BasisKind, BasisSpec};
+    /// let b = Basis::new(&BasisSpec::new(BasisKind::Chebyshev, 2), 5, 1).unwrap();
+    /// // A straight line lies in the span of degrees 0 and 1: projected exactly.
+    /// let u = [1.0, 2.0, 3.0, 4.0, 5.0];
+    /// let (mut c, mut back) = ([0.0; 2], [0.0; 5]);
+    /// b.project(&u, &mut c).unwrap();
+    /// b.expand(&c, &mut back).unwrap();
+    /// assert!(u.iter().zip(&back).all(|(a, b)| (a - b).abs() < 1e-12));
+    /// ```
+    ///
+    /// # Errors
+    /// [`MpcError::Dimension`] if `u` is not m·nu or `coeffs` not n long.
+    pub fn project(&self, u: &[f64], coeffs: &mut [f64]) -> Result<()> {
+        check::len("control history U", u, self.matrix.nrows())?;
+        if coeffs.len() != self.n() {
+            return Err(MpcError::dim("basis coefficients", self.n(), coeffs.len()));
+        }
+        coeffs.fill(0.0);
+        let n = self.n();
+        let data = self.pinv.as_slice();
+        for (j, &uj) in u.iter().enumerate() {
+            let col = &data[j * n..(j + 1) * n];
+            for (ci, &p) in coeffs.iter_mut().zip(col) {
+                *ci += p * uj;
+            }
+        }
+        Ok(())
     }
 
     /// Writes `U = Phi_b c` into `out` (length m·nu) without allocating.

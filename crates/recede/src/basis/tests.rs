@@ -39,24 +39,39 @@ fn every_family_is_orthonormal_after_orthonormalisation() {
 
 #[test]
 fn recurrences_match_closed_forms() {
+    // Closed forms of degrees 2-4 printed in Appendix C: C.4-C.6 (Legendre),
+    // C.10-C.12 (Chebyshev), C.16-C.18 (Laguerre), C.22-C.24 (Hermite),
+    // evaluated on each family's D.3 grid. Tolerance 1e-12 relative to
+    // max(|value|, 1): the recurrence and the closed form round differently
+    // (values reach 25^4 ~ 4e5 for Hermite, 50^4/24 ~ 3e5 for Laguerre).
     type Closed = fn(f64) -> f64;
-    let cases: [(BasisKind, usize, Closed); 8] = [
+    let cases: [(BasisKind, usize, Closed); 12] = [
         (BasisKind::Legendre, 2, |x| (3.0 * x * x - 1.0) / 2.0),
         (BasisKind::Legendre, 3, |x| {
             (5.0 * x.powi(3) - 3.0 * x) / 2.0
         }),
+        (BasisKind::Legendre, 4, |x| {
+            (35.0 * x.powi(4) - 30.0 * x * x + 3.0) / 8.0
+        }),
         (BasisKind::Chebyshev, 2, |x| 2.0 * x * x - 1.0),
         (BasisKind::Chebyshev, 3, |x| 4.0 * x.powi(3) - 3.0 * x),
+        (BasisKind::Chebyshev, 4, |x| {
+            8.0 * x.powi(4) - 8.0 * x * x + 1.0
+        }),
         (BasisKind::Laguerre, 2, |x| (x * x - 4.0 * x + 2.0) / 2.0),
         (BasisKind::Laguerre, 3, |x| {
             (-x.powi(3) + 9.0 * x * x - 18.0 * x + 6.0) / 6.0
         }),
+        (BasisKind::Laguerre, 4, |x| {
+            (x.powi(4) - 16.0 * x.powi(3) + 72.0 * x * x - 96.0 * x + 24.0) / 24.0
+        }),
         (BasisKind::Hermite, 2, |x| x * x - 1.0),
         (BasisKind::Hermite, 3, |x| x.powi(3) - 3.0 * x),
+        (BasisKind::Hermite, 4, |x| x.powi(4) - 6.0 * x * x + 3.0),
     ];
     for (kind, degree, closed) in cases {
         let m = 21;
-        let raw = raw_columns(&kind, m, 4).unwrap();
+        let raw = raw_columns(&kind, m, 5).unwrap();
         let x = grid(&kind, m).unwrap();
         for (i, &xi) in x.iter().enumerate() {
             let want = closed(xi);
@@ -237,6 +252,11 @@ fn kinds_parse_and_serialise_in_lowercase() {
 }
 
 proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, rng_seed: proptest::test_runner::RngSeed::Fixed(4), ..ProptestConfig::default() })]
+    /// Any blocks, any coefficients, one or two inputs, raw or orthonormal:
+    /// U = Phi_b c is constant on each block of each input, with the value
+    /// c_b (times 1/sqrt(len) when orthonormalised). 1e-12: one product
+    /// and a square root per entry, values up to 15.
     #[test]
     fn move_blocking_expands_to_piecewise_constant(
         blocks in proptest::collection::vec(1usize..5, 1..6),
@@ -263,6 +283,87 @@ proptest! {
                 step += len;
             }
         }
+    }
+}
+
+#[test]
+fn full_span_bases_give_cost_ratio_one() {
+    // Basis::new turns a full count into the identity (D.3), which makes the
+    // ratio trivially 1. Here the bases are genuinely different matrices that
+    // span R^m: the orthonormal polynomial blocks with n = m, raw Legendre and
+    // Chebyshev with n = m (condition numbers below 1e8 at m = 12), and
+    // Fourier with n = m - 1 plus a unit pulse at the aliased end point
+    // (the closed grid makes m Fourier columns rank m - 1). The ratio is 1
+    // to 1e-9 (two SVD solves of the same least-squares problem).
+    let e: Vec<f64> = (0..12).map(|i| ((i * 7) % 5) as f64 / 5.0 + 0.1).collect();
+    let m = 12;
+    let mut work = vec![0.0; m];
+    let mut mats: Vec<(String, DMatrix<f64>)> = Vec::new();
+    for kind in &POLYS {
+        mats.push((
+            format!("{kind} orthonormal"),
+            orthonormal_columns(kind, m, m).unwrap(),
+        ));
+    }
+    for kind in [BasisKind::Legendre, BasisKind::Chebyshev] {
+        mats.push((format!("{kind} raw"), raw_columns(&kind, m, m).unwrap()));
+    }
+    let mut f = DMatrix::zeros(m, m);
+    f.columns_mut(0, m - 1)
+        .copy_from(&orthonormal_columns(&BasisKind::Fourier, m, m - 1).unwrap());
+    f[(m - 1, m - 1)] = 1.0;
+    mats.push(("fourier + end pulse".into(), f));
+    for (name, phi) in mats {
+        assert!(
+            (&phi - DMatrix::identity(m, m)).amax() > 0.1,
+            "{name} is the identity"
+        );
+        let ops = cost_ratio::CostOperators::from_matrix(&phi).unwrap();
+        let r = ops.ratio(&e, &mut work);
+        assert!((r - 1.0).abs() < 1e-9, "{name}: {r}");
+    }
+}
+
+#[test]
+fn project_expand_and_columns_agree_with_the_matrix() {
+    // Two inputs, orthonormal and raw: project is the least-squares fit
+    // (Phi_b^+ U, checked against an SVD solve to 1e-10), expand(project(U))
+    // is the orthogonal projection (idempotent to 1e-12), add_column adds the
+    // matrix column exactly.
+    let u: Vec<f64> = (0..16).map(|i| ((i * 5) % 7) as f64 - 3.0).collect();
+    for spec in [
+        BasisSpec::per_input(BasisKind::Legendre, vec![3, 5]),
+        BasisSpec::per_input(BasisKind::Chebyshev, vec![4, 2]).raw(),
+        BasisSpec::move_blocking(vec![2, 2, 4]),
+    ] {
+        let b = Basis::new(&spec, 8, 2).unwrap();
+        let phi = b.matrix();
+        let mut c = vec![0.0; b.n()];
+        b.project(&u, &mut c).unwrap();
+        let want = phi
+            .clone()
+            .svd(true, true)
+            .solve(&nalgebra::DVector::from_column_slice(&u), 1e-12)
+            .unwrap();
+        for (a, w) in c.iter().zip(want.iter()) {
+            assert!((a - w).abs() < 1e-10, "{spec:?}: {a} vs {w}");
+        }
+        let mut p = vec![0.0; 16];
+        b.expand(&c, &mut p).unwrap();
+        let mut c2 = vec![0.0; b.n()];
+        let mut p2 = vec![0.0; 16];
+        b.project(&p, &mut c2).unwrap();
+        b.expand(&c2, &mut p2).unwrap();
+        assert!(p.iter().zip(&p2).all(|(x, y)| (x - y).abs() < 1e-12));
+        let mut v = u.clone();
+        b.add_column(1, 2.5, &mut v).unwrap();
+        for i in 0..16 {
+            assert_eq!(v[i], u[i] + 2.5 * phi[(i, 1)]);
+        }
+        assert_eq!(b.column(1).unwrap(), phi.column(1).as_slice());
+        assert!(b.column(b.n()).is_none());
+        assert!(b.add_column(b.n(), 1.0, &mut v).is_err());
+        assert!(b.project(&u[..15], &mut c).is_err());
     }
 }
 
