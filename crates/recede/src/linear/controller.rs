@@ -4,6 +4,7 @@
 use super::condense::{stack, Prediction};
 use super::constraints::{Constraints, QpStage};
 use super::cost::{pinv, Formulation, Weights};
+use crate::basis::{Basis, BasisSpec};
 use crate::check;
 use crate::controller::{ControlOutput, Controller, SolveStats};
 use crate::error::{MpcError, Result};
@@ -29,6 +30,16 @@ pub struct LinearMpcSettings {
     /// Input, rate and output limits; `None` for the unconstrained controller
     /// (least squares, the gain `K0`). With limits every step solves a QP.
     pub constraints: Option<Constraints>,
+    /// Basis of the control history, `U = Phi_b c` (4.27): the controller
+    /// decides the n coefficients `c` instead of the m·nu controls, by the
+    /// least squares (4.33) or the QP (4.34), with input, rate and output
+    /// limits mapped through `Phi_b` (a limit on U is a row on c, not a bound).
+    /// Built for `m = control_horizon` steps and the model's inputs.
+    /// `None` (default) or a basis that spans everything (pulses, or a count
+    /// of m for every input) is the plain controller, bit for bit.
+    /// Combined with `prestabilize`, the basis parametrises the
+    /// pre-stabilised `c` history.
+    pub basis: Option<BasisSpec>,
 }
 
 impl Default for LinearMpcSettings {
@@ -40,6 +51,7 @@ impl Default for LinearMpcSettings {
             applied: 1,
             prestabilize: None,
             constraints: None,
+            basis: None,
         }
     }
 }
@@ -55,12 +67,16 @@ impl LinearMpcSettings {
         }
     }
 
-    /// Checks the horizon settings.
+    /// Checks the horizon settings and what the basis spec can check alone
+    /// (the counts against m and nu are checked by [`LinearMpc::new`]).
     ///
     /// # Errors
     /// [`MpcError::Setting`].
     pub fn validate(&self) -> Result<()> {
         super::condense::check_horizons(self.horizon, self.control_horizon)?;
+        if let Some(b) = &self.basis {
+            b.validate().map_err(basis_error)?;
+        }
         if self.applied == 0 || self.applied > self.control_horizon {
             return Err(MpcError::setting(
                 "applied",
@@ -125,8 +141,13 @@ pub struct LinearMpc {
     form: Formulation,
     gains: Gains,
     plain: bool,
+    /// The basis when it is not the identity.
+    basis: Option<Basis>,
     qp: Option<QpStage>,
     warm: DVector<f64>,
+    /// Warm-start workspace: the inner (m·nu) history and its shift.
+    inner: DVector<f64>,
+    shifted: DVector<f64>,
     // Workspace (allocated once).
     x: DVector<f64>,
     yref: DVector<f64>,
@@ -141,13 +162,31 @@ pub struct LinearMpc {
 
 impl LinearMpc {
     /// Builds the controller: prediction matrices, cost and the unconstrained
-    /// gain by SVD least squares.
+    /// gain by SVD least squares; with a basis, the coefficient form (4.33).
     ///
     /// # Errors
-    /// [`MpcError::Setting`] for a continuous model or bad horizons, weight and
+    /// [`MpcError::Setting`] for a continuous model, bad horizons or a basis
+    /// that does not fit `m` and `nu` (named `basis.<field>`), weight and
     /// dimension errors from the weights or the pre-stabilising gain,
     /// [`MpcError::Numerical`] if the SVD fails.
-    pub fn new(model: LinearModel, mut settings: LinearMpcSettings) -> Result<Self> {
+    pub fn new(model: LinearModel, settings: LinearMpcSettings) -> Result<Self> {
+        settings.validate()?;
+        let basis = match &settings.basis {
+            Some(spec) => {
+                Some(Basis::new(spec, settings.control_horizon, model.nu()).map_err(basis_error)?)
+            }
+            None => None,
+        };
+        Self::build(model, settings, basis)
+    }
+
+    /// [`LinearMpc::new`] with an already built basis (any `m·nu x n`
+    /// matrix of full column rank; used by tests with bases `new` cannot make).
+    pub(crate) fn build(
+        model: LinearModel,
+        mut settings: LinearMpcSettings,
+        basis: Option<Basis>,
+    ) -> Result<Self> {
         settings.validate()?;
         let (nx, nu, ny, nv) = (model.nx(), model.nu(), model.ny(), model.nv());
         let (l, m) = (settings.horizon, settings.control_horizon);
@@ -176,6 +215,22 @@ impl LinearMpc {
             },
             Some(k) => prestabilized(&model, k, l, m)?,
         };
+        // The identity basis is left out, so pulses are the plain controller exactly.
+        let basis = basis.filter(|b| !b.is_identity());
+        let (g, gu) = match &basis {
+            Some(b) => {
+                if (b.m(), b.nu()) != (m, nu) {
+                    return Err(MpcError::dim(
+                        "basis matrix (m·nu rows)",
+                        format!("m = {m}, nu = {nu}"),
+                        format!("m = {}, nu = {}", b.m(), b.nu()),
+                    ));
+                }
+                // U = Ux x + Gu Phi_b c: G = Theta Lambda Phi_b, Gu = Phi_b (4.33).
+                (&g * b.matrix(), &gu * b.matrix())
+            }
+            None => (g, gu),
+        };
         let form = Formulation::new(g, gu, ux, &weights, l, m)?;
         let plain = form.is_plain();
         let mut prediction = prediction;
@@ -194,6 +249,9 @@ impl LinearMpc {
             e: DVector::zeros(l * ny),
             z: DVector::zeros(form.nz()),
             warm: DVector::zeros(form.nz()),
+            inner: DVector::zeros(m * nu),
+            shifted: DVector::zeros(m * nu),
+            basis,
             qp,
             u_full: DVector::zeros(m * nu),
             y_pred: DVector::zeros(l * ny),
@@ -210,6 +268,12 @@ impl LinearMpc {
     /// The prediction matrices (Psi is the closed-loop one when pre-stabilised).
     pub fn prediction(&self) -> &Prediction {
         &self.prediction
+    }
+
+    /// The basis of the control history, `None` for the plain controller
+    /// (no basis, or one that is the identity).
+    pub fn basis(&self) -> Option<&Basis> {
+        self.basis.as_ref()
     }
 
     /// The cost in least-squares form.
@@ -320,6 +384,33 @@ impl LinearMpc {
         Ok(())
     }
 
+    /// The warm start of the QP: the previous plan shifted by the applied
+    /// controls, the last value held (3.43). The shift acts on the m·nu
+    /// history the decision variable parametrises (`U`, or the pre-stabilised
+    /// `c`); with a basis that history is `Phi_b z` and the shifted one is
+    /// projected back onto the basis (4.25). Does not allocate.
+    fn shift_warm_start(&mut self) {
+        let nu = self.model.nu();
+        match &self.basis {
+            Some(b) => self.inner.gemv(1.0, b.matrix(), &self.z, 0.0),
+            None => self.inner.copy_from(&self.z),
+        }
+        let n = self.inner.len();
+        let shift = self.settings.applied * nu;
+        for i in 0..n {
+            let j = if i + shift < n {
+                i + shift
+            } else {
+                n - nu + i % nu
+            };
+            self.shifted[i] = self.inner[j];
+        }
+        match &self.basis {
+            Some(b) => self.warm.gemv(1.0, b.pseudo_inverse(), &self.shifted, 0.0),
+            None => self.warm.copy_from(&self.shifted),
+        }
+    }
+
     /// Expands `z` into `U` and the predicted outputs `Y = free + G z`.
     fn expand(&mut self) {
         if self.plain {
@@ -364,15 +455,10 @@ impl Controller for LinearMpc {
         self.load(x, reference, disturbance)?;
         let nu = self.model.nu();
         let mut stats = SolveStats::default();
+        if self.qp.is_some() {
+            self.shift_warm_start();
+        }
         if let Some(qp) = &mut self.qp {
-            // Warm start: the previous plan shifted by the applied controls,
-            // the last value held (3.43); coefficients of a basis are reused as they are.
-            let n = self.z.len();
-            let shift = if self.plain { self.settings.applied * nu } else { 0 };
-            for i in 0..n {
-                let j = if i + shift < n { i + shift } else { n - nu + i % nu };
-                self.warm[i] = self.z[j];
-            }
             let out = qp.solve(
                 &self.e,
                 &self.x,
@@ -391,14 +477,18 @@ impl Controller for LinearMpc {
             if !self.plain {
                 self.z.gemv(1.0, &self.gains.kx, &self.x, 1.0);
             }
-            if self.settings.weights.as_ref().is_some_and(|w| w.s.is_some()) {
+            if self
+                .settings
+                .weights
+                .as_ref()
+                .is_some_and(|w| w.s.is_some())
+            {
                 self.z.gemv(1.0, &self.gains.ku, &self.u_prev, 1.0);
             }
         }
         self.expand();
         let n_apply = self.settings.applied * nu;
-        self.u_prev
-            .copy_from(&self.u_full.rows(n_apply - nu, nu));
+        self.u_prev.copy_from(&self.u_full.rows(n_apply - nu, nu));
         stats.solve_time = start.elapsed().as_secs_f64();
         Ok(ControlOutput {
             u: &self.u_full.as_slice()[..n_apply],
@@ -424,6 +514,17 @@ struct Parametrisation {
     gu: DMatrix<f64>,
     ux: DMatrix<f64>,
     psi: DMatrix<f64>,
+}
+
+/// Names a basis error as a setting of the `basis` field.
+fn basis_error(e: MpcError) -> MpcError {
+    match e {
+        MpcError::Setting { name, reason } => MpcError::Setting {
+            name: format!("basis.{name}"),
+            reason,
+        },
+        other => other,
+    }
 }
 
 fn unconstrained_gains(form: &Formulation) -> Result<Gains> {
@@ -466,4 +567,90 @@ fn prestabilized(
     let gu = &lam_m - &kbar * &theta_x * &lam_m;
     let ux = -(&kbar * &psi_x);
     Ok(Parametrisation { g, gu, ux, psi })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::basis::{orthonormal_columns, BasisKind};
+    use crate::linear::Constraints;
+
+    fn double_integrator() -> LinearModel {
+        let a = nalgebra::dmatrix![1.0, 0.1; 0.0, 1.0];
+        let b = nalgebra::dmatrix![0.005; 0.1];
+        LinearModel::discrete(a, b, DMatrix::identity(2, 2), DMatrix::zeros(2, 1), 0.1)
+            .unwrap_or_else(|_| unreachable!())
+    }
+
+    /// A full-span basis that is not the identity: the orthonormal Legendre
+    /// block with n = m (which `Basis::new` would replace by pulses).
+    fn full_legendre(m: usize) -> Basis {
+        let q = orthonormal_columns(&BasisKind::Legendre, m, m).unwrap_or_else(|_| unreachable!());
+        assert!((&q - DMatrix::identity(m, m)).amax() > 0.1);
+        Basis::from_parts(q, m, 1, vec![m], true).unwrap_or_else(|_| unreachable!())
+    }
+
+    #[test]
+    fn a_full_span_basis_gives_the_plain_optimum() {
+        // U = Q c with Q orthogonal is a change of variables: the optimal U is
+        // the same. Different round-off (another SVD, the QP in c), so 1e-9
+        // relative to the plan's size rather than bit-equality.
+        let (l, m) = (20, 12);
+        for constrained in [false, true] {
+            let mut s = LinearMpcSettings::new(l, Weights::diagonal(&[1.0, 0.5], &[0.2]));
+            s.control_horizon = m;
+            if constrained {
+                s.constraints = Some(Constraints {
+                    u_min: vec![-0.5],
+                    u_max: vec![0.5],
+                    y_min: vec![-0.1, f64::NEG_INFINITY],
+                    ..Default::default()
+                });
+            }
+            let mut plain = LinearMpc::new(double_integrator(), s.clone()).unwrap();
+            let mut based =
+                LinearMpc::build(double_integrator(), s, Some(full_legendre(m))).unwrap();
+            assert!(based.basis().is_some());
+            let mut x = [1.0, 0.0];
+            let mut active = false;
+            for step in 0..15 {
+                let a = plain
+                    .control(0.0, &x, &[0.0, 0.0], &[])
+                    .unwrap()
+                    .plan
+                    .to_vec();
+                let b = based
+                    .control(0.0, &x, &[0.0, 0.0], &[])
+                    .unwrap()
+                    .plan
+                    .to_vec();
+                let scale = 1.0 + a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+                let d = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(p, q)| (p - q).abs())
+                    .fold(0.0, f64::max);
+                assert!(
+                    d < 1e-9 * scale,
+                    "constrained={constrained} step {step}: {d}"
+                );
+                if constrained {
+                    assert!(a.iter().all(|u| u.abs() <= 0.5 + 1e-9));
+                    active |= a.iter().any(|u| u.abs() > 0.5 - 1e-9);
+                }
+                x = [x[0] + 0.1 * x[1] + 0.005 * a[0], x[1] + 0.1 * a[0]];
+            }
+            assert_eq!(
+                active, constrained,
+                "the input limit should bind in the constrained run"
+            );
+        }
+    }
+
+    #[test]
+    fn a_basis_of_the_wrong_size_is_a_dimension_error() {
+        let s = LinearMpcSettings::new(10, Weights::diagonal(&[1.0, 1.0], &[1.0]));
+        let e = LinearMpc::build(double_integrator(), s, Some(full_legendre(8))).unwrap_err();
+        assert!(matches!(e, MpcError::Dimension { .. }), "{e}");
+    }
 }
