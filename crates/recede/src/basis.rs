@@ -14,7 +14,9 @@
 mod cost_ratio;
 mod family;
 
-pub use cost_ratio::{cost_ratio, cost_ratio_with, mean_cost_ratio, CostRatioExperiment};
+pub use cost_ratio::{
+    cost_ratio, cost_ratio_stats, cost_ratio_with, mean_cost_ratio, CostRatioExperiment, RatioStats,
+};
 pub use family::{grid, orthonormal_columns, raw_columns};
 
 use crate::check;

@@ -91,22 +91,82 @@ impl CostRatioExperiment {
     /// # Errors
     /// As [`CostRatioExperiment::validate`] and [`Basis::new`].
     pub fn run(&self) -> Result<f64> {
+        Ok(self.stats()?.mean)
+    }
+
+    /// Runs the experiment and returns the statistics of the ratio over the
+    /// draws (mean, standard deviation, extremes).
+    ///
+    /// ```
+    /// use recede::basis::{BasisKind, CostRatioExperiment};
+    /// let s = CostRatioExperiment { kind: BasisKind::Legendre, draws: 200, ..Default::default() }
+    ///     .stats()
+    ///     .unwrap();
+    /// assert!(s.min >= 1.0 && s.min <= s.mean && s.mean <= s.max);
+    /// ```
+    ///
+    /// # Errors
+    /// As [`CostRatioExperiment::run`].
+    pub fn stats(&self) -> Result<RatioStats> {
         self.validate()?;
         let mut spec = BasisSpec::new(self.kind.clone(), self.count());
         spec.orthonormalize = self.orthonormalize;
         let ops = CostOperators::new(&spec, self.m)?;
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        let mut e = vec![0.0; self.m];
-        let mut work = vec![0.0; self.m];
-        let mut sum = 0.0;
-        for _ in 0..self.draws {
-            for ei in e.iter_mut() {
-                *ei = rng.random::<f64>();
-            }
-            sum += ops.ratio(&e, &mut work);
-        }
-        Ok(sum / self.draws as f64)
+        Ok(ops.stats(self.draws, self.seed))
     }
+}
+
+/// Statistics of the cost ratio over a set of random tracking errors.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RatioStats {
+    /// Number of draws.
+    pub draws: usize,
+    /// Mean ratio (the entry of Tables 4.1 / 4.2).
+    pub mean: f64,
+    /// Sample standard deviation of one draw's ratio (0 for a single draw).
+    pub std_dev: f64,
+    /// Smallest ratio seen.
+    pub min: f64,
+    /// Largest ratio seen.
+    pub max: f64,
+}
+
+impl RatioStats {
+    /// Standard error of a mean over `draws` draws, `std_dev / sqrt(draws)`:
+    /// how far a `draws`-draw mean typically is from the true mean.
+    pub fn standard_error(&self, draws: usize) -> f64 {
+        self.std_dev / (draws.max(1) as f64).sqrt()
+    }
+}
+
+/// The statistics of `J(Phi_b c*) / J(U*)` (as in [`cost_ratio`]) over
+/// `draws` tracking errors `E ~ U[0, 1]^m` (ChaCha8 seeded with `seed`) for
+/// any single-input `m x n` basis matrix `phi`, e.g. a variant of a family
+/// on another grid.
+///
+/// ```
+/// use recede::basis::{cost_ratio_stats, orthonormal_columns, BasisKind};
+/// let phi = orthonormal_columns(&BasisKind::Legendre, 20, 10).unwrap();
+/// let s = cost_ratio_stats(&phi, 100, 0).unwrap();
+/// assert!(s.mean > 1.1 && s.mean < 1.3);
+/// ```
+///
+/// # Errors
+/// [`MpcError::Setting`] for an empty matrix, zero draws or more columns than
+/// rows; [`MpcError::NonFinite`] for NaN or infinite entries.
+pub fn cost_ratio_stats(phi: &DMatrix<f64>, draws: usize, seed: u64) -> Result<RatioStats> {
+    let (m, n) = phi.shape();
+    if m == 0 || n == 0 || n > m {
+        return Err(MpcError::setting(
+            "basis matrix",
+            format!("need 1 <= n <= m columns, got an {m} x {n} matrix"),
+        ));
+    }
+    if draws == 0 {
+        return Err(MpcError::setting("draws", "must be at least 1"));
+    }
+    check::finite_matrix("basis matrix", phi)?;
+    Ok(CostOperators::from_matrix(phi)?.stats(draws, seed))
 }
 
 /// The ratio `J(Phi_b c*) / J(U*)` for one tracking error `e` (length m)
@@ -211,6 +271,40 @@ impl CostOperators {
         let k_full = pinv_matlab(full)?.columns(0, m).into_owned();
         let k_basis = phi * pinv_matlab(reduced)?.columns(0, m);
         Ok(CostOperators { k_full, k_basis })
+    }
+
+    /// Statistics over `draws` seeded draws of `E ~ U[0, 1]^m` (Welford's
+    /// running mean and variance).
+    fn stats(&self, draws: usize, seed: u64) -> RatioStats {
+        let m = self.k_full.nrows();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut e = vec![0.0; m];
+        let mut work = vec![0.0; m];
+        let (mut mean, mut m2) = (0.0, 0.0);
+        let (mut min, mut max) = (f64::INFINITY, f64::NEG_INFINITY);
+        for k in 0..draws {
+            for ei in e.iter_mut() {
+                *ei = rng.random::<f64>();
+            }
+            let r = self.ratio(&e, &mut work);
+            let d = r - mean;
+            mean += d / (k + 1) as f64;
+            m2 += d * (r - mean);
+            min = min.min(r);
+            max = max.max(r);
+        }
+        let std_dev = if draws > 1 {
+            (m2 / (draws - 1) as f64).sqrt()
+        } else {
+            0.0
+        };
+        RatioStats {
+            draws,
+            mean,
+            std_dev,
+            min,
+            max,
+        }
     }
 
     /// `J(K_basis E) / J(K_full E)`; `work` has length m.

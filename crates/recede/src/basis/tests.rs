@@ -470,3 +470,38 @@ fn raw_hermite_loses_rank_under_matlab_tolerance() {
     };
     assert!((leg.run().unwrap() - leg_o.run().unwrap()).abs() < 1e-9);
 }
+
+#[test]
+fn ratio_statistics_match_a_direct_loop() {
+    // The same ChaCha8 draws fed one by one through cost_ratio: mean and
+    // two-pass sample standard deviation agree with the running (Welford)
+    // statistics to 1e-12 (different summation order only).
+    use rand::{Rng, SeedableRng};
+    let (m, n, draws, seed) = (10, 4, 60, 9);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let ratios: Vec<f64> = (0..draws)
+        .map(|_| {
+            let e: Vec<f64> = (0..m).map(|_| rng.random::<f64>()).collect();
+            cost_ratio(&BasisKind::Chebyshev, m, n, &e).unwrap()
+        })
+        .collect();
+    let mean = ratios.iter().sum::<f64>() / draws as f64;
+    let sd = (ratios.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (draws - 1) as f64).sqrt();
+    let exp = CostRatioExperiment {
+        kind: BasisKind::Chebyshev,
+        m,
+        fraction: 0.4,
+        draws,
+        seed,
+        orthonormalize: true,
+    };
+    let s = exp.stats().unwrap();
+    assert!((s.mean - mean).abs() < 1e-12 && (s.std_dev - sd).abs() < 1e-12);
+    assert_eq!(s.min, ratios.iter().copied().fold(f64::INFINITY, f64::min));
+    assert!((s.standard_error(4) - sd / 2.0).abs() < 1e-12);
+    let phi = orthonormal_columns(&BasisKind::Chebyshev, m, n).unwrap();
+    let direct = cost_ratio_stats(&phi, draws, seed).unwrap();
+    assert!((direct.mean - mean).abs() < 1e-12);
+    assert!(cost_ratio_stats(&DMatrix::zeros(3, 4), 10, 0).is_err());
+    assert!(cost_ratio_stats(&phi, 0, 0).is_err());
+}
