@@ -376,3 +376,39 @@ fn bad_bases_are_named_errors() {
     let e = LinearMpc::new(model, s).unwrap_err();
     assert!(e.to_string().contains("basis.move_blocking"), "{e}");
 }
+
+#[test]
+fn soft_fallback_copies_the_augmented_solution() {
+    // Regression: the softened QP's solution (hard variables and slacks) was
+    // copied into a buffer of the hard size and panicked. From theta = 0.5 rad
+    // with |u| <= 20 lbf and |x| <= 6 ft the hard QP is infeasible (checked);
+    // the soft fallback must return a solved plan that honours the hard input
+    // limit (1e-8) and reports the relaxation, with and without a basis.
+    let inf = f64::INFINITY;
+    for basis in [None, Some(BasisSpec::new(BasisKind::Legendre, 10))] {
+        let mut s = settings(40, 40, &[1.0; 4], &[1.0]);
+        s.basis = basis.clone();
+        let mut limits = Constraints {
+            u_min: vec![-20.0],
+            u_max: vec![20.0],
+            y_min: vec![-6.0, -inf, -inf, -inf],
+            y_max: vec![6.0, inf, inf, inf],
+            ..Default::default()
+        };
+        s.constraints = Some(limits.clone());
+        let x = [0.0, 0.0, 0.5, 0.0];
+        let mut hard = LinearMpc::new(pendulum(0.1), s.clone()).unwrap();
+        let status = hard.control(0.0, &x, &[0.0; 4], &[]).unwrap().stats.status;
+        assert_eq!(status, recede::qp::QpStatus::Infeasible, "basis {basis:?}");
+        limits.soft_outputs = Some(recede::linear::SoftPenalty::default());
+        s.constraints = Some(limits);
+        let mut soft = LinearMpc::new(pendulum(0.1), s).unwrap();
+        let out = soft.control(0.0, &x, &[0.0; 4], &[]).unwrap();
+        assert!(out.stats.status.is_solved(), "{:?}", out.stats.status);
+        assert!(out.stats.relaxed > 0 && out.stats.max_relaxation > 1e-3, "{:?}", out.stats);
+        assert!(peak(out.plan.iter().copied()) <= 20.0 + 1e-8);
+        // The relaxation is what the prediction exceeds the limit by (1e-6 ft).
+        let over = peak(out.predicted.iter().step_by(4).copied()) - 6.0;
+        assert!((over - out.stats.max_relaxation).abs() < 1e-6, "{over} vs {}", out.stats.max_relaxation);
+    }
+}

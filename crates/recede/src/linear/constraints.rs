@@ -242,7 +242,8 @@ impl QpStage {
             _ => None,
         };
         let n_out = out_rows.len();
-        let z_len = soft.as_ref().map_or(0, |(sp, _)| sp.n());
+        // The softened problem has the slacks after the n hard variables.
+        let z_len = soft.as_ref().map_or(0, |(sp, _)| sp.problem().n());
         Ok(QpStage {
             solver,
             soft,
