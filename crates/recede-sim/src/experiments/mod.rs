@@ -6,6 +6,7 @@
 use crate::error::{Result, SimError};
 use crate::report::Experiment;
 
+pub mod basis_ch4;
 pub mod common;
 pub mod linear_ch3;
 
@@ -56,6 +57,21 @@ pub fn registry() -> Vec<Entry> {
             id: "fig-3-10-12",
             about: "discrete controller with ZOH vs the same gain applied continuously",
             run: linear_ch3::fig_3_10_12,
+        },
+        Entry {
+            id: "table-4.1",
+            about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 20 (500 and 100,000 draws)",
+            run: basis_ch4::table_4_1,
+        },
+        Entry {
+            id: "table-4.2",
+            about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 40 (500 and 100,000 draws)",
+            run: basis_ch4::table_4_2,
+        },
+        Entry {
+            id: "table-4.3-basis",
+            about: "solve time of the constrained pendulum with a Legendre basis vs pulses, and the cost",
+            run: basis_ch4::table_4_3_basis,
         },
     ]
 }
