@@ -192,7 +192,9 @@ impl BasisSpec {
     /// ```
     /// use recede::basis::{Basis, BasisSpec};
     /// let b = Basis::new(&BasisSpec::pulses(4), 4, 2).unwrap();
-    /// assert!(b.is_identity());
+    /// // Columns input-major, rows time-major: a permutation of the pulses.
+    /// assert!(b.is_permutation() && !b.is_identity());
+    /// assert!(Basis::new(&BasisSpec::pulses(4), 4, 1).unwrap().is_identity());
     /// ```
     pub fn pulses(m: usize) -> Self {
         Self::new(BasisKind::Pulse, m)
@@ -284,6 +286,7 @@ pub struct Basis {
     /// `Phi_b^+` (n x m·nu): the transpose for orthonormal blocks.
     pinv: DMatrix<f64>,
     identity: bool,
+    permutation: bool,
     m: usize,
     nu: usize,
     counts: Vec<usize>,
@@ -352,10 +355,25 @@ impl Basis {
         };
         let identity =
             matrix.is_square() && matrix == DMatrix::identity(matrix.nrows(), matrix.ncols());
+        let unit = |v: &mut dyn Iterator<Item = f64>| {
+            let mut ones = 0;
+            for x in v {
+                if x == 1.0 {
+                    ones += 1;
+                } else if x != 0.0 {
+                    return false;
+                }
+            }
+            ones == 1
+        };
+        let permutation = matrix.is_square()
+            && matrix.column_iter().all(|c| unit(&mut c.iter().copied()))
+            && matrix.row_iter().all(|r| unit(&mut r.iter().copied()));
         Ok(Basis {
             matrix,
             pinv,
             identity,
+            permutation,
             m,
             nu,
             counts,
@@ -382,10 +400,19 @@ impl Basis {
     pub fn counts(&self) -> &[usize] {
         &self.counts
     }
-    /// True when the matrix is the identity (from [`Basis::new`]: every
-    /// count equals m).
+    /// True when the matrix is the identity: from [`Basis::new`], every
+    /// count equals m and there is one input.
     pub fn is_identity(&self) -> bool {
         self.identity
+    }
+
+    /// True when the matrix is a permutation of the identity: unit pulses in
+    /// another order. From [`Basis::new`] that is every count equal to m
+    /// (with several inputs the columns are input-major, the rows time-major).
+    /// Such a basis spans everything with the same pulses, so a controller
+    /// can decide `U` itself.
+    pub fn is_permutation(&self) -> bool {
+        self.permutation
     }
 
     /// The pseudoinverse `Phi_b^+` (n x m·nu); the transpose of

@@ -119,6 +119,17 @@ fn pulse_basis_is_exactly_the_plain_controller() {
             }
         }
     }
+    // Two inputs: the full-count matrix is a permutation, still the plain controller.
+    let model = two_input();
+    let mut base = settings(15, 10, &[1.0, 1.0], &[0.1, 0.1]);
+    base.constraints = Some(Constraints::input_limits(&[0.5, 0.5]));
+    let mut plain = LinearMpc::new(model.clone(), base.clone()).unwrap();
+    let want = closed_loop(&mut plain, &model, &[1.0, -0.5, 0.8], 15);
+    base.basis = Some(BasisSpec::pulses(10));
+    let mut mpc = LinearMpc::new(model.clone(), base).unwrap();
+    assert!(mpc.basis().is_none());
+    let d = max_diff(&closed_loop(&mut mpc, &model, &[1.0, -0.5, 0.8], 15), &want);
+    assert!(d <= 1e-12, "two inputs: {d}");
 }
 
 #[test]
@@ -405,10 +416,18 @@ fn soft_fallback_copies_the_augmented_solution() {
         let mut soft = LinearMpc::new(pendulum(0.1), s).unwrap();
         let out = soft.control(0.0, &x, &[0.0; 4], &[]).unwrap();
         assert!(out.stats.status.is_solved(), "{:?}", out.stats.status);
-        assert!(out.stats.relaxed > 0 && out.stats.max_relaxation > 1e-3, "{:?}", out.stats);
+        assert!(
+            out.stats.relaxed > 0 && out.stats.max_relaxation > 1e-3,
+            "{:?}",
+            out.stats
+        );
         assert!(peak(out.plan.iter().copied()) <= 20.0 + 1e-8);
         // The relaxation is what the prediction exceeds the limit by (1e-6 ft).
         let over = peak(out.predicted.iter().step_by(4).copied()) - 6.0;
-        assert!((over - out.stats.max_relaxation).abs() < 1e-6, "{over} vs {}", out.stats.max_relaxation);
+        assert!(
+            (over - out.stats.max_relaxation).abs() < 1e-6,
+            "{over} vs {}",
+            out.stats.max_relaxation
+        );
     }
 }

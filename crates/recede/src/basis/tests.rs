@@ -505,3 +505,24 @@ fn ratio_statistics_match_a_direct_loop() {
     assert!(cost_ratio_stats(&DMatrix::zeros(3, 4), 10, 0).is_err());
     assert!(cost_ratio_stats(&phi, 0, 0).is_err());
 }
+
+#[test]
+fn full_counts_with_two_inputs_expand_like_the_matrix() {
+    // Regression: a full count for every input was treated as the identity,
+    // so expand copied the coefficients; with two inputs the matrix is a
+    // permutation (columns input-major, rows time-major). expand must equal
+    // the matrix product exactly (one nonzero per row).
+    let b = Basis::new(&BasisSpec::pulses(3), 3, 2).unwrap();
+    assert!(b.is_permutation() && !b.is_identity());
+    let c = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+    let mut u = [0.0; 6];
+    b.expand(&c, &mut u).unwrap();
+    // u(i) = [input 0 coefficient i, input 1 coefficient i].
+    assert_eq!(u, [1.0, 4.0, 2.0, 5.0, 3.0, 6.0]);
+    let want = b.matrix() * nalgebra::DVector::from_column_slice(&c);
+    assert_eq!(u.as_slice(), want.as_slice());
+    let legendre = Basis::new(&BasisSpec::new(BasisKind::Legendre, 3), 3, 1).unwrap();
+    assert!(legendre.is_identity() && legendre.is_permutation());
+    let partial = Basis::new(&BasisSpec::new(BasisKind::Legendre, 2), 3, 1).unwrap();
+    assert!(!partial.is_identity() && !partial.is_permutation());
+}

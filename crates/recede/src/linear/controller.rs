@@ -215,8 +215,9 @@ impl LinearMpc {
             },
             Some(k) => prestabilized(&model, k, l, m)?,
         };
-        // The identity basis is left out, so pulses are the plain controller exactly.
-        let basis = basis.filter(|b| !b.is_identity());
+        // Pulses (the identity, or with several inputs a permutation of it)
+        // are left out, so they are the plain controller exactly.
+        let basis = basis.filter(|b| !b.is_permutation());
         let (g, gu) = match &basis {
             Some(b) => {
                 if (b.m(), b.nu()) != (m, nu) {
