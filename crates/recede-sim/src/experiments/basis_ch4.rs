@@ -135,6 +135,8 @@ fn ratio_table(id: &str, title: &str, m: usize, thesis_rows: &[[f64; 3]; 5]) -> 
     let mut thesis = Map::new();
     let mut rows = Vec::new();
     let mut worst_poly_z = 0.0f64;
+    // Per column (n/m), the z of the four thesis polynomial entries.
+    let mut poly_z: Vec<Vec<f64>> = vec![Vec::new(); FRACTIONS.len()];
     let mut fourier_z = Vec::new();
     let mut fig_panel = Panel::new(
         format!("Cost ratio, m = {m} (lines: 100,000-draw means; markers: thesis)"),
@@ -164,6 +166,7 @@ fn ratio_table(id: &str, title: &str, m: usize, thesis_rows: &[[f64; 3]; 5]) -> 
             let z = (want[j] - c.big.mean) / se[j];
             if kind.is_polynomial() {
                 worst_poly_z = worst_poly_z.max(z.abs());
+                poly_z[j].push(z);
             } else {
                 fourier_z.push(z);
             }
@@ -208,10 +211,25 @@ fn ratio_table(id: &str, title: &str, m: usize, thesis_rows: &[[f64; 3]; 5]) -> 
         format!(
             "Polynomial families: orthonormalised (Arnoldi QR of each block), all four span the \
              polynomials of degree < n on m equispaced points, so on the same draws they give the \
-             same ratio to round-off; the thesis's small differences between them are the noise of \
-             500 draws. Every thesis polynomial entry is within {worst_poly_z:.1} standard errors \
-             of a 500-draw mean (standard error from the 100,000-draw standard deviation / sqrt(500)) \
-             of our 100,000-draw mean."
+             same ratio to round-off, and the thesis's small differences between them can only be \
+             the noise of separate 500-draw sets (or round-off of its raw columns). The thesis \
+             entries against our 100,000-draw mean, in standard errors of a 500-draw mean \
+             (z, standard error = 100,000-draw standard deviation / sqrt(500)): {}. Entries with |z| < 3 \
+             are what a 500-draw mean of our ratio gives; {} of the 12 have |z| > 3, \
+             more than the draw noise (the thesis lower in {} of them). A ratio of mean costs instead of the mean of ratios does not close that gap (checked during \
+             development); we have no explanation for it.",
+            FRACTIONS
+                .iter()
+                .zip(&poly_z)
+                .map(|(f, z)| {
+                    let lo = z.iter().copied().fold(f64::INFINITY, f64::min);
+                    let hi = z.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    format!("n/m = {:.0} %: z from {lo:+.1} to {hi:+.1}", f * 100.0)
+                })
+                .collect::<Vec<_>>()
+                .join("; "),
+            poly_z.iter().flatten().filter(|z| z.abs() > 3.0).count(),
+            poly_z.iter().flatten().filter(|&&z| z < -3.0).count()
         ),
         format!(
             "Fourier: not reproduced. With the columns and closed grid of D.3 (x from -pi to pi, both \
@@ -564,8 +582,8 @@ pub fn table_4_3_basis() -> Result<Experiment> {
                     "Every basis size kept the pendulum upright.".to_string()
                 } else {
                     format!(
-                        "With n = {} the pendulum falls (|theta| above 0.5 rad after 2 s) although \
-                         every QP was solved: a low-degree polynomial over the 4 s horizon cannot \
+                        "With n = {} the pendulum falls (|theta| above 0.5 rad after 2 s) with its \
+                         QPs solved (see unsolved steps): a low-degree polynomial over the 4 s horizon cannot \
                          shape the hard stop at the cart limit, and the constrained optimum in that \
                          small space gives up the angle. The built-in and the Clarabel backend give \
                          the same trajectory there (checked at n = 10 and 8 during development), so \
