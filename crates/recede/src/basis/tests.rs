@@ -16,6 +16,9 @@ fn gram_error(q: &DMatrix<f64>) -> f64 {
 
 #[test]
 fn every_family_is_orthonormal_after_orthonormalisation() {
+    // Q'Q = I to 1e-12: two passes of Gram-Schmidt (or Householder) leave
+    // O(n eps) ~ 1e-14 departures at n <= 40; 1e-12 is round-off with margin.
+    // Move blocks are exact 0/1 columns scaled by 1/sqrt(len): 1e-15.
     let mut kinds: Vec<BasisKind> = POLYS.to_vec();
     kinds.push(BasisKind::Fourier);
     for kind in &kinds {
@@ -106,7 +109,8 @@ fn grids_follow_d3() {
 #[test]
 fn orthonormalisation_is_the_qr_of_the_raw_columns() {
     // Where Householder QR of the raw block is accurate (Legendre, Chebyshev
-    // at moderate n), the Arnoldi Q agrees with it (positive diag(R)).
+    // at moderate n), the Arnoldi Q agrees with it (positive diag(R)), to
+    // 1e-10: the raw block's condition number (~1e3 at n = 10) times eps.
     for kind in [BasisKind::Legendre, BasisKind::Chebyshev] {
         let raw = raw_columns(&kind, 20, 10).unwrap();
         let qr = raw.qr();
@@ -123,6 +127,8 @@ fn orthonormalisation_is_the_qr_of_the_raw_columns() {
 
 #[test]
 fn polynomial_families_span_the_same_space() {
+    // Equal projectors Q Q' to 1e-10: each Q is orthonormal to 1e-12, and
+    // the projector of a 30-dimensional subspace sums 30 such terms.
     for (m, n) in [(20, 5), (20, 15), (40, 30)] {
         let p = orthonormal_columns(&BasisKind::Legendre, m, n).unwrap();
         let proj = &p * p.transpose();
@@ -136,7 +142,8 @@ fn polynomial_families_span_the_same_space() {
 
 #[test]
 fn full_count_spans_everything() {
-    // With n = m every polynomial family spans R^m: projection = I.
+    // With n = m every polynomial family spans R^m: projection = I, to 1e-9
+    // (m = 40 Arnoldi steps; the last columns are the least accurate).
     for kind in &POLYS {
         for m in [5, 20, 40] {
             let q = orthonormal_columns(kind, m, m).unwrap();
@@ -369,6 +376,9 @@ fn project_expand_and_columns_agree_with_the_matrix() {
 
 #[test]
 fn full_count_gives_cost_ratio_one() {
+    // Through the public API a full count is the identity (D.3), so this is
+    // the plumbing check (1e-9: two SVD solves); see
+    // full_span_bases_give_cost_ratio_one for genuinely different bases.
     let e: Vec<f64> = (0..12).map(|i| ((i * 7) % 5) as f64 / 5.0).collect();
     let mut kinds: Vec<BasisKind> = POLYS.to_vec();
     kinds.extend([BasisKind::Fourier, BasisKind::Pulse]);
@@ -388,6 +398,7 @@ fn full_count_gives_cost_ratio_one() {
 
 #[test]
 fn polynomial_families_give_equal_cost_ratios() {
+    // Same span and same draws: the ratios differ by round-off only (1e-10).
     for (m, frac) in [(20, 0.75), (20, 0.25), (40, 0.5)] {
         let r0 = mean_cost_ratio(&BasisKind::Legendre, m, frac, 200, 3).unwrap();
         for kind in &POLYS[1..] {
