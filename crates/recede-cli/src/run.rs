@@ -3,14 +3,41 @@
 use anyhow::{Context, Result};
 use recede_sim::output::write_csv;
 use recede_sim::plot::time_series_figure;
+use recede_sim::qpseq::QpRecorder;
 use recede_sim::scenario::Scenario;
-use recede_sim::sim::{simulate, SimResult};
+use recede_sim::sim::{simulate_observed, SimResult};
 use std::path::Path;
 
-pub fn run(path: &Path, out: &Path) -> Result<()> {
+pub fn run(path: &Path, out: &Path, record_qp: Option<&Path>) -> Result<()> {
     let (sc, src) = Scenario::load(path)?;
     let mut b = sc.build(&src, path)?;
-    let res = simulate(b.plant.as_mut(), b.controller.as_mut(), b.reference.as_ref(), b.duration)?;
+    let mut recorder = QpRecorder::default();
+    let res = simulate_observed(
+        b.plant.as_mut(),
+        b.controller.as_mut(),
+        b.reference.as_ref(),
+        b.duration,
+        &mut |_, c| match (record_qp, c.last_qp()) {
+            (Some(_), Some(qp)) => recorder.push(&qp),
+            _ => Ok(()),
+        },
+    )?;
+    if let Some(file) = record_qp {
+        let n = recorder.len();
+        let seq = recorder.finish().with_context(|| {
+            format!(
+                "--record-qp: the controller of {} solved no QP (it is unconstrained; add [controller.constraints])",
+                path.display()
+            )
+        })?;
+        seq.save(file)?;
+        println!(
+            "recorded {n} QP(s) of {} variables and {} rows to {}",
+            seq.n(),
+            seq.m(),
+            file.display()
+        );
+    }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let csv = out.join(format!("{}.csv", sc.name()));
     write_csv(&csv, &res, &b.state_names, &b.input_names)?;
@@ -18,11 +45,17 @@ pub fn run(path: &Path, out: &Path) -> Result<()> {
         .state_names
         .iter()
         .enumerate()
-        .map(|(i, n)| (n.clone(), n.clone(), vec![(n.clone(), SimResult::column(&res.x, i))]))
+        .map(|(i, n)| {
+            (
+                n.clone(),
+                n.clone(),
+                vec![(n.clone(), SimResult::column(&res.x, i))],
+            )
+        })
         .collect();
     let fig = time_series_figure(
-        &format!("{}-states", sc.name()),
-        &format!("{}: states", sc.name()),
+        format!("{}-states", sc.name()),
+        format!("{}: states", sc.name()),
         &res.t,
         states,
     );
@@ -31,11 +64,17 @@ pub fn run(path: &Path, out: &Path) -> Result<()> {
         .input_names
         .iter()
         .enumerate()
-        .map(|(i, n)| (n.clone(), n.clone(), vec![(n.clone(), SimResult::column(&res.u, i))]))
+        .map(|(i, n)| {
+            (
+                n.clone(),
+                n.clone(),
+                vec![(n.clone(), SimResult::column(&res.u, i))],
+            )
+        })
         .collect();
     let fig = time_series_figure(
-        &format!("{}-inputs", sc.name()),
-        &format!("{}: inputs", sc.name()),
+        format!("{}-inputs", sc.name()),
+        format!("{}: inputs", sc.name()),
         &res.t,
         inputs,
     );

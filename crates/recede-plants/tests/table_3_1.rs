@@ -1,5 +1,6 @@
 //! Table 3.1 of the thesis: open- and closed-loop poles of the linear MPC
 //! pendulum at Ts = 0.1 s, Q = I4, R = 1, l = m = 40.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use recede::linear::{LinearMpc, LinearMpcSettings, Weights};
 use recede_plants::pendulum::Pendulum;

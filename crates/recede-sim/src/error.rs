@@ -89,6 +89,14 @@ pub enum SimError {
         /// What went wrong (with the record number where known).
         reason: String,
     },
+    /// A recorded QP-sequence file (`mpc-qp-sequence/v1`) is malformed.
+    #[error("{}: QP sequence: {reason}", path.display())]
+    QpFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong (which QP, which field).
+        reason: String,
+    },
 }
 
 impl SimError {

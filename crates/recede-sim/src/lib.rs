@@ -8,11 +8,13 @@
 //! one error type.
 #![deny(missing_docs)]
 
+pub mod bench;
 pub mod error;
 pub mod experiments;
 pub mod output;
 pub mod plant;
 pub mod plot;
+pub mod qpseq;
 pub mod report;
 pub mod scenario;
 pub mod sim;

@@ -1,7 +1,8 @@
 //! The [`Plant`]: the "true" system the simulator drives. It has its own,
 //! finer integrator and is never the controller's predictor.
 
-use recede::Dynamics;
+use recede::integrate::{Integrator, Rk4};
+use recede::{check, Dynamics, MpcError};
 
 /// A plant that can be advanced under a zero-order-held input.
 pub trait Plant: Send {
@@ -18,63 +19,55 @@ pub trait Plant: Send {
     /// Overwrites the true state (initial conditions).
     fn set_state(&mut self, x: &[f64]);
     /// Advances the plant by `dt` seconds with `u` held constant.
-    fn advance(&mut self, t: f64, dt: f64, u: &[f64]);
+    ///
+    /// # Errors
+    /// [`MpcError`] if `u` has the wrong length or `dt` is not positive and finite.
+    fn advance(&mut self, t: f64, dt: f64, u: &[f64]) -> recede::Result<()>;
     /// What the controller sees (sensors); default: the true state.
     fn measure(&self, y: &mut [f64]) {
         y.copy_from_slice(&self.state()[..y.len()]);
     }
 }
 
-/// A plant simulated from a [`Dynamics`] model by classic RK4 with a fixed
-/// internal step no longer than `max_step` (finer than the controller's Ts).
+/// A plant simulated from a [`Dynamics`] model by classic RK4
+/// ([`recede::integrate::Rk4`]) with a fixed internal step no longer than
+/// `max_step` (finer than the controller's Ts).
 #[derive(Debug, Clone)]
 pub struct SimulatedPlant<D> {
     model: D,
     x: Vec<f64>,
     max_step: f64,
-    k: [Vec<f64>; 4],
-    tmp: Vec<f64>,
+    rk4: Rk4,
 }
 
 impl<D: Dynamics + Send> SimulatedPlant<D> {
     /// A plant at state `x0` integrated with steps of at most `max_step` seconds.
-    pub fn new(model: D, x0: &[f64], max_step: f64) -> Self {
+    ///
+    /// # Errors
+    /// [`MpcError::Dimension`] if `x0` does not have `model.nx()` entries,
+    /// [`MpcError::NonFinite`] if it is not finite, [`MpcError::Setting`] if
+    /// `max_step` is not positive and finite.
+    pub fn new(model: D, x0: &[f64], max_step: f64) -> recede::Result<Self> {
         let nx = model.nx();
-        let z = vec![0.0; nx];
-        SimulatedPlant {
+        check::len("initial state", x0, nx)?;
+        check::finite("initial state", x0)?;
+        if !(max_step > 0.0 && max_step.is_finite()) {
+            return Err(MpcError::setting(
+                "max_step",
+                format!("the plant's integration step must be positive and finite, got {max_step}"),
+            ));
+        }
+        Ok(SimulatedPlant {
             model,
             x: x0.to_vec(),
             max_step,
-            k: [z.clone(), z.clone(), z.clone(), z.clone()],
-            tmp: z,
-        }
+            rk4: Rk4::new(nx),
+        })
     }
 
     /// The model.
     pub fn model(&self) -> &D {
         &self.model
-    }
-
-    fn rk4(&mut self, t: f64, h: f64, u: &[f64]) {
-        let v: [f64; 0] = [];
-        let n = self.x.len();
-        let [k1, k2, k3, k4] = &mut self.k;
-        self.model.rhs(t, &self.x, u, &v, k1);
-        for i in 0..n {
-            self.tmp[i] = self.x[i] + 0.5 * h * k1[i];
-        }
-        self.model.rhs(t + 0.5 * h, &self.tmp, u, &v, k2);
-        for i in 0..n {
-            self.tmp[i] = self.x[i] + 0.5 * h * k2[i];
-        }
-        self.model.rhs(t + 0.5 * h, &self.tmp, u, &v, k3);
-        for i in 0..n {
-            self.tmp[i] = self.x[i] + h * k3[i];
-        }
-        self.model.rhs(t + h, &self.tmp, u, &v, k4);
-        for i in 0..n {
-            self.x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        }
     }
 }
 
@@ -91,11 +84,19 @@ impl<D: Dynamics + Send> Plant for SimulatedPlant<D> {
     fn set_state(&mut self, x: &[f64]) {
         self.x.copy_from_slice(x);
     }
-    fn advance(&mut self, t: f64, dt: f64, u: &[f64]) {
+    fn advance(&mut self, t: f64, dt: f64, u: &[f64]) -> recede::Result<()> {
+        if !(dt > 0.0 && dt.is_finite()) {
+            return Err(MpcError::setting(
+                "dt",
+                format!("a plant advances by a positive, finite time, got {dt}"),
+            ));
+        }
         let steps = (dt / self.max_step).ceil().max(1.0) as usize;
         let h = dt / steps as f64;
         for i in 0..steps {
-            self.rk4(t + i as f64 * h, h, u);
+            self.rk4
+                .step(&self.model, t + i as f64 * h, h, &mut self.x, u, &[])?;
         }
+        Ok(())
     }
 }

@@ -70,8 +70,8 @@ impl SimResult {
 /// Runs `controller` against `plant` for `duration` seconds from the plant's
 /// current state. The controller's horizon and `Ts` come from the controller.
 ///
-/// A per-step hook `observe(k, t, u_applied)` is not offered; everything is
-/// recorded in the [`SimResult`].
+/// Everything is recorded in the [`SimResult`]; [`simulate_observed`] also
+/// shows the controller to a callback after every control step.
 ///
 /// # Errors
 /// Controller errors (dimension mismatches between plant and controller, NaN
@@ -81,6 +81,21 @@ pub fn simulate(
     controller: &mut dyn Controller,
     reference: &dyn Reference,
     duration: f64,
+) -> Result<SimResult> {
+    simulate_observed(plant, controller, reference, duration, &mut |_, _| Ok(()))
+}
+
+/// As [`simulate`], calling `observe(t, controller)` after every control step
+/// (e.g. to record the QP the controller just solved, [`Controller::last_qp`]).
+///
+/// # Errors
+/// As [`simulate`], and the first error `observe` returns.
+pub fn simulate_observed(
+    plant: &mut dyn Plant,
+    controller: &mut dyn Controller,
+    reference: &dyn Reference,
+    duration: f64,
+    observe: &mut dyn FnMut(f64, &dyn Controller) -> Result<()>,
 ) -> Result<SimResult> {
     let ts = controller.dt();
     let (ny, nu) = (plant.ny(), plant.nu());
@@ -128,6 +143,7 @@ pub fn simulate(
             }
             res.max_relaxation = res.max_relaxation.max(out.stats.max_relaxation);
             next = 0;
+            observe(t, controller)?;
         } else {
             res.solve_time.push(f64::NAN);
             res.iterations.push(0);
@@ -136,7 +152,9 @@ pub fn simulate(
         res.u.push(u.to_vec());
         next += 1;
         if k < steps {
-            plant.advance(t, ts, u);
+            plant
+                .advance(t, ts, u)
+                .map_err(|e| crate::error::SimError::At { t, source: e })?;
         }
     }
     Ok(res)

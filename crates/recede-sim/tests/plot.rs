@@ -1,4 +1,5 @@
 //! Integration tests of the SVG writer on imperfect data.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::path::PathBuf;
 

@@ -1,5 +1,6 @@
 //! Integration tests of the report writer: schema of results.json, the
 //! HTML page, and merging with an existing report.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::path::PathBuf;
 

@@ -3,6 +3,7 @@
 //! built-in solver against the peer backends.
 //!
 //! `cargo bench -p recede --bench qp` (add `--features osqp` for OSQP).
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{DMatrix, DVector};

@@ -3,6 +3,7 @@
 //!
 //! The thesis values are printed to 3 decimals, so poles are compared to
 //! 1e-3 (half a unit in the last printed place, plus the OCR's rounding).
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use nalgebra::{dmatrix, DMatrix};
 use recede::analysis::{closed_loop_poles, dlqr, margins, poles, FreqGrid, SisoDiscrete};

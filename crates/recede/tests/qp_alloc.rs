@@ -1,5 +1,6 @@
 //! A solve of the built-in QP solver does not allocate: a counting global
 //! allocator around `update_linear`, `update_bounds` and `solve`.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 #![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition
 
 mod common;

@@ -1,5 +1,6 @@
 //! Targeted tests of the built-in dense solver: warm start, bad input,
 //! degenerate cases, soft constraints, backend selection.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod common;
 

@@ -1,5 +1,6 @@
 //! Property tests of the built-in dense QP solver: KKT conditions, agreement
 //! with Clarabel, infeasibility detection, on seeded random problems.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod common;
 

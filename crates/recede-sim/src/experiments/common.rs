@@ -35,8 +35,11 @@ pub fn pendulum_mpc(ts: f64, l: usize) -> Result<LinearMpc> {
 }
 
 /// The nonlinear pendulum at `x0`, integrated with RK4 at `ts / 20`.
-pub fn pendulum_plant(x0: &[f64], ts: f64) -> SimulatedPlant<Pendulum> {
-    SimulatedPlant::new(pendulum(), x0, ts / 20.0)
+///
+/// # Errors
+/// [`recede::MpcError`] for a wrong-length or non-finite `x0` or a bad `ts`.
+pub fn pendulum_plant(x0: &[f64], ts: f64) -> Result<SimulatedPlant<Pendulum>> {
+    Ok(SimulatedPlant::new(pendulum(), x0, ts / 20.0)?)
 }
 
 /// Runs `mpc` on the nonlinear pendulum from `theta0` (rad) for `duration` s
@@ -44,8 +47,12 @@ pub fn pendulum_plant(x0: &[f64], ts: f64) -> SimulatedPlant<Pendulum> {
 ///
 /// # Errors
 /// Simulation errors.
-pub fn run_pendulum(mpc: &mut dyn recede::Controller, theta0: f64, duration: f64) -> Result<SimResult> {
-    let mut plant = pendulum_plant(&[0.0, 0.0, theta0, 0.0], mpc.dt());
+pub fn run_pendulum(
+    mpc: &mut dyn recede::Controller,
+    theta0: f64,
+    duration: f64,
+) -> Result<SimResult> {
+    let mut plant = pendulum_plant(&[0.0, 0.0, theta0, 0.0], mpc.dt())?;
     let reference = Constant(vec![0.0; 4]);
     simulate(&mut plant as &mut dyn Plant, mpc, &reference, duration)
 }

@@ -7,6 +7,7 @@ use crate::error::{Result, SimError};
 use crate::report::Experiment;
 
 pub mod common;
+pub mod constrained;
 pub mod linear_ch3;
 
 /// An experiment: its ID and the function that runs it.
@@ -56,6 +57,21 @@ pub fn registry() -> Vec<Entry> {
             id: "fig-3-10-12",
             about: "discrete controller with ZOH vs the same gain applied continuously",
             run: linear_ch3::fig_3_10_12,
+        },
+        Entry {
+            id: "fig-3-13-15",
+            about: "constrained linear MPC with |x| <= 12, 10, 8, 6 ft",
+            run: constrained::fig_3_13_15,
+        },
+        Entry {
+            id: "table-4.3",
+            about: "QP time per step against the size of U, every backend; cond(H) with/without pre-stabilisation",
+            run: constrained::table_4_3,
+        },
+        Entry {
+            id: "fig-4-1",
+            about: "Table 4.3 on log axes with an O(n^2) slope",
+            run: constrained::fig_4_1,
         },
     ]
 }

@@ -378,6 +378,9 @@ impl SecondOrderIntegrator for Pc4Second {
 /// A second-order method chosen at run time (from an
 /// [`IntegratorKind`](super::IntegratorKind)), dispatched statically.
 #[derive(Debug, Clone, PartialEq)]
+// Built once per predictor and never moved in a hot loop: the size difference
+// between the variants costs nothing, boxing would add an indirection per step.
+#[allow(clippy::large_enum_variant)]
 pub enum AnySecondOrder {
     /// [`Euler2`].
     Euler2(Euler2),

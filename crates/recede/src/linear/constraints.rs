@@ -5,7 +5,10 @@
 use super::cost::Formulation;
 use crate::check;
 use crate::error::{MpcError, Result};
-use crate::qp::{make_solver, Backend, QpProblem, QpSolver, QpStatus, SoftRow, SoftenedProblem};
+use crate::qp::{
+    make_solver, Backend, ConstraintKind, ConstraintRef, QpProblem, QpSolver, QpStatus, SoftRow,
+    SoftenedProblem,
+};
 use nalgebra::{DMatrix, DVector};
 
 /// Limits of a constrained controller. An empty vector means "no limit";
@@ -149,6 +152,18 @@ pub(crate) struct QpStage {
     z_soft: Vec<f64>,
     relax: Vec<f64>,
     nu: usize,
+    /// Time shift of the horizon between solves, in output (`applied ny`)
+    /// and input (`applied nu`) entries.
+    shift_y: usize,
+    shift_u: usize,
+    /// Row of the QP of output entry `i` (`usize::MAX`: no row), and of input
+    /// and rate entries.
+    out_pos: Vec<usize>,
+    in_pos: Vec<usize>,
+    rate_pos: Vec<usize>,
+    /// The last active set and its time-shifted image (capacity nz).
+    active: Vec<ConstraintRef>,
+    shifted: Vec<ConstraintRef>,
 }
 
 impl std::fmt::Debug for QpStage {
@@ -163,7 +178,13 @@ impl std::fmt::Debug for QpStage {
 }
 
 impl QpStage {
-    pub(crate) fn new(form: &Formulation, c: &Constraints, l: usize, m: usize) -> Result<Self> {
+    pub(crate) fn new(
+        form: &Formulation,
+        c: &Constraints,
+        l: usize,
+        m: usize,
+        applied: usize,
+    ) -> Result<Self> {
         let nz = form.nz();
         let ny = form.g.nrows() / l;
         let nu = form.gu.nrows() / m;
@@ -175,9 +196,8 @@ impl QpStage {
         let u_hi = tile(&c.u_max, nu, m, f64::INFINITY);
         let du_lo = tile(&c.du_min, nu, m, f64::NEG_INFINITY);
         let du_hi = tile(&c.du_max, nu, m, f64::INFINITY);
-        let bounded = |lo: &DVector<f64>, hi: &DVector<f64>, i: usize| {
-            lo[i].is_finite() || hi[i].is_finite()
-        };
+        let bounded =
+            |lo: &DVector<f64>, hi: &DVector<f64>, i: usize| lo[i].is_finite() || hi[i].is_finite();
         // Output rows the controls can move (a zero row of G, e.g. y(k) with
         // D = 0, is either satisfied or infeasible whatever U is: dropped).
         let out_rows: Vec<usize> = (0..l * ny)
@@ -188,7 +208,9 @@ impl QpStage {
         } else {
             (0..m * nu).filter(|&i| bounded(&u_lo, &u_hi, i)).collect()
         };
-        let rate_rows: Vec<usize> = (0..m * nu).filter(|&i| bounded(&du_lo, &du_hi, i)).collect();
+        let rate_rows: Vec<usize> = (0..m * nu)
+            .filter(|&i| bounded(&du_lo, &du_hi, i))
+            .collect();
         let gamma = super::condense::difference_matrix(nu, m);
         let gamma_gu = &gamma * &form.gu;
         let nrows = out_rows.len() + in_rows.len() + rate_rows.len();
@@ -241,8 +263,18 @@ impl QpStage {
             }
             _ => None,
         };
+        let position = |rows: &[usize], len: usize, offset: usize| {
+            let mut pos = vec![usize::MAX; len];
+            for (r, &i) in rows.iter().enumerate() {
+                pos[i] = offset + r;
+            }
+            pos
+        };
+        let out_pos = position(&out_rows, l * ny, 0);
+        let in_pos = position(&in_rows, m * nu, out_rows.len());
+        let rate_pos = position(&rate_rows, m * nu, out_rows.len() + in_rows.len());
         let n_out = out_rows.len();
-        let z_len = soft.as_ref().map_or(0, |(sp, _)| sp.n());
+        let z_len = soft.as_ref().map_or(0, |(sp, _)| sp.problem().n());
         Ok(QpStage {
             solver,
             soft,
@@ -272,6 +304,13 @@ impl QpStage {
             z_soft: vec![0.0; z_len],
             relax: vec![0.0; n_out],
             nu,
+            shift_y: applied * ny,
+            shift_u: applied * nu,
+            out_pos,
+            in_pos,
+            rate_pos,
+            active: Vec::with_capacity(nz + nrows),
+            shifted: Vec::with_capacity(nz + nrows),
         })
     }
 
@@ -283,6 +322,46 @@ impl QpStage {
     /// The backend's name.
     pub(crate) fn backend(&self) -> &'static str {
         self.solver.name()
+    }
+
+    /// Maps the active set of the last solve one step ahead in time: the
+    /// constraint on entry `i` of the horizon becomes the one on entry
+    /// `i - shift`; constraints on the entries that leave the horizon are
+    /// dropped. This is the active-set half of the shifted warm start (3.43).
+    fn shift_active_set(&mut self) {
+        self.solver.active_set_into(&mut self.active);
+        self.shifted.clear();
+        let n_out = self.out_rows.len();
+        let n_in = self.in_rows.len();
+        for c in &self.active {
+            let moved = match c.kind {
+                ConstraintKind::Bound => c.index.checked_sub(self.shift_u),
+                ConstraintKind::Row => {
+                    let r = c.index;
+                    let (rows, pos, shift) = if r < n_out {
+                        (&self.out_rows, &self.out_pos, self.shift_y)
+                    } else if r < n_out + n_in {
+                        (&self.in_rows, &self.in_pos, self.shift_u)
+                    } else {
+                        (&self.rate_rows, &self.rate_pos, self.shift_u)
+                    };
+                    let first = if r < n_out {
+                        0
+                    } else if r < n_out + n_in {
+                        n_out
+                    } else {
+                        n_out + n_in
+                    };
+                    rows.get(r - first)
+                        .and_then(|&i| i.checked_sub(shift))
+                        .map(|i| pos[i])
+                        .filter(|&p| p != usize::MAX)
+                }
+            };
+            if let Some(index) = moved {
+                self.shifted.push(ConstraintRef { index, ..*c });
+            }
+        }
     }
 
     /// Forms `f` and the bounds for this step and solves; writes `z`.
@@ -331,7 +410,9 @@ impl QpStage {
             self.bu.as_slice(),
         )?;
         self.solver.warm_start(warm);
+        self.solver.set_active_set(&self.shifted);
         let info = self.solver.solve();
+        self.shift_active_set();
         let mut out = QpOutcome {
             status: info.status,
             iterations: info.iterations,

@@ -25,8 +25,9 @@ use nalgebra::DMatrix;
 #[serde(default)]
 pub struct ClarabelSettings {
     /// Absolute and relative duality-gap tolerance and feasibility tolerance
-    /// (`tol_gap_abs`, `tol_gap_rel`, `tol_feas`). Default `1e-10`, tighter
-    /// than Clarabel's `1e-8` so that it can serve as a reference.
+    /// (`tol_gap_abs`, `tol_gap_rel`, `tol_feas`). Default `1e-8`, Clarabel's
+    /// own default, so that benchmarks compare it as users run it; tighten it
+    /// when Clarabel serves as a reference solution.
     pub tol: f64,
     /// Iteration limit. Default `200`.
     pub max_iter: u32,
@@ -37,7 +38,7 @@ pub struct ClarabelSettings {
 impl Default for ClarabelSettings {
     fn default() -> Self {
         ClarabelSettings {
-            tol: 1e-10,
+            tol: 1e-8,
             max_iter: 200,
             verbose: false,
         }

@@ -26,7 +26,7 @@ pub mod soft;
 pub use backend::{make_solver, Backend};
 #[cfg(feature = "clarabel")]
 pub use clarabel::{ClarabelSettings, ClarabelSolver};
-pub use dense::{DenseSettings, DenseSolver, Infeasibility};
+pub use dense::{ConstraintKind, ConstraintRef, DenseSettings, DenseSolver, Infeasibility, Side};
 pub use kkt::{kkt_residuals, KktResiduals};
 #[cfg(feature = "osqp")]
 pub use osqp::{OsqpSettings, OsqpSolver};
@@ -172,6 +172,18 @@ pub trait QpSolver: Send {
 
     /// The primal solution of the last solve.
     fn solution(&self) -> &[f64];
+
+    /// The working (active) set of the last solve, written into `out`
+    /// (cleared first). Solvers without one (interior point, ADMM) leave it empty.
+    fn active_set_into(&self, out: &mut Vec<ConstraintRef>) {
+        out.clear();
+    }
+
+    /// Starts the next solve from this working set instead of the previous
+    /// one (e.g. the previous active set shifted by one sample in time, which
+    /// the caller knows and the solver does not). Dependent constraints and
+    /// infinite sides are skipped. Solvers without a working set ignore it.
+    fn set_active_set(&mut self, _active: &[ConstraintRef]) {}
 
     /// Lagrange multipliers of the last solve: first the n simple bounds, then
     /// the m rows. Sign convention: positive for an active upper bound,

@@ -32,7 +32,10 @@
 //! previous active constraints are re-added in order to the new factorisation
 //! (dependent ones are skipped). The primal hint [`crate::qp::QpSolver::warm_start`]
 //! is ignored: a dual method cannot start from an arbitrary primal point, and
-//! the active set already carries the information. [`DenseSolver::reset`] or
+//! the active set already carries the information. A caller that knows how
+//! the constraints move between solves (an MPC shifts its horizon by one
+//! sample, so yesterday's row `i + ny` is today's row `i`) passes the mapped
+//! set with [`crate::qp::QpSolver::set_active_set`]. [`DenseSolver::reset`] or
 //! [`DenseSettings::warm_start`] `= false` give cold starts.
 
 mod factor;
@@ -228,6 +231,16 @@ impl DenseSolver {
         self.active.iter().map(|&c| self.constraint_ref(c))
     }
 
+    /// The internal id `2 k + side` of a constraint (`None` if out of range).
+    fn constraint_id(&self, c: &ConstraintRef) -> Option<usize> {
+        let k = match c.kind {
+            ConstraintKind::Bound if c.index < self.n => c.index,
+            ConstraintKind::Row if c.index < self.m => self.n + c.index,
+            _ => return None,
+        };
+        Some(2 * k + usize::from(c.side == Side::Upper))
+    }
+
     fn constraint_ref(&self, c: usize) -> ConstraintRef {
         let k = c >> 1;
         let side = if c & 1 == 0 { Side::Lower } else { Side::Upper };
@@ -304,10 +317,16 @@ impl DenseSolver {
     fn readd_previous(&mut self) {
         self.prev.clear();
         self.prev.extend_from_slice(&self.active);
+        self.readd_prev();
+    }
+
+    /// Resets and adds the constraints of `self.prev` in order, skipping
+    /// repeated, dependent and infinite-sided ones.
+    fn readd_prev(&mut self) {
         self.reset();
         for idx in 0..self.prev.len() {
             let c = self.prev[idx];
-            if !self.side_finite(c) {
+            if !self.side_finite(c) || self.is_active[c >> 1] || self.fac.q >= self.n {
                 continue;
             }
             self.compute_d(c);
@@ -380,6 +399,26 @@ impl QpSolver for DenseSolver {
 
     fn warm_start(&mut self, _x: &[f64]) {
         // Ignored by design: see the module docs.
+    }
+
+    fn active_set_into(&self, out: &mut Vec<ConstraintRef>) {
+        out.clear();
+        out.extend(self.active_set());
+    }
+
+    fn set_active_set(&mut self, active: &[ConstraintRef]) {
+        // `prev` has capacity n; a working set never holds more than n
+        // independent constraints, so longer hints are cut (no allocation).
+        self.prev.clear();
+        for c in active {
+            if self.prev.len() == self.n {
+                break;
+            }
+            if let Some(id) = self.constraint_id(c) {
+                self.prev.push(id);
+            }
+        }
+        self.readd_prev();
     }
 
     fn solve(&mut self) -> QpInfo {

@@ -1,0 +1,65 @@
+//! `recede bench qp`: replay a recorded QP sequence on every backend.
+
+use anyhow::{bail, Context, Result};
+use recede::qp::Backend;
+use recede_sim::bench::{available_backends, bench_qp};
+use recede_sim::qpseq::QpSequence;
+use std::path::Path;
+
+pub fn qp(
+    problems: &Path,
+    backend: &str,
+    repeat: usize,
+    solutions: Option<&Path>,
+    json: bool,
+) -> Result<()> {
+    if repeat == 0 {
+        bail!("--repeat must be at least 1");
+    }
+    let backends: Vec<Backend> = if backend.trim().eq_ignore_ascii_case("all") {
+        available_backends()
+    } else {
+        let b: Backend = backend.parse().context("--backend")?;
+        if !b.is_available() {
+            bail!("--backend {b}: not compiled in (build recede-cli with `--features {b}`)");
+        }
+        vec![b]
+    };
+    let seq = QpSequence::load(problems)?;
+    let report = bench_qp(&seq, &backends, repeat)?;
+    if let Some(path) = solutions {
+        let text = serde_json::to_string(&report.builtin_solutions)?;
+        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!(
+        "{}: {} QPs, n = {}, m = {}, {} pass(es); times in microseconds (per-QP median over passes)",
+        problems.display(),
+        seq.len(),
+        report.n,
+        report.m,
+        report.repeat
+    );
+    println!(
+        "{:10} {:>10} {:>10} {:>10} {:>8} {:>8} {:>8} {:>12}",
+        "backend", "median", "p99", "max", "it-med", "it-max", "fail", "max|dx|"
+    );
+    for b in &report.backends {
+        println!(
+            "{:10} {:>10.3} {:>10.3} {:>10.3} {:>8} {:>8} {:>8} {:>12}",
+            b.backend,
+            b.median_us,
+            b.p99_us,
+            b.max_us,
+            b.iterations_median,
+            b.iterations_max,
+            b.failures,
+            b.max_diff_from_builtin
+                .map_or("-".to_string(), |d| format!("{d:.2e}"))
+        );
+    }
+    Ok(())
+}

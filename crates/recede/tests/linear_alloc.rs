@@ -1,0 +1,118 @@
+//! A control step of `LinearMpc` does not allocate: unconstrained, constrained
+//! (input, rate and output limits), with soft outputs on an infeasible start,
+//! and with pre-stabilised predictions. A counting global allocator around
+//! `Controller::control` after construction.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
+#![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition
+
+use nalgebra::{dmatrix, DMatrix};
+use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
+use recede::{Controller, LinearModel};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// An unstable two-state plant (discrete, Ts = 0.1) with both states measured.
+fn model() -> LinearModel {
+    LinearModel::discrete(
+        dmatrix![1.1, 0.1; 0.0, 1.0],
+        dmatrix![0.005; 0.1],
+        DMatrix::identity(2, 2),
+        DMatrix::zeros(2, 1),
+        0.1,
+    )
+    .unwrap()
+}
+
+fn settings(constraints: Option<Constraints>, prestabilize: bool) -> LinearMpcSettings {
+    let mut s = LinearMpcSettings::new(
+        20,
+        Weights::diagonal(&[1.0, 0.1], &[0.1]).with_move_penalty(&[0.01]),
+    );
+    s.control_horizon = 10;
+    s.constraints = constraints;
+    s.prestabilize = prestabilize.then(|| dmatrix![2.0, 2.5]);
+    s
+}
+
+fn limits(soft: bool) -> Constraints {
+    Constraints {
+        u_min: vec![-3.0],
+        u_max: vec![3.0],
+        du_min: vec![-1.0],
+        du_max: vec![1.0],
+        y_min: vec![-1.0, f64::NEG_INFINITY],
+        y_max: vec![1.0, f64::INFINITY],
+        soft_outputs: soft.then(SoftPenalty::default),
+        ..Default::default()
+    }
+}
+
+/// Allocations during 60 closed-loop steps of `mpc` from `x0`.
+fn allocations_in_loop(mpc: &mut LinearMpc, x0: [f64; 2]) -> usize {
+    let m = model();
+    let mut x = x0;
+    let r = vec![0.0; 2 * 20];
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    for k in 0..60 {
+        let u = mpc.control(k as f64 * 0.1, &x, &r, &[]).unwrap().u[0];
+        x = [
+            m.a[(0, 0)] * x[0] + m.a[(0, 1)] * x[1] + m.b[0] * u,
+            m.a[(1, 0)] * x[0] + m.a[(1, 1)] * x[1] + m.b[1] * u,
+        ];
+    }
+    ALLOCATIONS.load(Ordering::SeqCst) - before
+}
+
+#[test]
+fn control_steps_do_not_allocate() {
+    // One test in this binary, so no other thread allocates meanwhile.
+    let cases: [(&str, Option<Constraints>, bool, [f64; 2]); 5] = [
+        ("unconstrained", None, false, [0.8, 0.0]),
+        ("unconstrained, pre-stabilised", None, true, [0.8, 0.0]),
+        ("constrained", Some(limits(false)), false, [0.8, 0.0]),
+        (
+            "constrained, pre-stabilised",
+            Some(limits(false)),
+            true,
+            [0.8, 0.0],
+        ),
+        // Starts outside |y0| <= 1: the hard QP is infeasible, the soft one runs.
+        (
+            "soft outputs from outside the limits",
+            Some(limits(true)),
+            false,
+            [1.5, 0.5],
+        ),
+    ];
+    for (name, c, pre, x0) in cases {
+        let mut mpc = LinearMpc::new(model(), settings(c, pre)).unwrap();
+        let n = allocations_in_loop(&mut mpc, x0);
+        assert_eq!(n, 0, "{name}: {n} allocation(s) in 60 control steps");
+    }
+}
