@@ -7,3 +7,8 @@ pub mod error;
 pub mod pendulum;
 
 pub use error::{PlantError, Result};
+
+/// The README's library example, compiled and run as a doctest.
+#[doc = include_str!("../../../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeExample;

@@ -40,3 +40,51 @@ fn poles_match_table_3_1() {
         );
     }
 }
+
+fn thesis_mpc(model: &recede::LinearModel, l: usize) -> LinearMpc {
+    LinearMpc::new(
+        model.clone(),
+        LinearMpcSettings::new(l, Weights::diagonal(&[1.0; 4], &[1.0])),
+    )
+    .unwrap()
+}
+
+#[test]
+fn margins_match_table_3_1() {
+    use recede::analysis::{margins, FreqGrid, SisoDiscrete};
+    let model = Pendulum::new(Default::default())
+        .unwrap()
+        .linear_upright()
+        .unwrap()
+        .zoh(0.1)
+        .unwrap();
+    let k = thesis_mpc(&model, 40).state_feedback();
+    let l = SisoDiscrete::loop_transfer(&model, &k).unwrap();
+    let m = margins(&l, &FreqGrid::default()).unwrap();
+    // The thesis prints one decimal (-5.6 dB, 43.4 deg): 0.1 covers its rounding.
+    assert!((m.gain_margin_db - (-5.6)).abs() < 0.1, "{m:?}");
+    assert!((m.phase_margin_deg - 43.4).abs() < 0.1, "{m:?}");
+}
+
+#[test]
+fn k0_psi_converges_to_the_dlqr_gain() {
+    use nalgebra::{dmatrix, DMatrix};
+    let model = Pendulum::new(Default::default())
+        .unwrap()
+        .linear_upright()
+        .unwrap()
+        .zoh(0.1)
+        .unwrap();
+    let lqr = recede::analysis::dlqr(&model.a, &model.b, &DMatrix::identity(4, 4), &dmatrix![1.0])
+        .unwrap();
+    let rel = |l: usize| (thesis_mpc(&model, l).state_feedback() - &lqr.k).norm() / lqr.k.norm();
+    let d: Vec<f64> = [20, 40, 60, 80, 100].iter().map(|&l| rel(l)).collect();
+    // The finite-horizon gain (no terminal weight) tends to the infinite-horizon
+    // one geometrically, at the rate of the closed-loop spectral radius squared
+    // per step (0.93^2 per sample); monotone decrease and 1e-5 at l = 100
+    // (measured 1.0e-6) with margin for round-off in the SVD at cond(M) ~ 1e12.
+    for w in d.windows(2) {
+        assert!(w[1] < w[0], "{d:?}");
+    }
+    assert!(d[4] < 1e-5, "{d:?}");
+}

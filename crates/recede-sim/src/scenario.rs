@@ -236,17 +236,7 @@ impl Scenario {
                 .span()
                 .map(|s| src[..s.start.min(src.len())].matches('\n').count() + 1)
                 .unwrap_or(0);
-            let key = e
-                .span()
-                .map(|s| {
-                    src[s.start.min(src.len())..s.end.min(src.len())]
-                        .split('=')
-                        .next()
-                        .unwrap_or("")
-                        .trim()
-                        .to_string()
-                })
-                .unwrap_or_default();
+            let key = e.span().map(|s| key_at(src, s.start)).unwrap_or_default();
             SimError::Scenario {
                 path: path.to_path_buf(),
                 line,
@@ -429,6 +419,38 @@ impl Scenario {
     pub fn name(&self) -> &str {
         self.name.as_deref().unwrap_or("scenario")
     }
+}
+
+/// The dotted key of the TOML entry on the line holding byte `offset`
+/// (`section.key`; the section from the last `[header]` above it).
+fn key_at(src: &str, offset: usize) -> String {
+    let offset = offset.min(src.len());
+    let mut section = String::new();
+    let mut start = 0;
+    for line in src.split_inclusive('\n') {
+        let end = start + line.len();
+        let t = line.trim();
+        if t.starts_with('[') && !t.starts_with("[[") {
+            if let Some(h) = t.strip_prefix('[').and_then(|r| r.split(']').next()) {
+                section = h.trim().to_string();
+            }
+        }
+        if offset < end || end == src.len() {
+            return match line.split_once('=') {
+                Some((lhs, _)) if !t.starts_with('[') => {
+                    let k = lhs.trim().trim_matches('"');
+                    if section.is_empty() {
+                        k.to_string()
+                    } else {
+                        format!("{section}.{k}")
+                    }
+                }
+                _ => section,
+            };
+        }
+        start = end;
+    }
+    section
 }
 
 /// Discretises a continuous model.
