@@ -42,7 +42,12 @@ fn check_against_clarabel(
     well_conditioned: bool,
 ) -> Result<(), TestCaseError> {
     use recede::qp::{ClarabelSettings, ClarabelSolver};
-    let mut c = ClarabelSolver::new(p, ClarabelSettings::default()).expect("valid");
+    // Tighter than Clarabel's default 1e-8: here it is the reference.
+    let settings = ClarabelSettings {
+        tol: 1e-10,
+        ..ClarabelSettings::default()
+    };
+    let mut c = ClarabelSolver::new(p, settings).expect("valid");
     let info = c.solve();
     prop_assert_eq!(info.status, QpStatus::Solved);
     let obj = |x: &[f64]| {
