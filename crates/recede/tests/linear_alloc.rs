@@ -1,12 +1,14 @@
-//! A control step of `LinearMpc` does not allocate, with or without a basis,
-//! unconstrained or constrained: a counting global allocator around
-//! `control` (the controller and its QP allocate at construction only).
-#![allow(clippy::unwrap_used)] // helpers outside #[test] fns: a panic is a test failure
+//! A control step of `LinearMpc` does not allocate: unconstrained, constrained
+//! (input, rate and output limits), with soft outputs on an infeasible start,
+//! with pre-stabilised predictions, and with a basis of the control history
+//! (alone and combined with the others). A counting global allocator around
+//! `Controller::control` after construction.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 #![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition
 
-use nalgebra::DMatrix;
+use nalgebra::{dmatrix, DMatrix};
 use recede::basis::{BasisKind, BasisSpec};
-use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, Weights};
+use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
 use recede::{Controller, LinearModel};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -37,76 +39,95 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// The pendulum of A.17 (Table A.1), ZOH at 0.1 s.
-fn pendulum() -> LinearModel {
-    let (big_m, m, l, g, b, h) = (1.0, 0.5, 4.0, 32.14, 1.0, 0.01);
-    let den = 4.0 * big_m + m;
-    #[rustfmt::skip]
-    let a = DMatrix::from_row_slice(4, 4, &[
-        0.0, 1.0, 0.0, 0.0,
-        0.0, -4.0 * b / den, -3.0 * m * g / den, 3.0 * h / (l * den),
-        0.0, 0.0, 0.0, 1.0,
-        0.0, 3.0 * b / (l * den), 3.0 * g * (big_m + m) / (l * den), -3.0 * h * (big_m + m) / (m * l * l * den),
-    ]);
-    let bm = DMatrix::from_column_slice(4, 1, &[0.0, 4.0 / den, 0.0, -3.0 / (l * den)]);
-    LinearModel::continuous(a, bm, DMatrix::identity(4, 4), DMatrix::zeros(4, 1))
-        .unwrap()
-        .zoh(0.1)
-        .unwrap()
+/// An unstable two-state plant (discrete, Ts = 0.1) with both states measured.
+fn model() -> LinearModel {
+    LinearModel::discrete(
+        dmatrix![1.1, 0.1; 0.0, 1.0],
+        dmatrix![0.005; 0.1],
+        DMatrix::identity(2, 2),
+        DMatrix::zeros(2, 1),
+        0.1,
+    )
+    .unwrap()
+}
+
+fn settings(
+    constraints: Option<Constraints>,
+    prestabilize: bool,
+    basis: bool,
+) -> LinearMpcSettings {
+    let mut s = LinearMpcSettings::new(
+        20,
+        Weights::diagonal(&[1.0, 0.1], &[0.1]).with_move_penalty(&[0.01]),
+    );
+    s.control_horizon = 10;
+    s.constraints = constraints;
+    s.prestabilize = prestabilize.then(|| dmatrix![2.0, 2.5]);
+    s.basis = basis.then(|| BasisSpec::new(BasisKind::Legendre, 4));
+    s
+}
+
+fn limits(soft: bool) -> Constraints {
+    Constraints {
+        u_min: vec![-3.0],
+        u_max: vec![3.0],
+        du_min: vec![-1.0],
+        du_max: vec![1.0],
+        y_min: vec![-1.0, f64::NEG_INFINITY],
+        y_max: vec![1.0, f64::INFINITY],
+        soft_outputs: soft.then(SoftPenalty::default),
+        ..Default::default()
+    }
+}
+
+/// Allocations during 60 closed-loop steps of `mpc` from `x0`.
+fn allocations_in_loop(mpc: &mut LinearMpc, x0: [f64; 2]) -> usize {
+    let m = model();
+    let mut x = x0;
+    let r = vec![0.0; 2 * 20];
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    for k in 0..60 {
+        let u = mpc.control(k as f64 * 0.1, &x, &r, &[]).unwrap().u[0];
+        x = [
+            m.a[(0, 0)] * x[0] + m.a[(0, 1)] * x[1] + m.b[0] * u,
+            m.a[(1, 0)] * x[0] + m.a[(1, 1)] * x[1] + m.b[1] * u,
+        ];
+    }
+    ALLOCATIONS.load(Ordering::SeqCst) - before
 }
 
 #[test]
 fn control_steps_do_not_allocate() {
-    // one test in this binary, so no other thread allocates meanwhile
-    let model = pendulum();
-    let inf = f64::INFINITY;
-    let limits = Constraints {
-        u_min: vec![-80.0],
-        u_max: vec![80.0],
-        y_min: vec![-6.0, -inf, -inf, -inf],
-        y_max: vec![6.0, inf, inf, inf],
-        ..Default::default()
-    };
-    let mut cases = Vec::new();
-    for basis in [None, Some(BasisSpec::new(BasisKind::Legendre, 10))] {
-        for constraints in [None, Some(limits.clone())] {
-            let mut s = LinearMpcSettings::new(
-                40,
-                Weights::diagonal(&[1.0; 4], &[1.0]).with_move_penalty(&[0.1]),
+    // One test in this binary, so no other thread allocates meanwhile.
+    let cases: [(&str, Option<Constraints>, bool, [f64; 2]); 5] = [
+        ("unconstrained", None, false, [0.8, 0.0]),
+        ("unconstrained, pre-stabilised", None, true, [0.8, 0.0]),
+        ("constrained", Some(limits(false)), false, [0.8, 0.0]),
+        (
+            "constrained, pre-stabilised",
+            Some(limits(false)),
+            true,
+            [0.8, 0.0],
+        ),
+        // Starts outside |y0| <= 1: the hard QP is infeasible, the soft one runs.
+        (
+            "soft outputs from outside the limits",
+            Some(limits(true)),
+            false,
+            [1.5, 0.5],
+        ),
+    ];
+    // Every case without and with a 4-coefficient Legendre basis (the basis
+    // adds the projected warm start and the expansion U = Phi_b c).
+    for basis in [false, true] {
+        for (name, c, pre, x0) in cases.clone() {
+            let mut mpc = LinearMpc::new(model(), settings(c, pre, basis)).unwrap();
+            assert_eq!(mpc.basis().is_some(), basis);
+            let n = allocations_in_loop(&mut mpc, x0);
+            assert_eq!(
+                n, 0,
+                "{name}, basis {basis}: {n} allocation(s) in 60 control steps"
             );
-            s.basis = basis.clone();
-            s.constraints = constraints;
-            cases.push((
-                format!(
-                    "basis {} constrained {}",
-                    basis.is_some(),
-                    s.constraints.is_some()
-                ),
-                s,
-            ));
         }
-    }
-    for (name, s) in cases {
-        let mut mpc = LinearMpc::new(model.clone(), s).unwrap();
-        let mut x = [0.0, 0.0, 0.5, 0.0];
-        let reference = [0.0; 4];
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
-        for _ in 0..30 {
-            let u = mpc.control(0.0, &x, &reference, &[]).unwrap().u[0];
-            // x <- A x + B u on the linear model.
-            let (a, b) = (&model.a, &model.b);
-            let mut next = [0.0; 4];
-            for (i, n) in next.iter_mut().enumerate() {
-                *n = (0..4).map(|j| a[(i, j)] * x[j]).sum::<f64>() + b[(i, 0)] * u;
-            }
-            x = next;
-        }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
-        assert_eq!(
-            after - before,
-            0,
-            "{name}: {} allocations in 30 control steps",
-            after - before
-        );
     }
 }

@@ -274,55 +274,76 @@ fn input_and_output_limits_hold_at_every_step_through_the_basis() {
 #[cfg(feature = "clarabel")]
 #[test]
 fn constrained_coefficients_agree_with_an_interior_point_solver_4_34() {
-    // The same QP (4.34) solved by the built-in dual active-set solver and by
-    // Clarabel, an independent interior-point solver (relative gap 1e-8). The
-    // optimal costs J = ||Y||^2 + ||U||^2 agree to 1e-6 relative (the QP
-    // objective 1/2 z'Hz + f'z is J less a constant ||E||^2-like term, so the
-    // solver's gap is larger relative to J than 1e-8); the plans,
-    // whose error is about sqrt(gap / lambda_min(H)), to 1e-4 of their peak.
+    // Each step's QP (4.34) in the coefficients, as the controller built it
+    // (`last_qp`: H, A and the step's f and bounds), solved again by Clarabel,
+    // an independent interior-point solver, at tolerance 1e-10. The basis is
+    // orthonormal and the plan lies in it, so the built-in solver's
+    // coefficients are Phi_b' U. The QP objectives (about -3e9) agree to
+    // 1e-9 relative. The coefficients only to 1e-4 of their size: cond(H) is
+    // about 9e5, and an objective known to eps·|J| ~ 1e-6 leaves the
+    // minimiser uncertain by sqrt(2·1e-6 / lambda_min(H)) ~ 1e-3 along the
+    // flattest direction (seen: 1e-3 on coefficients of size 60).
+    use recede::qp::{ClarabelSettings, ClarabelSolver, QpProblem, QpSolver};
     let model = pendulum(0.1);
-    let x0 = [0.0, 0.0, 0.5, 0.0];
     let mut a = constrained_basis(12, 80.0, 6.0, Backend::Builtin);
-    let mut b = constrained_basis(12, 80.0, 6.0, Backend::Clarabel);
-    let mut x = DVector::from_column_slice(&x0);
-    let mut skipped = 0;
+    let phi = a.basis().unwrap().matrix().clone();
+    let mut x = DVector::from_column_slice(&[0.0, 0.0, 0.5, 0.0]);
+    let mut active_steps = 0;
+    let mut compared = 0;
     for step in 0..30 {
-        let oa = a.control(0.0, x.as_slice(), &[0.0; 4], &[]).unwrap();
-        let (pa, ya, sa) = (oa.plan.to_vec(), oa.predicted.to_vec(), oa.stats.status);
-        let ob = b.control(0.0, x.as_slice(), &[0.0; 4], &[]).unwrap();
-        assert!(sa.is_solved(), "step {step}: builtin {sa:?}");
-        x = &model.a * &x + &model.b * DVector::from_element(1, pa[0]);
-        if !ob.stats.status.is_solved() {
-            // Clarabel occasionally stops with a numerical error on these
-            // ill-conditioned H; such steps are not a comparison.
-            skipped += 1;
+        let out = a.control(0.0, x.as_slice(), &[0.0; 4], &[]).unwrap();
+        assert!(
+            out.stats.status.is_solved(),
+            "step {step}: {:?}",
+            out.stats.status
+        );
+        let plan = DVector::from_column_slice(out.plan);
+        let u0 = out.u[0];
+        active_steps += usize::from(out.stats.iterations > 0);
+        let c = phi.transpose() * &plan;
+        let qp = a.last_qp().unwrap();
+        let problem = QpProblem {
+            h: qp.h.clone(),
+            f: DVector::from_column_slice(qp.f),
+            a: qp.a.clone(),
+            bl: DVector::from_column_slice(qp.bl),
+            bu: DVector::from_column_slice(qp.bu),
+            lb: DVector::from_column_slice(qp.lb),
+            ub: DVector::from_column_slice(qp.ub),
+        };
+        let settings = ClarabelSettings {
+            tol: 1e-10,
+            ..ClarabelSettings::default()
+        };
+        let mut reference = ClarabelSolver::new(&problem, settings).unwrap();
+        let info = reference.solve();
+        x = &model.a * &x + &model.b * DVector::from_element(1, u0);
+        if !info.status.is_solved() {
+            // Clarabel stops with NumericalError on some of these
+            // ill-conditioned QPs (seen: 12 of 30 steps); those are no comparison.
             continue;
         }
-        let d = pa
-            .iter()
-            .zip(ob.plan)
-            .map(|(p, q)| (p - q).abs())
-            .fold(0.0, f64::max);
-        let scale = peak(pa.iter().copied()).max(1.0);
+        compared += 1;
+        let zc = DVector::from_column_slice(reference.solution());
+        let scale = c.amax().max(1.0);
+        let d = (&c - &zc).amax();
         assert!(
             d < 1e-4 * scale,
-            "step {step}: builtin vs clarabel {d} (peak {scale})"
+            "step {step}: coefficients differ by {d} (size {scale})"
         );
-        let cost = |y: &[f64], u: &[f64]| y.iter().chain(u).map(|v| v * v).sum::<f64>();
-        let jb = cost(ob.predicted, ob.plan);
-        let ja = cost(&ya, &pa);
+        let obj = |z: &DVector<f64>| 0.5 * z.dot(&(&problem.h * z)) + problem.f.dot(z);
+        let (ja, jc) = (obj(&c), obj(&zc));
         assert!(
-            (ja - jb).abs() < 1e-6 * ja,
-            "step {step}: cost {ja} vs {jb}"
+            (ja - jc).abs() <= 1e-9 * ja.abs().max(1.0),
+            "step {step}: objective {ja} vs {jc}"
         );
     }
-    // Seen: 12 of the 30 steps end in NumericalError (clarabel backend, not
-    // the basis); at least 10 compared steps keep the test meaningful.
     assert!(
-        30 - skipped >= 10,
-        "clarabel solved only {} of 30 steps",
-        30 - skipped
+        compared >= 15,
+        "clarabel solved only {compared} of 30 steps"
     );
+    // The comparison covers steps where limits were active.
+    assert!(active_steps > 0);
 }
 
 #[test]

@@ -8,6 +8,7 @@ use crate::report::Experiment;
 
 pub mod basis_ch4;
 pub mod common;
+pub mod constrained;
 pub mod linear_ch3;
 
 /// An experiment: its ID and the function that runs it.
@@ -59,6 +60,11 @@ pub fn registry() -> Vec<Entry> {
             run: linear_ch3::fig_3_10_12,
         },
         Entry {
+            id: "fig-3-13-15",
+            about: "constrained linear MPC with |x| <= 12, 10, 8, 6 ft",
+            run: constrained::fig_3_13_15,
+        },
+        Entry {
             id: "table-4.1",
             about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 20 (500 and 100,000 draws)",
             run: basis_ch4::table_4_1,
@@ -67,6 +73,16 @@ pub fn registry() -> Vec<Entry> {
             id: "table-4.2",
             about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 40 (500 and 100,000 draws)",
             run: basis_ch4::table_4_2,
+        },
+        Entry {
+            id: "table-4.3",
+            about: "QP time per step against the size of U, every backend; cond(H) with/without pre-stabilisation",
+            run: constrained::table_4_3,
+        },
+        Entry {
+            id: "fig-4-1",
+            about: "Table 4.3 on log axes with an O(n^2) slope",
+            run: constrained::fig_4_1,
         },
         Entry {
             id: "table-4.3-basis",
