@@ -11,15 +11,29 @@ use recede::basis::{BasisKind, BasisSpec};
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
 use recede::{Controller, LinearModel};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    /// Allocations made by this thread. Per thread, because the test
+    /// harness's main thread may allocate while the test runs (seen once
+    /// under load: 4 allocations that were not the controller's).
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    // try_with: the thread-local may already be gone while a thread exits.
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
     }
@@ -30,7 +44,7 @@ unsafe impl GlobalAlloc for Counting {
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -85,7 +99,7 @@ fn allocations_in_loop(mpc: &mut LinearMpc, x0: [f64; 2]) -> usize {
     let m = model();
     let mut x = x0;
     let r = vec![0.0; 2 * 20];
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     for k in 0..60 {
         let u = mpc.control(k as f64 * 0.1, &x, &r, &[]).unwrap().u[0];
         x = [
@@ -93,12 +107,15 @@ fn allocations_in_loop(mpc: &mut LinearMpc, x0: [f64; 2]) -> usize {
             m.a[(1, 0)] * x[0] + m.a[(1, 1)] * x[1] + m.b[1] * u,
         ];
     }
-    ALLOCATIONS.load(Ordering::SeqCst) - before
+    allocations() - before
 }
 
 #[test]
 fn control_steps_do_not_allocate() {
-    // One test in this binary, so no other thread allocates meanwhile.
+    // The counter sees this thread's allocations.
+    let before = allocations();
+    let probe = std::hint::black_box(vec![1u8; 16]);
+    assert!(allocations() > before && probe.len() == 16);
     let cases: [(&str, Option<Constraints>, bool, [f64; 2]); 5] = [
         ("unconstrained", None, false, [0.8, 0.0]),
         ("unconstrained, pre-stabilised", None, true, [0.8, 0.0]),

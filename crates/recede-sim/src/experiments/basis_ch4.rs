@@ -320,16 +320,22 @@ const THESIS_SQOPT_MAX: [f64; 3] = [0.016, 0.047, 0.311];
 /// The constrained pendulum controller of SPEC 7 (Ts = 0.1, l = m = 40,
 /// Q = I4, R = 1, |x| <= 6 ft, softened if infeasible) with `n` Legendre
 /// coefficients (`n = 40`: no basis).
-fn constrained_pendulum(n: usize) -> Result<LinearMpc> {
+/// With `short`, no basis but a control horizon of `m = n` (the last
+/// control held for the remaining `40 - n` steps): the same number of
+/// unknowns by the other route.
+fn constrained_pendulum(n: usize, short: bool) -> Result<LinearMpc> {
     let inf = f64::INFINITY;
     let mut s = LinearMpcSettings::new(40, Weights::diagonal(&[1.0; 4], &[1.0]));
+    if short {
+        s.control_horizon = n;
+    }
     s.constraints = Some(Constraints {
         y_min: vec![-X_LIMIT, -inf, -inf, -inf],
         y_max: vec![X_LIMIT, inf, inf, inf],
         soft_outputs: Some(SoftPenalty::default()),
         ..Default::default()
     });
-    if n < 40 {
+    if n < 40 && !short {
         s.basis = Some(BasisSpec::new(BasisKind::Legendre, n));
     }
     Ok(LinearMpc::new(pendulum_model(0.1)?, s)?)
@@ -353,11 +359,11 @@ struct TimedRun {
     iterations: f64,
 }
 
-fn timed_run(n: usize, theta0: f64, duration: f64) -> Result<TimedRun> {
+fn timed_run(n: usize, short: bool, theta0: f64, duration: f64) -> Result<TimedRun> {
     let mut best: Vec<f64> = Vec::new();
     let mut result = SimResult::default();
     for rep in 0..REPEATS {
-        let mut mpc = constrained_pendulum(n)?;
+        let mut mpc = constrained_pendulum(n, short)?;
         let r = run_pendulum(&mut mpc, theta0, duration)?;
         let times = r.solve_times();
         if rep == 0 {
@@ -369,9 +375,14 @@ fn timed_run(n: usize, theta0: f64, duration: f64) -> Result<TimedRun> {
         }
         result = r;
     }
-    let mut mpc = constrained_pendulum(n)?;
+    let mut mpc = constrained_pendulum(n, short)?;
     let out = mpc.control(0.0, &[0.0, 0.0, theta0, 0.0], &[0.0; 4], &[])?;
-    let first_cost = out.predicted.iter().chain(out.plan).map(|v| v * v).sum();
+    // ||Y||^2 plus the squared controls over all 40 steps (a short plan's
+    // last control is held), so that both routes are costed alike.
+    let held = out.plan.last().copied().unwrap_or(0.0);
+    let first_cost = out.predicted.iter().map(|v| v * v).sum::<f64>()
+        + out.plan.iter().map(|v| v * v).sum::<f64>()
+        + (40 - out.plan.len()) as f64 * held * held;
     let iters = &result.iterations;
     let iterations = iters.iter().sum::<usize>() as f64 / best.len().max(1) as f64;
     Ok(TimedRun {
@@ -397,7 +408,11 @@ pub fn table_4_3_basis() -> Result<Experiment> {
     let duration = 10.0;
     let runs: Vec<TimedRun> = SIZES
         .iter()
-        .map(|&n| timed_run(n, theta0, duration))
+        .map(|&n| timed_run(n, false, theta0, duration))
+        .collect::<Result<_>>()?;
+    let shorts: Vec<TimedRun> = SIZES[1..]
+        .iter()
+        .map(|&n| timed_run(n, true, theta0, duration))
         .collect::<Result<_>>()?;
     let plain = &runs[0];
     let j0 = run_cost(&plain.result);
@@ -429,6 +444,20 @@ pub fn table_4_3_basis() -> Result<Experiment> {
     values.insert("max_relaxation_ft".into(), nums(&relax));
     values.insert("peak_abs_theta_after_2s_rad".into(), nums(&late_theta));
     values.insert("upright".into(), json!(upright));
+    let short_col = |f: &dyn Fn(&TimedRun) -> f64| -> Vec<f64> { shorts.iter().map(f).collect() };
+    let short_mean = short_col(&|r| mean(&r.step_time));
+    let short_first = short_col(&|r| r.first_cost / plain.first_cost);
+    let short_upright: Vec<bool> = shorts
+        .iter()
+        .map(|r| peak(&SimResult::column(&r.result.x, 2)[20.min(r.result.x.len())..]) < 0.5)
+        .collect();
+    values.insert("short_horizon_m".into(), json!(&SIZES[1..]));
+    values.insert("short_horizon_mean_solve_s".into(), nums(&short_mean));
+    values.insert(
+        "short_horizon_first_step_cost_ratio".into(),
+        nums(&short_first),
+    );
+    values.insert("short_horizon_upright".into(), json!(short_upright));
     let mut thesis = Map::new();
     thesis.insert("n".into(), nums(&THESIS_SIZES));
     thesis.insert("quadprog_mean_s".into(), nums(&THESIS_QUADPROG_MEAN));
@@ -492,32 +521,41 @@ pub fn table_4_3_basis() -> Result<Experiment> {
     .panel(th_panel)
     .panel(x_panel)
     .panel(u_panel);
-    let rows = runs
+    let row = |label: String, r: &TimedRun| -> Vec<String> {
+        let up = peak(&SimResult::column(&r.result.x, 2)[20.min(r.result.x.len())..]) < 0.5;
+        vec![
+            label,
+            format!("{:.3}", mean(&r.step_time) * 1e3),
+            format!(
+                "{:.3}",
+                r.step_time.iter().copied().fold(0.0, f64::max) * 1e3
+            ),
+            format!("{:.1}", r.iterations),
+            format!("{:.4}", r.first_cost / plain.first_cost),
+            format!("{:.4}", run_cost(&r.result) / j0),
+            format!("{:.2}", peak(&SimResult::column(&r.result.x, 0))),
+            format!("{}", r.result.failures),
+            if up { "yes".into() } else { "no (fell)".into() },
+        ]
+    };
+    let mut rows: Vec<Vec<String>> = runs
         .iter()
         .zip(&SIZES)
-        .enumerate()
-        .map(|(i, (r, &n))| {
-            vec![
-                if n == 40 {
-                    "40 (pulses)".into()
-                } else {
-                    format!("{n} (Legendre)")
-                },
-                format!("{:.3}", mean_t[i] * 1e3),
-                format!("{:.3}", max_t[i] * 1e3),
-                format!("{:.1}", iters[i]),
-                format!("{:.4}", first_ratio[i]),
-                format!("{:.4}", cost_ratio[i]),
-                format!("{:.2}", peak_x[i]),
-                format!("{}", r.result.failures),
-                if upright[i] {
-                    "yes".into()
-                } else {
-                    "no (fell)".into()
-                },
-            ]
+        .map(|(r, &n)| {
+            let label = if n == 40 {
+                "40 (pulses)".to_string()
+            } else {
+                format!("{n} (Legendre, m = 40)")
+            };
+            row(label, r)
         })
         .collect();
+    rows.extend(
+        shorts
+            .iter()
+            .zip(&SIZES[1..])
+            .map(|(r, &n)| row(format!("{n} (pulses, m = {n})"), r)),
+    );
     let thesis_rows = (0..3)
         .map(|i| {
             vec![
@@ -615,8 +653,10 @@ pub fn table_4_3_basis() -> Result<Experiment> {
             },
             "Absolute times are not comparable with the thesis (a 2004 PC with MATLAB quadprog and an \
              f2c-converted SQOPT against compiled Rust today); the comparison is the trend with n. \
-             The thesis does not state how its sizes 10 and 20 were obtained; we read Section 4.4 as a \
-             basis of n coefficients at the same horizon (l = m = 40), as the issue asks."
+             The thesis does not state how its sizes 10 and 20 were obtained. Here the first rows keep \
+             l = m = 40 and restrict U to a Legendre basis of n coefficients (4.34); the last rows reach \
+             the same number of unknowns with a control horizon m = n (the last control held) and no \
+             basis, the route of the table-4.3 experiment. Same QP size, different spaces."
                 .into(),
             "The measured time includes the matrix-vector products that form the QP's linear term and \
              bounds (O(n l ny) per step), so it falls more slowly than the QP alone as n shrinks."
