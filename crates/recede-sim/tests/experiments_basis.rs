@@ -77,6 +77,11 @@ fn basis_timing_compares_against_pulses() {
             );
         }
     }
+    // Regression: the time-shifted active set is a poor start for a basis
+    // (61 iterations per step at n = 10); the previous working set needs a
+    // few. Iteration counts are deterministic.
+    let iters = list(&e.values, "mean_qp_iterations");
+    assert!(iters.iter().all(|&i| i < 10.0), "{iters:?}");
     assert!(list(&e.values, "mean_solve_s")
         .iter()
         .all(|t| *t > 0.0 && t.is_finite()));

@@ -156,6 +156,9 @@ pub(crate) struct QpStage {
     /// and input (`applied nu`) entries.
     shift_y: usize,
     shift_u: usize,
+    /// Hand the solver the shifted active set (time-local decision
+    /// variables); off for a basis, see [`QpStage::without_active_set_shift`].
+    shift_active: bool,
     /// Row of the QP of output entry `i` (`usize::MAX`: no row), and of input
     /// and rate entries.
     out_pos: Vec<usize>,
@@ -307,6 +310,7 @@ impl QpStage {
             nu,
             shift_y: applied * ny,
             shift_u: applied * nu,
+            shift_active: true,
             out_pos,
             in_pos,
             rate_pos,
@@ -323,6 +327,18 @@ impl QpStage {
     /// The backend's name.
     pub(crate) fn backend(&self) -> &'static str {
         self.solver.name()
+    }
+
+    /// Keeps the solver's own previous working set instead of the shifted
+    /// one. For a basis of the control history: the coefficients do not move
+    /// with time as pulses do, and the shifted plan is only projected onto the
+    /// basis, so the constraints active one step earlier are a poor guess.
+    /// Measured on the pendulum (|x| <= 6 ft, l = m = 40, Legendre n = 10,
+    /// table-4.3-basis): 61 QP iterations per step with the shifted set, 1.3
+    /// with the previous one; n = 5, 15, 20, 30 within 30 % of each other.
+    pub(crate) fn without_active_set_shift(mut self) -> Self {
+        self.shift_active = false;
+        self
     }
 
     /// Maps the active set of the last solve one step ahead in time: the
@@ -411,7 +427,9 @@ impl QpStage {
             self.bu.as_slice(),
         )?;
         self.solver.warm_start(warm);
-        self.solver.set_active_set(&self.shifted);
+        if self.shift_active {
+            self.solver.set_active_set(&self.shifted);
+        }
         let info = self.solver.solve();
         self.shift_active_set();
         let mut out = QpOutcome {

@@ -239,7 +239,15 @@ impl LinearMpc {
         let gains = unconstrained_gains(&form)?;
         let _ = nv;
         let qp = match &settings.constraints {
-            Some(c) => Some(QpStage::new(&form, c, l, m, settings.applied)?),
+            Some(c) => {
+                let stage = QpStage::new(&form, c, l, m, settings.applied)?;
+                // A basis does not shift with time: keep the previous working set.
+                Some(if basis.is_some() {
+                    stage.without_active_set_shift()
+                } else {
+                    stage
+                })
+            }
             None => None,
         };
         Ok(LinearMpc {
