@@ -52,7 +52,8 @@ fn euler_approaches_zoh_as_ts_shrinks() {
 
 fn random_model(nx: usize, nu: usize, ny: usize, nv: usize, vals: &[f64]) -> LinearModel {
     let mut it = vals.iter().cycle().copied();
-    let mut next = |r: usize, c: usize, scale: f64| DMatrix::from_fn(r, c, |_, _| scale * it.next().unwrap());
+    let mut next =
+        |r: usize, c: usize, scale: f64| DMatrix::from_fn(r, c, |_, _| scale * it.next().unwrap());
     LinearModel::new(
         next(nx, nx, 0.7),
         next(nx, nu, 1.0),
@@ -111,7 +112,8 @@ fn unconstrained_solution_is_the_least_squares_optimum() {
     let f = mpc.formulation();
     let p = mpc.prediction();
     let e = DVector::from_fn(32, |i, _| yref[i % 4]) - &p.psi * DVector::from_column_slice(&x);
-    let b = &f.be * &e + &f.bx * DVector::from_column_slice(&x) + &f.bu * DVector::from_element(1, 0.7);
+    let b =
+        &f.be * &e + &f.bx * DVector::from_column_slice(&x) + &f.bu * DVector::from_element(1, 0.7);
     let rhs = f.m.transpose() * b;
     let u_ne = f.h.clone().cholesky().unwrap().solve(&rhs);
     // cond(H) is modest (< 1e4) for l = 8: the two solutions agree to 1e-9.
@@ -129,14 +131,28 @@ fn bad_inputs_give_typed_errors() {
     assert!(matches!(e, MpcError::Weight { .. }), "{e}");
     let mut s = LinearMpcSettings::new(10, Weights::diagonal(&[1.0; 4], &[1.0]));
     s.control_horizon = 11;
-    assert!(matches!(LinearMpc::new(model.clone(), s).unwrap_err(), MpcError::Setting { .. }));
-    let mut mpc = LinearMpc::new(model, LinearMpcSettings::new(10, Weights::diagonal(&[1.0; 4], &[1.0]))).unwrap();
-    assert!(matches!(mpc.control(0.0, &[0.0; 3], &[0.0; 4], &[]).unwrap_err(), MpcError::Dimension { .. }));
     assert!(matches!(
-        mpc.control(0.0, &[f64::NAN, 0.0, 0.0, 0.0], &[0.0; 4], &[]).unwrap_err(),
+        LinearMpc::new(model.clone(), s).unwrap_err(),
+        MpcError::Setting { .. }
+    ));
+    let mut mpc = LinearMpc::new(
+        model,
+        LinearMpcSettings::new(10, Weights::diagonal(&[1.0; 4], &[1.0])),
+    )
+    .unwrap();
+    assert!(matches!(
+        mpc.control(0.0, &[0.0; 3], &[0.0; 4], &[]).unwrap_err(),
+        MpcError::Dimension { .. }
+    ));
+    assert!(matches!(
+        mpc.control(0.0, &[f64::NAN, 0.0, 0.0, 0.0], &[0.0; 4], &[])
+            .unwrap_err(),
         MpcError::NonFinite { .. }
     ));
-    assert!(matches!(mpc.control(0.0, &[0.0; 4], &[0.0; 5], &[]).unwrap_err(), MpcError::Dimension { .. }));
+    assert!(matches!(
+        mpc.control(0.0, &[0.0; 4], &[0.0; 5], &[]).unwrap_err(),
+        MpcError::Dimension { .. }
+    ));
 }
 
 #[test]

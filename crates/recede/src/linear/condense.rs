@@ -161,8 +161,14 @@ mod tests {
 
     #[test]
     fn rejects_bad_horizons() {
-        let m = LinearModel::discrete(dmatrix![1.0], dmatrix![1.0], dmatrix![1.0], dmatrix![0.0], 1.0)
-            .unwrap();
+        let m = LinearModel::discrete(
+            dmatrix![1.0],
+            dmatrix![1.0],
+            dmatrix![1.0],
+            dmatrix![0.0],
+            1.0,
+        )
+        .unwrap();
         assert!(Prediction::new(&m, 0, 0).is_err());
         assert!(Prediction::new(&m, 3, 4).is_err());
         let c = LinearModel::continuous(dmatrix![1.0], dmatrix![1.0], dmatrix![1.0], dmatrix![0.0])

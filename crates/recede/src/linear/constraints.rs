@@ -126,6 +126,9 @@ pub(crate) struct QpStage {
     fx: DMatrix<f64>,
     fu: DMatrix<f64>,
     plain: bool,
+    /// `Gu = I` (the controls are the variables, offset by `Ux x`): input
+    /// limits are simple bounds `u_lo - Ux x <= z <= u_hi - Ux x`.
+    gu_identity: bool,
     out_rows: Vec<usize>,
     in_rows: Vec<usize>,
     rate_rows: Vec<usize>,
@@ -169,26 +172,29 @@ impl QpStage {
         let nu = form.gu.nrows() / m;
         c.validate(nu, ny)?;
         let plain = form.is_plain();
+        let gu_identity =
+            form.gu.is_square() && form.gu == DMatrix::identity(form.gu.nrows(), form.gu.ncols());
         let y_lo = tile(&c.y_min, ny, l, f64::NEG_INFINITY);
         let y_hi = tile(&c.y_max, ny, l, f64::INFINITY);
         let u_lo = tile(&c.u_min, nu, m, f64::NEG_INFINITY);
         let u_hi = tile(&c.u_max, nu, m, f64::INFINITY);
         let du_lo = tile(&c.du_min, nu, m, f64::NEG_INFINITY);
         let du_hi = tile(&c.du_max, nu, m, f64::INFINITY);
-        let bounded = |lo: &DVector<f64>, hi: &DVector<f64>, i: usize| {
-            lo[i].is_finite() || hi[i].is_finite()
-        };
+        let bounded =
+            |lo: &DVector<f64>, hi: &DVector<f64>, i: usize| lo[i].is_finite() || hi[i].is_finite();
         // Output rows the controls can move (a zero row of G, e.g. y(k) with
         // D = 0, is either satisfied or infeasible whatever U is: dropped).
         let out_rows: Vec<usize> = (0..l * ny)
             .filter(|&i| bounded(&y_lo, &y_hi, i) && form.g.row(i).iter().any(|&v| v != 0.0))
             .collect();
-        let in_rows: Vec<usize> = if plain {
+        let in_rows: Vec<usize> = if gu_identity {
             Vec::new()
         } else {
             (0..m * nu).filter(|&i| bounded(&u_lo, &u_hi, i)).collect()
         };
-        let rate_rows: Vec<usize> = (0..m * nu).filter(|&i| bounded(&du_lo, &du_hi, i)).collect();
+        let rate_rows: Vec<usize> = (0..m * nu)
+            .filter(|&i| bounded(&du_lo, &du_hi, i))
+            .collect();
         let gamma = super::condense::difference_matrix(nu, m);
         let gamma_gu = &gamma * &form.gu;
         let nrows = out_rows.len() + in_rows.len() + rate_rows.len();
@@ -208,7 +214,7 @@ impl QpStage {
         }
         let mt = form.m.transpose();
         let h = form.h.clone();
-        let (lb, ub) = if plain {
+        let (lb, ub) = if gu_identity {
             (u_lo.clone(), u_hi.clone())
         } else {
             (
@@ -250,6 +256,7 @@ impl QpStage {
             fx: -(&mt * &form.bx),
             fu: -(&mt * &form.bu),
             plain,
+            gu_identity,
             out_rows,
             in_rows,
             rate_rows,
@@ -285,6 +292,29 @@ impl QpStage {
         self.solver.name()
     }
 
+    /// Takes new `G` and `M` (and `H`) of `form` (same shapes and `Gu` as at
+    /// construction; nonlinear MPC, whose sensitivities change every step):
+    /// rebuilds `H`, the output rows of `A` and the maps to `f` in place and
+    /// refactorises the solvers. Output rows are those bounded at
+    /// construction; a row of `G` that is zero in a step is left out of that
+    /// step by [`QpStage::solve`]. Does not allocate.
+    pub(crate) fn update_matrices(&mut self, form: &Formulation) -> Result<()> {
+        self.h.copy_from(&form.h);
+        for (r, &i) in self.out_rows.iter().enumerate() {
+            self.a.row_mut(r).copy_from(&form.g.row(i));
+        }
+        self.fe.gemm_tr(-1.0, &form.m, &form.be, 0.0);
+        self.fx.gemm_tr(-1.0, &form.m, &form.bx, 0.0);
+        self.fu.gemm_tr(-1.0, &form.m, &form.bu, 0.0);
+        self.solver.update_matrices(&self.h, &self.a)?;
+        if let Some((sp, s)) = &mut self.soft {
+            sp.update_matrices(&self.h, &self.a)?;
+            let p = sp.problem();
+            s.update_matrices(&p.h, &p.a)?;
+        }
+        Ok(())
+    }
+
     /// Forms `f` and the bounds for this step and solves; writes `z`.
     /// `free = Psi x + Phi V`; does not allocate.
     #[allow(clippy::too_many_arguments)]
@@ -305,10 +335,23 @@ impl QpStage {
             self.ux_x.gemv(1.0, &form.ux, x, 0.0);
             self.gux_x.gemv(1.0, &self.gamma_ux, x, 0.0);
         }
+        if self.gu_identity && !self.plain {
+            for i in 0..self.lb.len() {
+                self.lb[i] = self.u_lo[i] - self.ux_x[i];
+                self.ub[i] = self.u_hi[i] - self.ux_x[i];
+            }
+        }
         let mut r = 0;
         for &i in &self.out_rows {
-            self.bl[r] = self.y_lo[i] - free[i];
-            self.bu[r] = self.y_hi[i] - free[i];
+            if self.a.row(r).iter().all(|&v| v == 0.0) {
+                // A row the controls cannot move this step (only possible
+                // after `update_matrices`): satisfied or not whatever z is.
+                self.bl[r] = f64::NEG_INFINITY;
+                self.bu[r] = f64::INFINITY;
+            } else {
+                self.bl[r] = self.y_lo[i] - free[i];
+                self.bu[r] = self.y_hi[i] - free[i];
+            }
             r += 1;
         }
         for &i in &self.in_rows {

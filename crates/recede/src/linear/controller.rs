@@ -368,9 +368,17 @@ impl Controller for LinearMpc {
             // Warm start: the previous plan shifted by the applied controls,
             // the last value held (3.43); coefficients of a basis are reused as they are.
             let n = self.z.len();
-            let shift = if self.plain { self.settings.applied * nu } else { 0 };
+            let shift = if self.plain {
+                self.settings.applied * nu
+            } else {
+                0
+            };
             for i in 0..n {
-                let j = if i + shift < n { i + shift } else { n - nu + i % nu };
+                let j = if i + shift < n {
+                    i + shift
+                } else {
+                    n - nu + i % nu
+                };
                 self.warm[i] = self.z[j];
             }
             let out = qp.solve(
@@ -391,14 +399,18 @@ impl Controller for LinearMpc {
             if !self.plain {
                 self.z.gemv(1.0, &self.gains.kx, &self.x, 1.0);
             }
-            if self.settings.weights.as_ref().is_some_and(|w| w.s.is_some()) {
+            if self
+                .settings
+                .weights
+                .as_ref()
+                .is_some_and(|w| w.s.is_some())
+            {
                 self.z.gemv(1.0, &self.gains.ku, &self.u_prev, 1.0);
             }
         }
         self.expand();
         let n_apply = self.settings.applied * nu;
-        self.u_prev
-            .copy_from(&self.u_full.rows(n_apply - nu, nu));
+        self.u_prev.copy_from(&self.u_full.rows(n_apply - nu, nu));
         stats.solve_time = start.elapsed().as_secs_f64();
         Ok(ControlOutput {
             u: &self.u_full.as_slice()[..n_apply],

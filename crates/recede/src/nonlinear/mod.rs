@@ -1,1 +1,87 @@
-//! Nonlinear MPC (in progress).
+//! Nonlinear MPC by numerical linearisation about a nominal trajectory
+//! (Chapter 7, Appendix B.1.2 and B.2, SPEC 6).
+//!
+//! Each control step, from the present state `x(k)`:
+//!
+//! 1. the **nominal** control history `Ubar` is the previous plan shifted by
+//!    the N applied controls (last value held; zero at the start); the model
+//!    is propagated with the chosen integrator to the nominal outputs
+//!    `Ybar = [y(k); ...; y(k+l-1)]` (7.18-7.22; the control is held after
+//!    step m-1);
+//! 2. one **perturbed trajectory** per unknown: `Ubar + eps·d_h` with `d_h` a
+//!    unit pulse (7.23) or a column of the basis matrix (7.29-7.30) gives the
+//!    sensitivity column `Theta[:, h] = (Y_h - Ybar)/eps` (7.24-7.26, 7.31);
+//!    central differences are an option;
+//! 3. the perturbation `dU = Phi_b c` solves the least-squares problem
+//!    `[Sq Theta; Sr Phi_b; Ss Gamma Phi_b] c = [Sq E; -Sr Ubar; Ss (T u(k-1) - Gamma Ubar)]`
+//!    (7.51, B.28, B.32) with `E = Yref - Ybar` (angle entries wrapped to
+//!    `[-pi, pi)`), or, with limits, the QP (7.55, B.29, B.38)
+//!    `Ymin - Ybar <= Theta c <= Ymax - Ybar`, `Umin - Ubar <= Phi_b c <= Umax - Ubar`
+//!    (plus move limits, and soft output limits as in linear MPC);
+//! 4. `U = Ubar + dU`; the first N controls are applied. Optionally the
+//!    loop 1-3 is repeated about `U` (Gauss-Newton, [`Iterations`]).
+//!
+//! The cost and the QP are those of [`crate::linear::cost::Formulation`]
+//! with the decision variable `c`, `G = Theta`, `Gu = Phi_b` and `Ubar` in
+//! the place of `Ux x`; the QP stage is the linear controller's, with `H` and
+//! `A` updated each step.
+//!
+//! # Plugging in a plant model
+//!
+//! Any [`Dynamics`](crate::Dynamics) model that is `Sync` is a
+//! [`PredictionModel`]; its `output` is `y = g(t, x, u, v)`, its `nv()` the
+//! number of disturbance inputs. A second-order model
+//! ([`SecondOrder`](crate::integrate::SecondOrder), `qddot = f(q, qdot, u)`)
+//! is wrapped in [`SecondOrderForm`] to be integrated by the second-order
+//! methods (7.61-7.72). The controller owns the model
+//! ([`NonlinearMpc::model_mut`] changes it between steps).
+//!
+//! # Disturbance preview
+//!
+//! Two ways, per step: hand [`Controller::control`](crate::Controller::control)
+//! a time-indexed preview `V = [v(k); ...; v(k+l-1)]` (l·nv), or leave that
+//! slice empty and build the controller with
+//! [`NonlinearMpc::with_preview`] and a [`DisturbancePreview`]: a function
+//! `v(t, x)` of time and of the *predicted* state, evaluated at the start of
+//! each prediction step of every trajectory (e.g. wind against predicted
+//! altitude: `|t, x, v| { let (n, e) = wind.at(-x[2]); v[0] = n; v[1] = e; }`).
+//! [`NonlinearMpc::preview_mut`] replaces its data between steps (e.g. a new
+//! LIDAR measurement). With neither, `v = 0`.
+//!
+//! # Changing the horizon
+//!
+//! [`NonlinearMpc::reconfigure`] rebuilds the workspace for new settings
+//! (e.g. a horizon that shrinks near the ground, another terminal weight)
+//! and keeps the previous plan as the next nominal.
+//!
+//! # Allocation and threads
+//!
+//! All workspace (one integrator and buffer set per perturbed trajectory) is
+//! allocated at construction; a control step does not allocate on the
+//! sequential path. The perturbed trajectories are independent and run on
+//! the rayon pool when [`Parallelism`] says so.
+//!
+//! # Differences from the D.2 listing
+//!
+//! The listing stacks `y(k+1), ..., y(k+l)`; recede stacks
+//! `y(k), ..., y(k+l-1)` as in linear MPC (SPEC 2), so that on a linear
+//! model `Theta` equals linear MPC's `Theta Lambda`. The listing wraps the
+//! predicted angle (and, by a typo, the cart position) before differencing;
+//! recede differences unwrapped predictions and wraps only the error.
+
+mod controller;
+mod lsq;
+mod model;
+mod predict;
+mod settings;
+#[cfg(test)]
+mod tests;
+
+pub use controller::{wrap_angle, NonlinearMpc};
+pub use model::{
+    DisturbancePreview, NoPreview, PredictionModel, SecondOrderForm, SecondOrderStepper,
+    StateLayout,
+};
+pub use settings::{
+    Iterations, NonlinearMpcSettings, Parallelism, Sensitivity, AUTO_PARALLEL_WORK,
+};

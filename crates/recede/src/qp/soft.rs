@@ -184,6 +184,29 @@ impl SoftenedProblem {
         }
     }
 
+    /// Maps new hard matrices `H` (n x n) and `A` (m x n) into the augmented
+    /// ones, in place (the slack columns and weights are kept); push them
+    /// into a solver with its `update_matrices`. Does not allocate.
+    ///
+    /// # Errors
+    /// [`MpcError::Dimension`] or [`MpcError::NonFinite`].
+    pub fn update_matrices(&mut self, h: &DMatrix<f64>, a: &DMatrix<f64>) -> Result<()> {
+        let (n, m) = (self.n, self.m);
+        check::shape("QP Hessian H", h, n, n)?;
+        check::finite_matrix("QP Hessian H", h)?;
+        check::shape("QP constraint matrix A", a, m, n)?;
+        check::finite_matrix("QP constraint matrix A", a)?;
+        let p = &mut self.problem;
+        p.h.view_mut((0, 0), (n, n)).copy_from(h);
+        p.a.view_mut((0, 0), (m, n)).copy_from(a);
+        for (k, s) in self.soft.iter().enumerate() {
+            for j in 0..n {
+                p.a[(m + k, j)] = a[(s.row, j)];
+            }
+        }
+        Ok(())
+    }
+
     /// Maps a new hard linear term `f` (n) into the augmented one, in place.
     ///
     /// # Errors

@@ -1,0 +1,212 @@
+//! What the nonlinear controller predicts with: a [`PredictionModel`] (a
+//! first-order [`Dynamics`] model, or a second-order model through
+//! [`SecondOrderForm`]) and a [`DisturbancePreview`].
+
+use crate::error::Result;
+use crate::integrate::{
+    AnyIntegrator, AnySecondOrder, Integrator, IntegratorKind, SecondOrder, SecondOrderIntegrator,
+};
+use crate::model::Dynamics;
+
+/// A model the nonlinear controller can propagate one sample at a time with
+/// a chosen integration method.
+///
+/// Every [`Dynamics`] model (with `Sync`) is one, integrated by the
+/// first-order method of the [`IntegratorKind`]; a [`SecondOrder`] model is
+/// one through [`SecondOrderForm`], integrated by the second-order form of
+/// the method (7.61-7.72).
+pub trait PredictionModel: Sync {
+    /// The integrator workspace of one trajectory.
+    type Stepper: Send;
+    /// Number of states.
+    fn nx(&self) -> usize;
+    /// Number of inputs.
+    fn nu(&self) -> usize;
+    /// Number of disturbance inputs.
+    fn nv(&self) -> usize;
+    /// Number of outputs.
+    fn ny(&self) -> usize;
+    /// A fresh integrator workspace for `kind`.
+    fn stepper(&self, kind: IntegratorKind) -> Self::Stepper;
+    /// Forgets the history of a multistep method (a new trajectory starts).
+    fn restart(&self, stepper: &mut Self::Stepper);
+    /// Advances `x` from `t` to `t + dt` with `u`, `v` held.
+    ///
+    /// # Errors
+    /// The integrator's dimension and step checks.
+    fn advance(
+        &self,
+        stepper: &mut Self::Stepper,
+        t: f64,
+        dt: f64,
+        x: &mut [f64],
+        u: &[f64],
+        v: &[f64],
+    ) -> Result<()>;
+    /// The output `y = g(t, x, u, v)`.
+    fn output(&self, t: f64, x: &[f64], u: &[f64], v: &[f64], y: &mut [f64]);
+}
+
+impl<D: Dynamics + Sync> PredictionModel for D {
+    type Stepper = AnyIntegrator;
+    fn nx(&self) -> usize {
+        Dynamics::nx(self)
+    }
+    fn nu(&self) -> usize {
+        Dynamics::nu(self)
+    }
+    fn nv(&self) -> usize {
+        Dynamics::nv(self)
+    }
+    fn ny(&self) -> usize {
+        Dynamics::ny(self)
+    }
+    fn stepper(&self, kind: IntegratorKind) -> AnyIntegrator {
+        kind.build(Dynamics::nx(self))
+    }
+    fn restart(&self, stepper: &mut AnyIntegrator) {
+        stepper.reset();
+    }
+    fn advance(
+        &self,
+        stepper: &mut AnyIntegrator,
+        t: f64,
+        dt: f64,
+        x: &mut [f64],
+        u: &[f64],
+        v: &[f64],
+    ) -> Result<()> {
+        stepper.step(self, t, dt, x, u, v)
+    }
+    fn output(&self, t: f64, x: &[f64], u: &[f64], v: &[f64], y: &mut [f64]) {
+        Dynamics::output(self, t, x, u, v, y);
+    }
+}
+
+/// Where the positions and velocities sit in the state vector of a
+/// [`SecondOrderForm`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StateLayout {
+    /// `[q0, qdot0, q1, qdot1, ...]` (the pendulum's `[x, xdot, theta, thetadot]`).
+    #[default]
+    Interleaved,
+    /// `[q0, q1, ..., qdot0, qdot1, ...]`.
+    Stacked,
+}
+
+/// A [`SecondOrder`] model `qddot = f(t, q, qdot, u, v)` as a prediction
+/// model with state `x` (positions and velocities in the given layout) and
+/// output `y = x`. Integrated by [`Euler2`](crate::integrate::Euler2),
+/// [`Pc4Second`](crate::integrate::Pc4Second) or
+/// [`Rk4Nystrom`](crate::integrate::Rk4Nystrom) for Euler, PC4, RK4.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SecondOrderForm<S> {
+    /// The model.
+    pub model: S,
+    /// The state layout.
+    pub layout: StateLayout,
+}
+
+impl<S: SecondOrder> SecondOrderForm<S> {
+    /// The model with the state `[q0, qdot0, q1, qdot1, ...]`.
+    pub fn interleaved(model: S) -> Self {
+        SecondOrderForm {
+            model,
+            layout: StateLayout::Interleaved,
+        }
+    }
+
+    fn index(&self, i: usize, velocity: bool) -> usize {
+        match self.layout {
+            StateLayout::Interleaved => 2 * i + usize::from(velocity),
+            StateLayout::Stacked => i + if velocity { self.model.nq() } else { 0 },
+        }
+    }
+}
+
+/// The workspace of a [`SecondOrderForm`] trajectory: the method and the
+/// split position and velocity vectors.
+#[derive(Debug, Clone)]
+pub struct SecondOrderStepper {
+    integ: AnySecondOrder,
+    q: Vec<f64>,
+    qdot: Vec<f64>,
+}
+
+impl<S: SecondOrder + Sync> PredictionModel for SecondOrderForm<S> {
+    type Stepper = SecondOrderStepper;
+    fn nx(&self) -> usize {
+        2 * self.model.nq()
+    }
+    fn nu(&self) -> usize {
+        self.model.nu()
+    }
+    fn nv(&self) -> usize {
+        self.model.nv()
+    }
+    fn ny(&self) -> usize {
+        2 * self.model.nq()
+    }
+    fn stepper(&self, kind: IntegratorKind) -> SecondOrderStepper {
+        let nq = self.model.nq();
+        SecondOrderStepper {
+            integ: kind.build_second_order(nq),
+            q: vec![0.0; nq],
+            qdot: vec![0.0; nq],
+        }
+    }
+    fn restart(&self, stepper: &mut SecondOrderStepper) {
+        stepper.integ.reset();
+    }
+    fn advance(
+        &self,
+        s: &mut SecondOrderStepper,
+        t: f64,
+        dt: f64,
+        x: &mut [f64],
+        u: &[f64],
+        v: &[f64],
+    ) -> Result<()> {
+        let nq = self.model.nq();
+        crate::check::len("state x", x, 2 * nq)?;
+        for i in 0..nq {
+            s.q[i] = x[self.index(i, false)];
+            s.qdot[i] = x[self.index(i, true)];
+        }
+        s.integ
+            .step(&self.model, t, dt, &mut s.q, &mut s.qdot, u, v)?;
+        for i in 0..nq {
+            x[self.index(i, false)] = s.q[i];
+            x[self.index(i, true)] = s.qdot[i];
+        }
+        Ok(())
+    }
+    fn output(&self, _t: f64, x: &[f64], _u: &[f64], _v: &[f64], y: &mut [f64]) {
+        y.copy_from_slice(x);
+    }
+}
+
+/// A measured-disturbance preview as a function of time and of the
+/// predicted state, e.g. the wind at the predicted altitude. Evaluated at
+/// the start of every prediction step of every trajectory (nominal and
+/// perturbed), and held over the step.
+pub trait DisturbancePreview: Send + Sync {
+    /// Writes `v(t, x)` (nv entries).
+    fn disturbance(&self, t: f64, x: &[f64], v: &mut [f64]);
+}
+
+/// No disturbance preview: `v = 0` (the default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct NoPreview;
+
+impl DisturbancePreview for NoPreview {
+    fn disturbance(&self, _t: f64, _x: &[f64], v: &mut [f64]) {
+        v.fill(0.0);
+    }
+}
+
+impl<F: Fn(f64, &[f64], &mut [f64]) + Send + Sync> DisturbancePreview for F {
+    fn disturbance(&self, t: f64, x: &[f64], v: &mut [f64]) {
+        self(t, x, v)
+    }
+}
