@@ -30,7 +30,11 @@ pub type Result<T, E = PlantError> = std::result::Result<T, E>;
 pub fn positive(name: &str, value: f64, allow_zero: bool) -> Result<()> {
     let ok = value.is_finite() && (value > 0.0 || (allow_zero && value == 0.0));
     if !ok {
-        let req = if allow_zero { "non-negative" } else { "positive" };
+        let req = if allow_zero {
+            "non-negative"
+        } else {
+            "positive"
+        };
         return Err(PlantError::Parameter {
             name: name.into(),
             value,

@@ -12,6 +12,7 @@
 
 use crate::error::{positive, Result};
 use nalgebra::DMatrix;
+use recede::integrate::SecondOrder;
 use recede::{Dynamics, LinearModel};
 use serde::{Deserialize, Serialize};
 
@@ -152,15 +153,53 @@ impl Dynamics for Pendulum {
     }
 }
 
+/// The second-order form (7.60): positions `q = [x, theta]`, velocities
+/// `qdot = [xdot, thetadot]`, `qddot = f(qdot, q, u)`. With
+/// [`recede::nonlinear::SecondOrderForm::interleaved`] the state is the
+/// usual `[x, xdot, theta, thetadot]`.
+impl SecondOrder for Pendulum {
+    fn nq(&self) -> usize {
+        2
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn accel(&self, _t: f64, q: &[f64], qdot: &[f64], u: &[f64], _v: &[f64], qddot: &mut [f64]) {
+        let (xdd, thdd) = self.accelerations(qdot[0], q[1], qdot[1], u[0]);
+        qddot[0] = xdd;
+        qddot[1] = thdd;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use recede::model::{linearize, LinearizeSettings};
 
     #[test]
+    fn second_order_form_matches_the_first_order_rhs() {
+        let p = Pendulum::new(PendulumParams::default()).unwrap();
+        let x = [0.3, -1.2, 2.0, 0.7];
+        let mut dx = [0.0; 4];
+        p.rhs(0.0, &x, &[3.0], &[], &mut dx);
+        let mut acc = [0.0; 2];
+        p.accel(0.0, &[x[0], x[2]], &[x[1], x[3]], &[3.0], &[], &mut acc);
+        // The same arithmetic in the same order: bit-identical.
+        assert_eq!([dx[1], dx[3]], acc);
+    }
+
+    #[test]
     fn numerical_linearisation_reproduces_a17() {
         let p = Pendulum::new(PendulumParams::default()).unwrap();
-        let num = linearize(&p, 0.0, &[0.0; 4], &[0.0], &[], LinearizeSettings::default()).unwrap();
+        let num = linearize(
+            &p,
+            0.0,
+            &[0.0; 4],
+            &[0.0],
+            &[],
+            LinearizeSettings::default(),
+        )
+        .unwrap();
         let ana = p.linear_upright().unwrap();
         // Central differences with h ~ 6e-6: truncation O(h^2 f''') ~ 1e-10 and
         // round-off O(eps f / h) ~ 1e-10 for entries of size ~10; 1e-8 is safe.
@@ -172,7 +211,13 @@ mod tests {
     fn hanging_is_an_equilibrium() {
         let p = Pendulum::new(PendulumParams::default()).unwrap();
         let mut dx = [0.0; 4];
-        p.rhs(0.0, &[0.0, 0.0, std::f64::consts::PI, 0.0], &[0.0], &[], &mut dx);
+        p.rhs(
+            0.0,
+            &[0.0, 0.0, std::f64::consts::PI, 0.0],
+            &[0.0],
+            &[],
+            &mut dx,
+        );
         assert!(dx.iter().all(|d| d.abs() < 1e-12));
     }
 
