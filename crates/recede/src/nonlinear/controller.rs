@@ -599,7 +599,11 @@ where
             stats.relaxed = out.relaxed;
             stats.max_relaxation = out.max_relaxation;
             let step = w.du.amax();
-            let size = (&w.ubar + &w.du).amax();
+            let size = w
+                .ubar
+                .iter()
+                .zip(w.du.iter())
+                .fold(0.0f64, |m, (a, b)| m.max((a + b).abs()));
             if n >= it.max_iterations || step <= it.step_tolerance * (1.0 + size) {
                 w.finish(false);
                 break;
