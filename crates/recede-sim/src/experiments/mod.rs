@@ -8,6 +8,7 @@ use crate::report::Experiment;
 
 pub mod common;
 pub mod linear_ch3;
+pub mod nonlinear_ch7;
 
 /// An experiment: its ID and the function that runs it.
 pub struct Entry {
@@ -56,6 +57,26 @@ pub fn registry() -> Vec<Entry> {
             id: "fig-3-10-12",
             about: "discrete controller with ZOH vs the same gain applied continuously",
             run: linear_ch3::fig_3_10_12,
+        },
+        Entry {
+            id: "fig-7-2-4",
+            about: "Euler, PC4, RK4 (second-order forms) against the reference, Ts = 0.25/0.1/0.05",
+            run: nonlinear_ch7::fig_7_2_4,
+        },
+        Entry {
+            id: "fig-7-6-8",
+            about: "nonlinear MPC swing-up, unconstrained and constrained with infinite bounds",
+            run: nonlinear_ch7::fig_7_6_8,
+        },
+        Entry {
+            id: "fig-7-9-11",
+            about: "constrained nonlinear MPC swing-up, |x| <= 4, 3, 2, 1 ft",
+            run: nonlinear_ch7::fig_7_9_11,
+        },
+        Entry {
+            id: "table-7-timing",
+            about: "nonlinear MPC time per control step: pulses against a Legendre basis",
+            run: nonlinear_ch7::table_7_timing,
         },
     ]
 }
