@@ -19,8 +19,12 @@
 use crate::error::{Result, SimError};
 use crate::plant::{Plant, SimulatedPlant};
 use crate::sim::{Constant, Reference};
+use recede::integrate::IntegratorKind;
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
 use recede::model::{linearize, LinearizeSettings};
+use recede::nonlinear::{
+    Iterations, NonlinearMpc, NonlinearMpcSettings, SecondOrderForm, Sensitivity,
+};
 use recede::qp::Backend;
 use recede::{Controller, Dynamics, LinearModel};
 use recede_plants::pendulum::{Pendulum, PendulumParams};
@@ -88,7 +92,8 @@ pub enum Discretization {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSpec {
-    /// `"linear"` (linear MPC).
+    /// `"linear"` (linear MPC of a linearisation) or `"nonlinear"` (nonlinear
+    /// MPC of the plant model, predicting with its second-order form).
     pub kind: String,
     /// Sample time Ts (s).
     pub dt: f64,
@@ -119,6 +124,48 @@ pub struct ControllerSpec {
     /// Constraints; absent for the unconstrained (least-squares) controller.
     #[serde(default)]
     pub constraints: Option<ConstraintSpec>,
+    /// Nonlinear MPC: prediction integrator, "euler", "rk4" or "pc4" (default pc4).
+    #[serde(default)]
+    pub integrator: Option<String>,
+    /// Nonlinear MPC: perturbation size in control units (default 1).
+    #[serde(default)]
+    pub perturbation: Option<f64>,
+    /// Nonlinear MPC: "forward" (default) or "central" differences.
+    #[serde(default)]
+    pub sensitivity: Option<String>,
+    /// Nonlinear MPC: indices of angle outputs whose errors are wrapped
+    /// (default for the pendulum: [2], theta).
+    #[serde(default)]
+    pub angle_outputs: Option<Vec<usize>>,
+    /// Nonlinear MPC: integrator steps per sample in the prediction (default 1).
+    #[serde(default)]
+    pub prediction_substeps: Option<usize>,
+    /// Nonlinear MPC: linearisations per control step (default 1).
+    #[serde(default)]
+    pub max_iterations: Option<usize>,
+}
+
+const NONLINEAR_KEYS: [&str; 6] = [
+    "integrator",
+    "perturbation",
+    "sensitivity",
+    "angle_outputs",
+    "prediction_substeps",
+    "max_iterations",
+];
+
+impl ControllerSpec {
+    fn nonlinear_keys_given(&self) -> Option<&'static str> {
+        let given = [
+            self.integrator.is_some(),
+            self.perturbation.is_some(),
+            self.sensitivity.is_some(),
+            self.angle_outputs.is_some(),
+            self.prediction_substeps.is_some(),
+            self.max_iterations.is_some(),
+        ];
+        given.iter().position(|&g| g).map(|i| NONLINEAR_KEYS[i])
+    }
 }
 
 /// Limits of a constrained controller; `inf`/`-inf` and absent mean none.
@@ -269,11 +316,22 @@ impl Scenario {
             reason,
         };
         let c = &self.controller;
-        if c.kind != "linear" {
+        if c.kind != "linear" && c.kind != "nonlinear" {
             return Err(err(
                 "controller.kind",
-                format!("unknown controller kind {:?} (expected \"linear\")", c.kind),
+                format!(
+                    "unknown controller kind {:?} (expected \"linear\" or \"nonlinear\")",
+                    c.kind
+                ),
             ));
+        }
+        if c.kind == "linear" {
+            if let Some(key) = c.nonlinear_keys_given() {
+                return Err(err(
+                    &format!("controller.{key}"),
+                    "only the nonlinear controller has this setting".into(),
+                ));
+            }
         }
         if !(c.dt.is_finite() && c.dt > 0.0) {
             return Err(err(
@@ -327,6 +385,24 @@ impl Scenario {
         let c = &self.controller;
         let substeps = self.simulation.substeps.unwrap_or(10);
         let plant = SimulatedPlant::new(pend, initial_state, c.dt / substeps as f64);
+        let names = (
+            ["x (ft)", "xdot (ft/s)", "theta (rad)", "thetadot (rad/s)"]
+                .map(String::from)
+                .to_vec(),
+            vec!["u (lbf)".to_string()],
+        );
+        if c.kind == "nonlinear" {
+            let controller = self.build_nonlinear(pend, &wrap)?;
+            let reference = self.reference(4, &wrap)?;
+            return Ok(Built {
+                plant: Box::new(plant),
+                controller,
+                reference: Box::new(reference),
+                duration: self.simulation.duration,
+                state_names: names.0,
+                input_names: names.1,
+            });
+        }
         let x_op = c.operating_state.clone().unwrap_or_else(|| vec![0.0; 4]);
         let cont = match c.linearization {
             Linearization::Analytic => pend.linear_upright(),
@@ -388,6 +464,22 @@ impl Scenario {
             };
             wrap(&key, e)
         })?;
+        let reference = self.reference(ny, &wrap)?;
+        Ok(Built {
+            plant: Box::new(plant),
+            controller: Box::new(controller),
+            reference: Box::new(reference),
+            duration: self.simulation.duration,
+            state_names: names.0,
+            input_names: names.1,
+        })
+    }
+
+    fn reference(
+        &self,
+        ny: usize,
+        wrap: &dyn Fn(&str, recede::MpcError) -> SimError,
+    ) -> Result<Constant> {
         let reference = Constant(
             self.reference
                 .value
@@ -400,16 +492,96 @@ impl Scenario {
                 recede::MpcError::dim("reference", ny, reference.0.len()),
             ));
         }
-        Ok(Built {
-            plant: Box::new(plant),
-            controller: Box::new(controller),
-            reference: Box::new(reference),
-            duration: self.simulation.duration,
-            state_names: ["x (ft)", "xdot (ft/s)", "theta (rad)", "thetadot (rad/s)"]
-                .map(String::from)
-                .to_vec(),
-            input_names: vec!["u (lbf)".into()],
-        })
+        Ok(reference)
+    }
+
+    /// Nonlinear MPC of the pendulum, predicting with its second-order form.
+    fn build_nonlinear(
+        &self,
+        pend: Pendulum,
+        wrap: &dyn Fn(&str, recede::MpcError) -> SimError,
+    ) -> Result<Box<dyn Controller>> {
+        let c = &self.controller;
+        let (ny, nu) = (4, 1);
+        if c.q.len() != ny {
+            return Err(wrap(
+                "controller.q",
+                recede::MpcError::dim("Q diagonal", ny, c.q.len()),
+            ));
+        }
+        if c.r.len() != nu {
+            return Err(wrap(
+                "controller.r",
+                recede::MpcError::dim("R diagonal", nu, c.r.len()),
+            ));
+        }
+        let mut weights = Weights::diagonal(&c.q, &c.r);
+        if let Some(s) = &c.s {
+            weights = weights.with_move_penalty(s);
+        }
+        let integrator = match &c.integrator {
+            Some(name) => name
+                .parse::<IntegratorKind>()
+                .map_err(|e| wrap("controller.integrator", e))?,
+            None => IntegratorKind::Pc4,
+        };
+        let sensitivity = match c.sensitivity.as_deref().map(str::trim) {
+            None | Some("forward") => Sensitivity::Forward,
+            Some("central") => Sensitivity::Central,
+            Some(other) => {
+                return Err(wrap(
+                    "controller.sensitivity",
+                    recede::MpcError::setting(
+                        "sensitivity",
+                        format!("unknown {other:?}; expected \"forward\" or \"central\""),
+                    ),
+                ))
+            }
+        };
+        let defaults = NonlinearMpcSettings::default();
+        let settings = NonlinearMpcSettings {
+            dt: c.dt,
+            horizon: c.horizon,
+            control_horizon: c.control_horizon.unwrap_or(c.horizon),
+            weights: Some(weights),
+            applied: c.applied.unwrap_or(1),
+            integrator,
+            substeps: c.prediction_substeps.unwrap_or(1),
+            perturbation: c.perturbation.unwrap_or(defaults.perturbation),
+            sensitivity,
+            constraints: match &c.constraints {
+                Some(spec) => Some(
+                    spec.build()
+                        .map_err(|e| wrap("controller.constraints", e))?,
+                ),
+                None => None,
+            },
+            angle_outputs: c.angle_outputs.clone().unwrap_or_else(|| vec![2]),
+            iterations: Iterations {
+                max_iterations: c.max_iterations.unwrap_or(1),
+                ..Iterations::default()
+            },
+            ..defaults
+        };
+        let mpc = NonlinearMpc::new(SecondOrderForm::interleaved(pend), settings).map_err(|e| {
+            let key = match &e {
+                recede::MpcError::Setting { name, .. } => match name.as_str() {
+                    "substeps" => "controller.prediction_substeps".to_string(),
+                    "iterations.max_iterations" => "controller.max_iterations".to_string(),
+                    n => format!("controller.{n}"),
+                },
+                recede::MpcError::Weight { what, .. } if what.starts_with('R') => {
+                    "controller.r".into()
+                }
+                recede::MpcError::Weight { what, .. } if what.starts_with('S') => {
+                    "controller.s".into()
+                }
+                recede::MpcError::Weight { .. } => "controller.q".into(),
+                _ => "controller".into(),
+            };
+            wrap(&key, e)
+        })?;
+        Ok(Box::new(mpc))
     }
 
     /// The path-less name of the scenario.
