@@ -32,8 +32,8 @@ pub fn run(path: &Path, out: &Path) -> Result<()> {
         })
         .collect();
     let fig = time_series_figure(
-        &format!("{}-states", sc.name()),
-        &format!("{}: states", sc.name()),
+        format!("{}-states", sc.name()),
+        format!("{}: states", sc.name()),
         &res.t,
         states,
     );
@@ -51,8 +51,8 @@ pub fn run(path: &Path, out: &Path) -> Result<()> {
         })
         .collect();
     let fig = time_series_figure(
-        &format!("{}-inputs", sc.name()),
-        &format!("{}: inputs", sc.name()),
+        format!("{}-inputs", sc.name()),
+        format!("{}: inputs", sc.name()),
         &res.t,
         inputs,
     );

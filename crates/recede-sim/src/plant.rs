@@ -60,21 +60,22 @@ impl<D: Dynamics + Send> SimulatedPlant<D> {
         let n = self.x.len();
         let [k1, k2, k3, k4] = &mut self.k;
         self.model.rhs(t, &self.x, u, &v, k1);
-        for i in 0..n {
-            self.tmp[i] = self.x[i] + 0.5 * h * k1[i];
-        }
+        axpy(&mut self.tmp, &self.x, 0.5 * h, k1);
         self.model.rhs(t + 0.5 * h, &self.tmp, u, &v, k2);
-        for i in 0..n {
-            self.tmp[i] = self.x[i] + 0.5 * h * k2[i];
-        }
+        axpy(&mut self.tmp, &self.x, 0.5 * h, k2);
         self.model.rhs(t + 0.5 * h, &self.tmp, u, &v, k3);
-        for i in 0..n {
-            self.tmp[i] = self.x[i] + h * k3[i];
-        }
+        axpy(&mut self.tmp, &self.x, h, k3);
         self.model.rhs(t + h, &self.tmp, u, &v, k4);
         for i in 0..n {
             self.x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
+    }
+}
+
+/// `y = x + h·k` elementwise.
+fn axpy(y: &mut [f64], x: &[f64], h: f64, k: &[f64]) {
+    for ((yi, xi), ki) in y.iter_mut().zip(x).zip(k) {
+        *yi = xi + h * ki;
     }
 }
 

@@ -134,7 +134,7 @@ pub struct ControllerSpec {
     #[serde(default)]
     pub sensitivity: Option<String>,
     /// Nonlinear MPC: indices of angle outputs whose errors are wrapped
-    /// (default for the pendulum: [2], theta).
+    /// (default for the pendulum: `[2]`, theta).
     #[serde(default)]
     pub angle_outputs: Option<Vec<usize>>,
     /// Nonlinear MPC: integrator steps per sample in the prediction (default 1).

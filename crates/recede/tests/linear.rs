@@ -1,5 +1,7 @@
 //! Linear MPC: discretisation, condensing and the unconstrained solution,
 //! against independent derivations.
+// Helpers outside #[test] functions unwrap too (clippy.toml covers only the tests).
+#![allow(clippy::unwrap_used)]
 
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;

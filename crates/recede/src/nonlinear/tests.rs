@@ -28,16 +28,16 @@ impl Dynamics for Lti {
     }
     fn rhs(&self, _t: f64, x: &[f64], u: &[f64], v: &[f64], dx: &mut [f64]) {
         let m = &self.0;
-        for i in 0..m.nx() {
-            dx[i] = (0..m.nx()).map(|j| m.a[(i, j)] * x[j]).sum::<f64>()
+        for (i, dxi) in dx.iter_mut().enumerate() {
+            *dxi = (0..m.nx()).map(|j| m.a[(i, j)] * x[j]).sum::<f64>()
                 + (0..m.nu()).map(|j| m.b[(i, j)] * u[j]).sum::<f64>()
                 + (0..m.nv()).map(|j| m.bd[(i, j)] * v[j]).sum::<f64>();
         }
     }
     fn output(&self, _t: f64, x: &[f64], u: &[f64], _v: &[f64], y: &mut [f64]) {
         let m = &self.0;
-        for i in 0..m.ny() {
-            y[i] = (0..m.nx()).map(|j| m.c[(i, j)] * x[j]).sum::<f64>()
+        for (i, yi) in y.iter_mut().enumerate() {
+            *yi = (0..m.nx()).map(|j| m.c[(i, j)] * x[j]).sum::<f64>()
                 + (0..m.nu()).map(|j| m.d[(i, j)] * u[j]).sum::<f64>();
         }
     }
