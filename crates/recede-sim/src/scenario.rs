@@ -384,7 +384,20 @@ impl Scenario {
         let pend = Pendulum::new(*params)?;
         let c = &self.controller;
         let substeps = self.simulation.substeps.unwrap_or(10);
-        let plant = SimulatedPlant::new(pend, initial_state, c.dt / substeps as f64);
+        if substeps == 0 {
+            return Err(wrap(
+                "simulation.substeps",
+                recede::MpcError::setting("substeps", "must be at least 1"),
+            ));
+        }
+        let plant =
+            SimulatedPlant::new(pend, initial_state, c.dt / substeps as f64).map_err(|e| {
+                let key = match &e {
+                    recede::MpcError::Setting { .. } => "controller.dt",
+                    _ => "plant.initial_state",
+                };
+                wrap(key, e)
+            })?;
         let names = (
             ["x (ft)", "xdot (ft/s)", "theta (rad)", "thetadot (rad/s)"]
                 .map(String::from)

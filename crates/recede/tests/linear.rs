@@ -1,7 +1,6 @@
 //! Linear MPC: discretisation, condensing and the unconstrained solution,
 //! against independent derivations.
-// Helpers outside #[test] functions unwrap too (clippy.toml covers only the tests).
-#![allow(clippy::unwrap_used)]
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;

@@ -416,7 +416,7 @@ pub fn fig_3_10_12() -> Result<Experiment> {
     let zoh = run_pendulum(&mut mpc, theta0, 10.0)?;
     // Continuous application: u(t) = -K x(t) re-evaluated every 1 ms.
     let h = 1e-3;
-    let mut plant = pendulum_plant(&[0.0, 0.0, theta0, 0.0], h);
+    let mut plant = pendulum_plant(&[0.0, 0.0, theta0, 0.0], h)?;
     let mut cont = SimResult::default();
     let steps = (10.0 / h).round() as usize;
     let every = (ts / h).round() as usize;
@@ -428,11 +428,13 @@ pub fn fig_3_10_12() -> Result<Experiment> {
             cont.x.push(x.clone());
             cont.u.push(vec![u]);
         }
-        plant.advance(i as f64 * h, h, &[u]);
+        plant.advance(i as f64 * h, h, &[u])?;
     }
+    let (du_inf, inf) = super::constrained::infinite_bounds_difference()?;
     let runs = vec![
         ("discrete, ZOH".to_string(), &zoh),
         ("same gain, continuous".to_string(), &cont),
+        ("QP, infinite bounds".to_string(), &inf),
     ];
     let mut fig = Figure::new(
         "fig-3-10-12",
@@ -465,11 +467,14 @@ pub fn fig_3_10_12() -> Result<Experiment> {
         num(peak(&SimResult::column(&cont.x, 0))),
     );
     values.insert("max_theta_difference_deg".into(), num(dtheta));
+    values.insert("max_u_difference_infinite_bounds_lbf".into(), num(du_inf));
     Ok(Experiment {
         id: "fig-3-10-12".into(),
         title: "Figs 3-10..3-12: linear MPC on the nonlinear pendulum".into(),
         summary: "The discrete MPC law u = -K0 Psi x with a zero-order hold at Ts = 0.1 s, \
-                  against the same gain re-evaluated continuously (every 1 ms), from 30 deg."
+                  against the same gain re-evaluated continuously (every 1 ms), from 30 deg; and the \
+                  constrained controller (a QP every step) with infinite bounds, which must give the \
+                  unconstrained control to solver tolerance."
             .into(),
         values,
         thesis: Map::new(),

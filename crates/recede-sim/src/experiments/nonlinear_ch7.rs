@@ -206,7 +206,7 @@ pub fn swingup_mpc(
 /// Controller or simulation errors.
 pub fn run_swingup(settings: NonlinearMpcSettings, duration: f64) -> Result<SimResult> {
     let mut mpc = swingup_mpc(settings)?;
-    let mut plant = pendulum_plant(&[0.0, 0.0, PI, 0.0], 0.1);
+    let mut plant = pendulum_plant(&[0.0, 0.0, PI, 0.0], 0.1)?;
     simulate(&mut plant, &mut mpc, &Constant(vec![0.0; 4]), duration)
 }
 

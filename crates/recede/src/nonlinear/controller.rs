@@ -305,7 +305,7 @@ impl<S> Work<S> {
             m,
         )?;
         let qp = match &settings.constraints {
-            Some(c) => Some(QpStage::new(&form, c, l, m)?),
+            Some(c) => Some(QpStage::new(&form, c, l, m, settings.applied)?),
             None => None,
         };
         let sq = sqrt_psd(&weights.q);
