@@ -13,6 +13,7 @@ use recede::integrate::{
 use recede::linear::{Constraints, SoftPenalty, Weights};
 use recede::nonlinear::{
     wrap_angle, NonlinearMpc, NonlinearMpcSettings, Parallelism, SecondOrderForm,
+    AUTO_PARALLEL_WORK,
 };
 use recede_plants::pendulum::Pendulum;
 use serde_json::{json, Map};
@@ -422,6 +423,39 @@ pub fn table_7_timing() -> Result<Experiment> {
             }
         }
     }
+    // Where the pool pays: finer predictions (integrator substeps per
+    // sample) make each perturbed trajectory longer.
+    let mut par_rows = Vec::new();
+    for substeps in [1usize, 10, 40] {
+        let mut means = Vec::new();
+        for par in [Parallelism::Sequential, Parallelism::Parallel] {
+            let r = run_swingup(
+                NonlinearMpcSettings {
+                    substeps,
+                    parallel: par,
+                    ..swingup_settings()
+                },
+                duration,
+            )?;
+            means.push(mean_max(&r.solve_times()).0);
+        }
+        let work = 20 * 19 * substeps * 4;
+        values.insert(
+            format!("pulses_substeps_{substeps}_sequential_mean_ms"),
+            num(means[0] * 1e3),
+        );
+        values.insert(
+            format!("pulses_substeps_{substeps}_parallel_mean_ms"),
+            num(means[1] * 1e3),
+        );
+        par_rows.push(vec![
+            substeps.to_string(),
+            work.to_string(),
+            format!("{:.3}", means[0] * 1e3),
+            format!("{:.3}", means[1] * 1e3),
+            format!("{:.2}", means[0] / means[1]),
+        ]);
+    }
     // The headline numbers of the issue: sequential, unconstrained.
     for name in ["pulses", "legendre"] {
         for stat in ["mean", "max"] {
@@ -446,20 +480,39 @@ pub fn table_7_timing() -> Result<Experiment> {
         values,
         thesis: Map::new(),
         figures: vec![],
-        tables: vec![Table {
-            caption: "Time per control step (ms) and settle time".into(),
-            header: [
-                "unknowns",
-                "limits",
-                "lanes",
-                "mean (ms)",
-                "max (ms)",
-                "settle (s)",
-            ]
-            .map(String::from)
-            .to_vec(),
-            rows,
-        }],
+        tables: vec![
+            Table {
+                caption: "Time per control step (ms) and settle time".into(),
+                header: [
+                    "unknowns",
+                    "limits",
+                    "lanes",
+                    "mean (ms)",
+                    "max (ms)",
+                    "settle (s)",
+                ]
+                .map(String::from)
+                .to_vec(),
+                rows,
+            },
+            Table {
+                caption: format!(
+                    "Sequential against rayon lanes, 20 pulses, unconstrained, by prediction \
+                     substeps; work = unknowns (l - 1) substeps nx (Parallelism::Auto goes \
+                     parallel from {AUTO_PARALLEL_WORK})"
+                ),
+                header: [
+                    "substeps",
+                    "work",
+                    "sequential (ms)",
+                    "parallel (ms)",
+                    "speed-up",
+                ]
+                .map(String::from)
+                .to_vec(),
+                rows: par_rows,
+            },
+        ],
         notes: vec![],
     })
 }

@@ -35,11 +35,12 @@ pub enum Parallelism {
     Auto,
 }
 
-/// The work estimate above which [`Parallelism::Auto`] goes parallel. On the
-/// pendulum (PC4, 20 unknowns, l = 20: work 1 520, about 40 us per
-/// linearisation) the rayon hand-off costs as much as it saves; the
-/// threshold is a few times larger than that.
-pub const AUTO_PARALLEL_WORK: usize = 20_000;
+/// The work estimate above which [`Parallelism::Auto`] goes parallel.
+/// Measured on the pendulum swing-up (table-7-timing, 2 threads on a shared
+/// machine): at work 1 520 (20 pulses, l = 20, one PC4 step per sample) the
+/// rayon hand-off makes a control step slower (0.15 against 0.19 ms); at
+/// 15 200 (ten substeps) the pool is 1.7 times faster (1.05 against 0.63 ms).
+pub const AUTO_PARALLEL_WORK: usize = 10_000;
 
 /// More than one linearisation per control step (beyond the thesis): a
 /// Gauss-Newton loop on the nonlinear cost.
