@@ -12,8 +12,8 @@ use recede::integrate::{
 };
 use recede::linear::{Constraints, SoftPenalty, Weights};
 use recede::nonlinear::{
-    wrap_angle, NonlinearMpc, NonlinearMpcSettings, Parallelism, SecondOrderForm,
-    AUTO_PARALLEL_WORK,
+    wrap_angle, Iterations, NonlinearMpc, NonlinearMpcSettings, Parallelism, SecondOrderForm,
+    Sensitivity, AUTO_PARALLEL_WORK,
 };
 use recede_plants::pendulum::Pendulum;
 use serde_json::{json, Map};
@@ -456,6 +456,46 @@ pub fn table_7_timing() -> Result<Experiment> {
             format!("{:.2}", means[0] / means[1]),
         ]);
     }
+    // Options beyond the thesis: central differences, small perturbations,
+    // Gauss-Newton iterations (unconstrained, sequential).
+    let mut opt_rows = Vec::new();
+    let options: [(&str, f64, Sensitivity, usize); 5] = [
+        ("forward_eps_1", 1.0, Sensitivity::Forward, 1),
+        ("central_eps_1", 1.0, Sensitivity::Central, 1),
+        ("forward_eps_0.01", 0.01, Sensitivity::Forward, 1),
+        ("central_eps_0.01", 0.01, Sensitivity::Central, 1),
+        (
+            "gauss_newton_3_central_eps_0.01",
+            0.01,
+            Sensitivity::Central,
+            3,
+        ),
+    ];
+    for (name, eps, how, iters) in options {
+        let r = run_swingup(
+            NonlinearMpcSettings {
+                perturbation: eps,
+                sensitivity: how,
+                iterations: Iterations {
+                    max_iterations: iters,
+                    ..Iterations::default()
+                },
+                parallel: Parallelism::Sequential,
+                ..swingup_settings()
+            },
+            duration,
+        )?;
+        let (mean, max) = mean_max(&r.solve_times());
+        let settle = swingup_settle(&r);
+        values.insert(format!("option_{name}_settle_s"), num(settle));
+        values.insert(format!("option_{name}_mean_ms"), num(mean * 1e3));
+        opt_rows.push(vec![
+            name.replace('_', " "),
+            format!("{settle:.1}"),
+            format!("{:.3}", mean * 1e3),
+            format!("{:.3}", max * 1e3),
+        ]);
+    }
     // The headline numbers of the issue: sequential, unconstrained.
     for name in ["pulses", "legendre"] {
         for stat in ["mean", "max"] {
@@ -511,6 +551,15 @@ pub fn table_7_timing() -> Result<Experiment> {
                 .map(String::from)
                 .to_vec(),
                 rows: par_rows,
+            },
+            Table {
+                caption: "Options beyond the thesis (unconstrained, sequential): settle time and \
+                          time per step"
+                    .into(),
+                header: ["sensitivities", "settle (s)", "mean (ms)", "max (ms)"]
+                    .map(String::from)
+                    .to_vec(),
+                rows: opt_rows,
             },
         ],
         notes: vec![],
