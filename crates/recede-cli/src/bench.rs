@@ -44,12 +44,12 @@ pub fn qp(
         report.repeat
     );
     println!(
-        "{:10} {:>10} {:>10} {:>10} {:>8} {:>8} {:>8} {:>12}",
-        "backend", "median", "p99", "max", "it-med", "it-max", "fail", "max|dx|"
+        "{:10} {:>10} {:>10} {:>10} {:>8} {:>8} {:>6} {:>10} {:>12}",
+        "backend", "median", "p99", "max", "it-med", "it-max", "fail", "KKT", "max|dx|"
     );
     for b in &report.backends {
         println!(
-            "{:10} {:>10.3} {:>10.3} {:>10.3} {:>8} {:>8} {:>8} {:>12}",
+            "{:10} {:>10.3} {:>10.3} {:>10.3} {:>8} {:>8} {:>6} {:>10.1e} {:>12}",
             b.backend,
             b.median_us,
             b.p99_us,
@@ -57,6 +57,7 @@ pub fn qp(
             b.iterations_median,
             b.iterations_max,
             b.failures,
+            b.kkt_max,
             b.max_diff_from_builtin
                 .map_or("-".to_string(), |d| format!("{d:.2e}"))
         );

@@ -7,7 +7,7 @@
 
 use crate::error::Result;
 use crate::qpseq::QpSequence;
-use recede::qp::{make_solver, Backend};
+use recede::qp::{kkt_residuals, make_solver, Backend};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -32,6 +32,9 @@ pub struct BackendReport {
     pub iterations_max: usize,
     /// QPs not solved (any status other than solved), in the first pass.
     pub failures: usize,
+    /// Largest relative KKT residual (stationarity, primal, dual,
+    /// complementarity; [`recede::qp::kkt_residuals`]) over the solved QPs.
+    pub kkt_max: f64,
     /// Largest |x - x_builtin| over all QPs and entries (`None` for the
     /// built-in solver itself, or when it did not run).
     pub max_diff_from_builtin: Option<f64>,
@@ -77,6 +80,8 @@ struct Run {
     failures: usize,
     /// Per-QP solutions (first pass).
     solutions: Vec<Vec<f64>>,
+    /// Largest KKT residual over the solved QPs (first pass).
+    kkt_max: f64,
 }
 
 /// Solves one sequence on one backend, `repeat` passes.
@@ -86,6 +91,7 @@ fn run_backend(seq: &QpSequence, backend: Backend, repeat: usize) -> Result<Run>
     let mut iterations = vec![0; n_qp];
     let mut failures = 0;
     let mut solutions = Vec::with_capacity(n_qp);
+    let mut kkt_max = 0.0f64;
     let first = seq
         .problem(0)
         .ok_or_else(|| recede::MpcError::setting("problems", "the sequence has no QPs"))?;
@@ -117,7 +123,11 @@ fn run_backend(seq: &QpSequence, backend: Backend, repeat: usize) -> Result<Run>
             }
             if pass == 0 {
                 iterations[k] = info.iterations;
-                if !info.status.is_solved() {
+                if info.status.is_solved() {
+                    if let Some(p) = seq.problem(k) {
+                        kkt_max = kkt_max.max(kkt_residuals(&p, x, solver.multipliers()).max());
+                    }
+                } else {
                     failures += 1;
                 }
                 solutions.push(x.to_vec());
@@ -133,6 +143,7 @@ fn run_backend(seq: &QpSequence, backend: Backend, repeat: usize) -> Result<Run>
         iterations,
         failures,
         solutions,
+        kkt_max,
     })
 }
 
@@ -147,11 +158,12 @@ pub fn bench_qp(seq: &QpSequence, backends: &[Backend], repeat: usize) -> Result
     let mut reports = Vec::new();
     let builtin = run_backend(seq, Backend::Builtin, repeat)?;
     for &b in backends {
-        let (times, iters, failures, diff) = if b == Backend::Builtin {
+        let (times, iters, failures, kkt_max, diff) = if b == Backend::Builtin {
             (
                 builtin.medians.clone(),
                 builtin.iterations.clone(),
                 builtin.failures,
+                builtin.kkt_max,
                 None,
             )
         } else {
@@ -160,13 +172,14 @@ pub fn bench_qp(seq: &QpSequence, backends: &[Backend], repeat: usize) -> Result
                 iterations: i,
                 failures: f,
                 solutions: s,
+                kkt_max: kk,
             } = run_backend(seq, b, repeat)?;
             let d = s
                 .iter()
                 .zip(&builtin.solutions)
                 .flat_map(|(x, y)| x.iter().zip(y).map(|(a, b)| (a - b).abs()))
                 .fold(0.0, f64::max);
-            (t, i, f, Some(d))
+            (t, i, f, kk, Some(d))
         };
         let ts = sorted(times);
         let it = sorted(iters.iter().map(|&i| i as f64).collect());
@@ -180,6 +193,7 @@ pub fn bench_qp(seq: &QpSequence, backends: &[Backend], repeat: usize) -> Result
             iterations_median: quantile(&it, 0.5),
             iterations_max: iters.iter().copied().max().unwrap_or(0),
             failures,
+            kkt_max,
             max_diff_from_builtin: diff,
         });
     }
