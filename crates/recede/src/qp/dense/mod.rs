@@ -79,7 +79,7 @@ pub struct ConstraintRef {
     pub side: Side,
 }
 
-/// Why the last solve returned [`QpStatus::Infeasible`].
+/// Why the last solve returned [`QpStatus::Infeasible`](crate::qp::QpStatus::Infeasible).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Infeasibility {
     /// The violated constraint that could not be added: its normal is a
@@ -221,7 +221,7 @@ impl DenseSolver {
         self.is_active.iter_mut().for_each(|a| *a = false);
     }
 
-    /// Diagnostic of the last solve if it returned [`QpStatus::Infeasible`].
+    /// Diagnostic of the last solve if it returned [`QpStatus::Infeasible`](crate::qp::QpStatus::Infeasible).
     pub fn infeasibility_info(&self) -> Option<Infeasibility> {
         self.infeasibility
     }
