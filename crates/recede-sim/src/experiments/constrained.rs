@@ -364,7 +364,50 @@ pub fn table_4_3() -> Result<Experiment> {
         "cond_h_prestabilized".into(),
         nums(&s.cond.iter().map(|c| c.2).collect::<Vec<_>>()),
     );
+    // Side by side with the thesis, sizes 10, 20, 40, plain predictions.
+    let mut side = Table {
+        caption: "Beside the thesis (plain predictions; thesis: 550 MHz Pentium III, MATLAB)"
+            .into(),
+        header: vec![
+            "size of U".into(),
+            "quadprog mean / max (s)".into(),
+            "SQOPT mean / max (s)".into(),
+        ],
+        rows: vec![],
+    };
+    let plain_backends: Vec<Backend> = {
+        let mut v: Vec<Backend> = Vec::new();
+        for r in s.rows.iter().filter(|r| !r.prestabilized) {
+            if !v.contains(&r.backend) {
+                v.push(r.backend);
+            }
+        }
+        v
+    };
+    for b in &plain_backends {
+        side.header.push(format!("{} mean / max (s)", b.name()));
+    }
+    for (i, size) in [10usize, 20, 40].iter().enumerate() {
+        let mut row = vec![
+            size.to_string(),
+            format!("{} / {}", QUADPROG[i].0, QUADPROG[i].1),
+            format!("{} / {}", SQOPT[i].0, SQOPT[i].1),
+        ];
+        for b in &plain_backends {
+            let cell = s
+                .rows
+                .iter()
+                .find(|r| r.backend == *b && !r.prestabilized && r.size == *size)
+                .map_or("-".to_string(), |r| match &r.outcome {
+                    Ok((mean, max, _, _)) => format!("{mean:.2e} / {max:.2e}"),
+                    Err(_) => "failed".into(),
+                });
+            row.push(cell);
+        }
+        side.rows.push(row);
+    }
     let mut e = Experiment::new("table-4.3", "Table 4.3: QP computation time against the size of U")
+        .table(side)
         .summary(
             "The constrained controller of Chapter 3.5 (|x| <= 6 ft) with the size of U (the control \
              horizon m) 10, 20, 40 and beyond the thesis 80 and 160. The prediction horizon is l = 40 for \
@@ -383,8 +426,8 @@ pub fn table_4_3() -> Result<Experiment> {
         .note(
             "cond(H) is computed as cond(M)^2 from the least-squares matrix M (H = M'M), because H formed in \
              floating point is numerically singular beyond l = 60. For the same reason the built-in solver \
-             cannot factor the plain H at l = 80 and 160 (it reports H not positive definite) and Clarabel \
-             fails there; with pre-stabilised predictions every backend solves every QP.",
+             cannot factor the plain H at l = 80 and 160 (it reports H not positive definite), and Clarabel \
+             fails on QPs of the plain formulation at l = 40 and on all of them at 160; with pre-stabilised predictions every backend solves every QP.",
         )
         .note(
             "Pre-stabilisation turns the input limits into general rows (U = Ux x + c), so the built-in \
