@@ -1,9 +1,10 @@
-//! Plants for recede: the inverted pendulum on a cart (Appendix A), and (to
-//! come) the Quanser 3DOF helicopter, the guided parafoil, wind profiles and
-//! a LIDAR wind sensor.
+//! Plants for recede: the inverted pendulum on a cart (Appendix A), the
+//! Quanser 3DOF helicopter (Chapter 5), and (to come) the guided parafoil,
+//! wind profiles and a LIDAR wind sensor.
 #![deny(missing_docs)]
 
 pub mod error;
+pub mod helicopter;
 pub mod pendulum;
 
 pub use error::{PlantError, Result};
