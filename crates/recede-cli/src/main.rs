@@ -4,6 +4,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
+mod rt;
 mod run;
 
 /// recede: Model Predictive Control toolkit (Alaniz 2004, and beyond).
@@ -35,6 +36,59 @@ enum Command {
     },
     /// List the experiment IDs.
     List,
+    /// Plant processes for the real-time loop.
+    Plant {
+        #[command(subcommand)]
+        command: PlantCommand,
+    },
+    /// Run a scenario's controller in real time (fixed rate, deadlines)
+    /// against a plant process (`--plant ADDR`) or an in-process plant.
+    Rt {
+        /// The scenario (TOML), e.g. scenarios/heli-q1.toml.
+        scenario: PathBuf,
+        /// Address of a `recede plant serve` process, e.g. 127.0.0.1:47001.
+        #[arg(long)]
+        plant: Option<String>,
+        /// Duration (s); default: the scenario's.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Loop rate (Hz); default 1 / Ts.
+        #[arg(long)]
+        rate: Option<f64>,
+        /// Write DIR/<name>-rt.json with the per-cycle records.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Drop every n-th command datagram (fault injection; 0 = never).
+        #[arg(long, default_value_t = 0)]
+        drop_every: u32,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum PlantCommand {
+    /// Simulate a plant in wall-clock time behind the UDP plant link (docs/plant-link.md).
+    Serve {
+        /// The plant: "helicopter".
+        kind: String,
+        /// Local address to bind, e.g. 127.0.0.1:47001.
+        #[arg(long, default_value = "127.0.0.1:47001")]
+        bind: String,
+        /// Physics and publishing rate (Hz).
+        #[arg(long, default_value_t = 1000.0)]
+        physics_hz: f64,
+        /// Seconds without a command before the motors ramp to zero.
+        #[arg(long, default_value_t = 0.2)]
+        link_timeout: f64,
+        /// Exit after the first session ends and the motors are at zero.
+        #[arg(long)]
+        once: bool,
+        /// Exit after this many seconds without any datagram.
+        #[arg(long)]
+        idle_exit: Option<f64>,
+        /// Drop every n-th measurement datagram (fault injection; 0 = never).
+        #[arg(long, default_value_t = 0)]
+        drop_every: u32,
+    },
 }
 
 fn main() -> Result<()> {
@@ -52,6 +106,51 @@ fn main() -> Result<()> {
             );
             Ok(())
         }
+        Command::Plant {
+            command:
+                PlantCommand::Serve {
+                    kind,
+                    bind,
+                    physics_hz,
+                    link_timeout,
+                    once,
+                    idle_exit,
+                    drop_every,
+                },
+        } => {
+            let settings = recede_sim::link::server::ServeSettings {
+                physics_hz,
+                link_timeout,
+                once,
+                idle_exit,
+                faults: recede_sim::link::FaultPlan {
+                    drop_every,
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            rt::serve_plant(&kind, &bind, &settings)
+        }
+        Command::Rt {
+            scenario,
+            plant,
+            duration,
+            rate,
+            out,
+            drop_every,
+        } => rt::rt(
+            &scenario,
+            &rt::RtOptions {
+                plant: plant.as_deref(),
+                duration,
+                rate,
+                out: out.as_deref(),
+                faults: recede_sim::link::FaultPlan {
+                    drop_every,
+                    ..Default::default()
+                },
+            },
+        ),
         Command::List => {
             for e in recede_sim::experiments::registry() {
                 println!("{:14} {}", e.id, e.about);

@@ -81,6 +81,20 @@ pub enum SimError {
     /// A plant rejected its parameters.
     #[error("plant: {0}")]
     Plant(#[from] recede_plants::PlantError),
+    /// A plant-link datagram is malformed (counted and dropped by the link ends).
+    #[error("malformed datagram: {reason}")]
+    Datagram {
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The plant link failed (socket set-up, no plant answering, a fault).
+    #[error("plant link {addr}: {reason}")]
+    Link {
+        /// The address concerned.
+        addr: String,
+        /// What went wrong.
+        reason: String,
+    },
     /// A CSV data file (e.g. a wind profile) could not be read or parsed.
     #[error("{}: CSV error: {reason}", path.display())]
     Csv {

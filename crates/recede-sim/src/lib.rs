@@ -10,9 +10,12 @@
 
 pub mod error;
 pub mod experiments;
+pub mod helicopter;
+pub mod link;
 pub mod output;
 pub mod plant;
 pub mod plot;
+pub mod realtime;
 pub mod report;
 pub mod scenario;
 pub mod sim;

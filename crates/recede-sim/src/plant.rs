@@ -25,6 +25,30 @@ pub trait Plant: Send {
     }
 }
 
+impl<P: Plant + ?Sized> Plant for Box<P> {
+    fn nx(&self) -> usize {
+        (**self).nx()
+    }
+    fn nu(&self) -> usize {
+        (**self).nu()
+    }
+    fn ny(&self) -> usize {
+        (**self).ny()
+    }
+    fn state(&self) -> &[f64] {
+        (**self).state()
+    }
+    fn set_state(&mut self, x: &[f64]) {
+        (**self).set_state(x)
+    }
+    fn advance(&mut self, t: f64, dt: f64, u: &[f64]) {
+        (**self).advance(t, dt, u)
+    }
+    fn measure(&self, y: &mut [f64]) {
+        (**self).measure(y)
+    }
+}
+
 /// A plant simulated from a [`Dynamics`] model by classic RK4 with a fixed
 /// internal step no longer than `max_step` (finer than the controller's Ts).
 #[derive(Debug, Clone)]

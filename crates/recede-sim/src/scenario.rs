@@ -17,12 +17,14 @@
 //! ```
 
 use crate::error::{Result, SimError};
+use crate::helicopter::HelicopterPlant;
 use crate::plant::{Plant, SimulatedPlant};
 use crate::sim::{Constant, Reference};
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
 use recede::qp::Backend;
 use recede::model::{linearize, LinearizeSettings};
 use recede::{Controller, Dynamics, LinearModel};
+use recede_plants::helicopter::{Helicopter, HelicopterParams, SensorParams};
 use recede_plants::pendulum::{Pendulum, PendulumParams};
 use serde::Deserialize;
 use std::path::Path;
@@ -59,6 +61,20 @@ pub enum PlantSpec {
         params: PendulumParams,
         /// `[x, xdot, theta, thetadot]` in ft, ft/s, rad, rad/s.
         initial_state: Vec<f64>,
+    },
+    /// The Quanser 3DOF helicopter (SPEC 8); inputs are thrust deviations
+    /// from hover (N), the controller sees the sensed signals.
+    Helicopter {
+        /// Physical parameters (SPEC 8 defaults).
+        #[serde(default)]
+        params: HelicopterParams,
+        /// Encoders and derivative filter.
+        #[serde(default)]
+        sensors: SensorParams,
+        /// `[theta, thetadot, psi, psidot, phi, phidot]` (rad, rad/s);
+        /// default: at rest on the table (theta = -25 deg).
+        #[serde(default)]
+        initial_state: Option<Vec<f64>>,
     },
 }
 
@@ -186,13 +202,47 @@ pub struct SimulationSpec {
     pub substeps: Option<usize>,
 }
 
-/// A constant output reference.
+/// The output reference: constant, or piecewise constant by a schedule.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReferenceSpec {
-    /// The reference (ny); default zero.
+    /// The reference (ny); default zero. Before the first schedule entry.
     #[serde(default)]
     pub value: Option<Vec<f64>>,
+    /// Steps: from time `t` on the reference is `value` (entries sorted by `t`).
+    #[serde(default)]
+    pub schedule: Option<Vec<ScheduleStep>>,
+}
+
+/// One step of a scheduled reference.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleStep {
+    /// Start time (s).
+    pub t: f64,
+    /// The reference from `t` on (ny).
+    pub value: Vec<f64>,
+}
+
+/// A piecewise-constant reference: `steps[i].1` from `steps[i].0` on, `initial` before.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Schedule {
+    /// Before the first step.
+    pub initial: Vec<f64>,
+    /// `(start time, value)`, sorted by time.
+    pub steps: Vec<(f64, Vec<f64>)>,
+}
+
+impl Reference for Schedule {
+    fn at(&self, t: f64, r: &mut [f64]) {
+        let v = self
+            .steps
+            .iter()
+            .rev()
+            .find(|(t0, _)| t >= *t0)
+            .map_or(&self.initial, |(_, v)| v);
+        r.copy_from_slice(v);
+    }
 }
 
 /// A scenario made runnable.
@@ -285,15 +335,30 @@ impl Scenario {
         if self.simulation.substeps == Some(0) {
             return Err(err("simulation.substeps", "must be at least 1".into()));
         }
-        let PlantSpec::Pendulum { initial_state, .. } = &self.plant;
-        if initial_state.len() != 4 {
-            return Err(err(
-                "plant.initial_state",
-                format!("the pendulum has 4 states, got {}", initial_state.len()),
-            ));
+        let (name, nx, initial_state) = match &self.plant {
+            PlantSpec::Pendulum { initial_state, .. } => ("pendulum", 4, Some(initial_state)),
+            PlantSpec::Helicopter { initial_state, .. } => ("helicopter", 6, initial_state.as_ref()),
+        };
+        if let Some(x0) = initial_state {
+            if x0.len() != nx {
+                return Err(err(
+                    "plant.initial_state",
+                    format!("the {name} has {nx} states, got {}", x0.len()),
+                ));
+            }
+            if let Some(i) = x0.iter().position(|v| !v.is_finite()) {
+                return Err(err("plant.initial_state", format!("entry {i} is not finite")));
+            }
         }
-        if let Some(i) = initial_state.iter().position(|v| !v.is_finite()) {
-            return Err(err("plant.initial_state", format!("entry {i} is not finite")));
+        if let Some(steps) = &self.reference.schedule {
+            for (i, s) in steps.iter().enumerate() {
+                if !s.t.is_finite() || (i > 0 && s.t < steps[i - 1].t) {
+                    return Err(err(
+                        "reference.schedule",
+                        format!("step {i}: times must be finite and non-decreasing, got {}", s.t),
+                    ));
+                }
+            }
         }
         Ok(())
     }
@@ -310,27 +375,63 @@ impl Scenario {
             key: key.to_string(),
             reason: e.to_string(),
         };
-        let PlantSpec::Pendulum {
-            params,
-            initial_state,
-        } = &self.plant;
-        let pend = Pendulum::new(*params)?;
         let c = &self.controller;
         let substeps = self.simulation.substeps.unwrap_or(10);
-        let plant = SimulatedPlant::new(pend, initial_state, c.dt / substeps as f64);
-        let x_op = c.operating_state.clone().unwrap_or_else(|| vec![0.0; 4]);
-        let cont = match c.linearization {
-            Linearization::Analytic => pend.linear_upright(),
-            Linearization::Numerical => linearize(
-                &pend,
-                0.0,
-                &x_op,
-                &vec![0.0; pend.nu()],
-                &[],
-                LinearizeSettings::default(),
-            ),
-        }
-        .map_err(|e| wrap("controller.operating_state", e))?;
+        let max_step = c.dt / substeps as f64;
+        let (plant, cont, state_names, input_names): (Box<dyn Plant>, _, &[&str], &[&str]) =
+            match &self.plant {
+                PlantSpec::Pendulum {
+                    params,
+                    initial_state,
+                } => {
+                    let pend = Pendulum::new(*params)?;
+                    let cont = match c.linearization {
+                        Linearization::Analytic => pend.linear_upright(),
+                        Linearization::Numerical => numerical(&pend, c, 4),
+                    };
+                    (
+                        Box::new(SimulatedPlant::new(pend, initial_state, max_step)),
+                        cont,
+                        &["x (ft)", "xdot (ft/s)", "theta (rad)", "thetadot (rad/s)"],
+                        &["u (lbf)"],
+                    )
+                }
+                PlantSpec::Helicopter {
+                    params,
+                    sensors,
+                    initial_state,
+                } => {
+                    let heli = Helicopter::new(*params)?;
+                    let x0 = initial_state.clone().unwrap_or_else(|| heli.rest_state().to_vec());
+                    let plant = HelicopterPlant::new(*params, *sensors, &x0, max_step.min(1e-3))?;
+                    let cont = match c.linearization {
+                        Linearization::Analytic => {
+                            let (a, b) = heli.hover_jacobian();
+                            LinearModel::continuous(
+                                a,
+                                b,
+                                nalgebra::DMatrix::identity(6, 6),
+                                nalgebra::DMatrix::zeros(6, 2),
+                            )
+                        }
+                        Linearization::Numerical => numerical(&heli, c, 6),
+                    };
+                    (
+                        Box::new(plant),
+                        cont,
+                        &[
+                            "theta (rad)",
+                            "thetadot (rad/s)",
+                            "psi (rad)",
+                            "psidot (rad/s)",
+                            "phi (rad)",
+                            "phidot (rad/s)",
+                        ],
+                        &["u1 (N)", "u2 (N)"],
+                    )
+                }
+            };
+        let cont = cont.map_err(|e| wrap("controller.operating_state", e))?;
         let model = discretize(&cont, c.dt, c.discretization).map_err(|e| wrap("controller.dt", e))?;
         let ny = model.ny();
         if c.q.len() != ny {
@@ -372,22 +473,36 @@ impl Scenario {
             };
             wrap(&key, e)
         })?;
-        let reference = Constant(self.reference.value.clone().unwrap_or_else(|| vec![0.0; ny]));
-        if reference.0.len() != ny {
+        let initial = self.reference.value.clone().unwrap_or_else(|| vec![0.0; ny]);
+        if initial.len() != ny {
             return Err(wrap(
                 "reference.value",
-                recede::MpcError::dim("reference", ny, reference.0.len()),
+                recede::MpcError::dim("reference", ny, initial.len()),
             ));
         }
+        let reference: Box<dyn Reference> = match &self.reference.schedule {
+            None => Box::new(Constant(initial)),
+            Some(steps) => {
+                let mut out = Vec::with_capacity(steps.len());
+                for (i, s) in steps.iter().enumerate() {
+                    if s.value.len() != ny {
+                        return Err(wrap(
+                            "reference.schedule",
+                            recede::MpcError::dim(format!("reference schedule step {i}"), ny, s.value.len()),
+                        ));
+                    }
+                    out.push((s.t, s.value.clone()));
+                }
+                Box::new(Schedule { initial, steps: out })
+            }
+        };
         Ok(Built {
-            plant: Box::new(plant),
+            plant,
             controller: Box::new(controller),
-            reference: Box::new(reference),
+            reference,
             duration: self.simulation.duration,
-            state_names: ["x (ft)", "xdot (ft/s)", "theta (rad)", "thetadot (rad/s)"]
-                .map(String::from)
-                .to_vec(),
-            input_names: vec!["u (lbf)".into()],
+            state_names: state_names.iter().map(|s| s.to_string()).collect(),
+            input_names: input_names.iter().map(|s| s.to_string()).collect(),
         })
     }
 
@@ -395,6 +510,12 @@ impl Scenario {
     pub fn name(&self) -> &str {
         self.name.as_deref().unwrap_or("scenario")
     }
+}
+
+/// The numerical linearisation at the controller's operating state (default zero), zero input.
+fn numerical<D: Dynamics>(model: &D, c: &ControllerSpec, nx: usize) -> recede::Result<LinearModel> {
+    let x_op = c.operating_state.clone().unwrap_or_else(|| vec![0.0; nx]);
+    linearize(model, 0.0, &x_op, &vec![0.0; model.nu()], &[], LinearizeSettings::default())
 }
 
 /// Discretises a continuous model.

@@ -7,6 +7,7 @@ use crate::error::{Result, SimError};
 use crate::report::Experiment;
 
 pub mod common;
+pub mod helicopter_ch6;
 pub mod linear_ch3;
 
 /// An experiment: its ID and the function that runs it.
@@ -56,6 +57,36 @@ pub fn registry() -> Vec<Entry> {
             id: "fig-3-10-12",
             about: "discrete controller with ZOH vs the same gain applied continuously",
             run: linear_ch3::fig_3_10_12,
+        },
+        Entry {
+            id: "fig-6-3-5",
+            about: "helicopter Q1: pitch steps, |u| <= 1.25 N",
+            run: helicopter_ch6::fig_6_3_5,
+        },
+        Entry {
+            id: "fig-6-6-8",
+            about: "helicopter Q2: yaw steps, roll limit +-35 deg",
+            run: helicopter_ch6::fig_6_6_8,
+        },
+        Entry {
+            id: "fig-6-9-11",
+            about: "helicopter Q2: yaw steps, roll limit +-25 deg",
+            run: helicopter_ch6::fig_6_9_11,
+        },
+        Entry {
+            id: "fig-6-12-14",
+            about: "helicopter Q3: pitch sinusoid and yaw ramp",
+            run: helicopter_ch6::fig_6_12_14,
+        },
+        Entry {
+            id: "table-6.1",
+            about: "helicopter RMS errors (Q3, Q1) beside the thesis",
+            run: helicopter_ch6::table_6_1,
+        },
+        Entry {
+            id: "table-6.2",
+            about: "helicopter prediction length and compute time per step",
+            run: helicopter_ch6::table_6_2,
         },
     ]
 }

@@ -1,0 +1,319 @@
+//! Chapter 6: linear MPC of the 3DOF helicopter (Figs 6-3..6-20, Tables
+//! 6.1, 6.2) on the nonlinear plant with the rig's sensors, offline.
+
+use super::common::DEG;
+use crate::error::Result;
+use crate::helicopter::{ch6_mpc, Ch6Settings, HelicopterPlant, Run};
+use crate::plot::{Figure, Panel};
+use crate::report::{num, nums, Experiment, Table};
+use crate::sim::{simulate, SimResult};
+use serde_json::Value;
+
+/// Duration of every run (s).
+pub const RUN_S: f64 = 100.0;
+/// Start of the RMS window (s): the thesis leaves out the first 10 s.
+pub const RMS_FROM_S: f64 = 10.0;
+
+/// One flight and its metrics.
+pub struct Flight {
+    /// The recorded run.
+    pub result: SimResult,
+    /// RMS errors `[pitch, yaw, roll]` (deg) of the sensed angles over [10, 100] s.
+    pub rms_deg: [f64; 3],
+    /// Largest |roll| (deg, true state) after the start.
+    pub max_roll_deg: f64,
+    /// Mean and max controller time per step (s).
+    pub compute_mean_max: (f64, f64),
+}
+
+/// Flies `run` for `duration` s from rest on the table with the Chapter 6 controller.
+///
+/// # Errors
+/// Controller construction or simulation errors.
+pub fn fly(run: Run, settings: &Ch6Settings, duration: f64) -> Result<Flight> {
+    let mut mpc = ch6_mpc(settings)?;
+    let mut plant = HelicopterPlant::at_rest();
+    let reference = move |t: f64, r: &mut [f64]| run.reference(t, r);
+    let result = simulate(&mut plant, &mut mpc, &reference, duration)?;
+    Ok(metrics(result))
+}
+
+/// RMS errors, roll peak and compute times of a recorded helicopter run.
+pub fn metrics(result: SimResult) -> Flight {
+    let mut sq = [0.0; 3];
+    let mut n = 0usize;
+    let mut max_roll = 0.0f64;
+    for (k, &t) in result.t.iter().enumerate() {
+        max_roll = max_roll.max(result.x[k][4].abs() * DEG);
+        if t + 1e-9 < RMS_FROM_S {
+            continue;
+        }
+        let (y, r) = (&result.y[k], &result.reference[k]);
+        for (j, i) in [0usize, 2, 4].into_iter().enumerate() {
+            let e = (y[i] - r[i]) * DEG;
+            sq[j] += e * e;
+        }
+        n += 1;
+    }
+    let rms = sq.map(|s| (s / n.max(1) as f64).sqrt());
+    let st = result.solve_times();
+    let mean = st.iter().sum::<f64>() / st.len().max(1) as f64;
+    let max = st.iter().copied().fold(0.0, f64::max);
+    Flight {
+        result,
+        rms_deg: rms,
+        max_roll_deg: max_roll,
+        compute_mean_max: (mean, max),
+    }
+}
+
+fn deg_col(r: &SimResult, rows: &[Vec<f64>], i: usize) -> Vec<f64> {
+    let _ = r;
+    rows.iter().map(|v| v[i] * DEG).collect()
+}
+
+/// The three angle panels and the thrust panel of a run (sensed angles, as the rig plots).
+fn flight_figure(name: &str, title: &str, f: &Flight, roll_limit: Option<f64>) -> Figure {
+    let r = &f.result;
+    let mut fig = Figure::new(name, title);
+    for (i, what) in [(0usize, "Pitch"), (2, "Yaw"), (4, "Roll")] {
+        let mut p = Panel::new(format!("{what} (deg)"), "t (s)", format!("{what} (deg)"))
+            .line("3DOF helicopter", r.t.clone(), deg_col(r, &r.y, i))
+            .dashed("reference", r.t.clone(), deg_col(r, &r.reference, i));
+        if i == 4 {
+            if let Some(lim) = roll_limit {
+                p = p.hline(lim, format!("+{lim} deg")).hline(-lim, format!("-{lim} deg"));
+            }
+        }
+        fig = fig.panel(p);
+    }
+    let u = Panel::new("Thrust deviations", "t (s)", "u (N)")
+        .line("u1", r.t.clone(), SimResult::column(&r.u, 0))
+        .line("u2", r.t.clone(), SimResult::column(&r.u, 1));
+    fig.panel(u).columns(2)
+}
+
+fn flight_experiment(
+    id: &str,
+    title: &str,
+    run: Run,
+    settings: &Ch6Settings,
+    thesis: &[(&str, Value)],
+    summary: &str,
+) -> Result<Experiment> {
+    let f = fly(run, settings, RUN_S)?;
+    let mut e = Experiment::new(id, title)
+        .summary(summary)
+        .value("rms_deg", nums(&f.rms_deg))
+        .value("max_abs_roll_deg", num(f.max_roll_deg))
+        .value("compute_mean_s", num(f.compute_mean_max.0))
+        .value("compute_max_s", num(f.compute_mean_max.1))
+        .value("qp_failures", Value::from(f.result.failures))
+        .value("max_relaxation_rad", num(f.result.max_relaxation));
+    if let Some(lim) = settings.roll_limit_deg {
+        let over = f
+            .result
+            .x
+            .iter()
+            .filter(|x| x[4].abs() * DEG > lim + 1e-9)
+            .count();
+        e = e
+            .value("roll_violation_deg", num((f.max_roll_deg - lim).max(0.0)))
+            .value("roll_violation_samples", Value::from(over));
+    }
+    for (k, v) in thesis {
+        e = e.thesis(*k, v.clone());
+    }
+    let fig = flight_figure(id, title, &f, settings.roll_limit_deg);
+    Ok(e.figure(fig).note(
+        "RMS errors of the sensed (encoder) angles against the reference over [10, 100] s, \
+         deg, in the order [pitch, yaw, roll]. The references are SPEC 8's fixed versions \
+         of the thesis's hand-given steps; the controller previews them over its horizon. \
+         Compute times are this machine's, measured inside the controller (not the 500 MHz PC).",
+    ))
+}
+
+fn settings(roll: Option<f64>) -> Ch6Settings {
+    Ch6Settings {
+        roll_limit_deg: roll,
+        ..Default::default()
+    }
+}
+
+/// Figs 6-3..6-5: Q1, pitch steps.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn fig_6_3_5() -> Result<Experiment> {
+    flight_experiment(
+        "fig-6-3-5",
+        "Figs 6-3..6-5: Q1 pitch steps (|u| <= 1.25 N)",
+        Run::Q1,
+        &settings(None),
+        &[
+            ("rms_deg", nums(&[2.77, 2.42])),
+            ("compute_max_s", num(0.012)),
+        ],
+        "Chapter 6 controller (Ts = 0.025 s, l = m = 10, Q = diag(100, 0, 50, 0, 0.1, 0), \
+         R = 0.25 I2, |u| <= 1.25 N) on the nonlinear helicopter from rest on the table \
+         (theta = -25 deg); pitch steps 0, +10, -10, +15, 0 deg every 20 s, yaw 0.",
+    )
+}
+
+/// Figs 6-6..6-8: Q2 yaw steps with the roll limit +-35 deg.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn fig_6_6_8() -> Result<Experiment> {
+    flight_experiment(
+        "fig-6-6-8",
+        "Figs 6-6..6-8: Q2 yaw steps, roll limit +-35 deg",
+        Run::Q2,
+        &settings(Some(35.0)),
+        &[("compute_max_s", num(0.018))],
+        "Q2: pitch 0, yaw steps 0, 90, 180, -180, -90, 0 deg; |u| <= 1.25 N and \
+         |roll| <= 35 deg over the horizon (soft). The thesis saw small roll violations.",
+    )
+}
+
+/// Figs 6-9..6-11: Q2 yaw steps with the roll limit +-25 deg.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn fig_6_9_11() -> Result<Experiment> {
+    flight_experiment(
+        "fig-6-9-11",
+        "Figs 6-9..6-11: Q2 yaw steps, roll limit +-25 deg",
+        Run::Q2,
+        &settings(Some(25.0)),
+        &[("compute_max_s", num(0.019))],
+        "Q2 with |roll| <= 25 deg (soft). The thesis saw slower steps, less overshoot \
+         and roll oscillation after the -360 deg yaw change (34-44 s).",
+    )
+}
+
+/// Figs 6-12..6-14: Q3, pitch sinusoid and yaw ramp, no basis.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn fig_6_12_14() -> Result<Experiment> {
+    flight_experiment(
+        "fig-6-12-14",
+        "Figs 6-12..6-14: Q3 pitch sinusoid and yaw ramp",
+        Run::Q3,
+        &settings(None),
+        &[
+            ("rms_deg", nums(&[1.46, 14.99, 2.61])),
+            ("compute_max_s", num(0.013)),
+        ],
+        "Q3: pitch 10 deg sin(2 pi 0.05 t), yaw ramp 3.4 deg/s from t = 0, input limits only.",
+    )
+}
+
+/// Table 6.1: RMS errors of Q3 without (and, when available, with) basis
+/// functions, and the Q1 RMS errors.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn table_6_1() -> Result<Experiment> {
+    let q3 = fly(Run::Q3, &settings(None), RUN_S)?;
+    let q1 = fly(Run::Q1, &settings(None), RUN_S)?;
+    let row = |name: &str, v: &[f64]| {
+        let mut r = vec![name.to_string()];
+        r.extend(v.iter().map(|x| format!("{x:.2}")));
+        r
+    };
+    let rows = vec![
+        row("No basis functions (ours)", &q3.rms_deg),
+        row("No basis functions (thesis)", &[1.46, 14.99, 2.61]),
+        row("Basis functions (thesis)", &[1.34, 13.69, 2.26]),
+        row("Q1 pitch steps (ours)", &q1.rms_deg),
+        row("Q1 pitch steps (thesis)", &[2.77, 2.42]),
+    ];
+    Ok(Experiment::new("table-6.1", "Table 6.1: RMS error (deg)")
+        .summary(
+            "RMS errors of the sensed pitch, yaw and roll against the reference over \
+             [10, 100] s for Q3 (pitch sinusoid, yaw ramp) and, for comparison, Q1.",
+        )
+        .value("no_basis", nums(&q3.rms_deg))
+        .value("q1", nums(&q1.rms_deg[..2]))
+        .value("q1_roll", num(q1.rms_deg[2]))
+        .thesis("no_basis", nums(&[1.46, 14.99, 2.61]))
+        .thesis("basis", nums(&[1.34, 13.69, 2.26]))
+        .thesis("q1", nums(&[2.77, 2.42]))
+        .table(Table {
+            caption: "RMS error (deg)".into(),
+            header: vec!["Controller".into(), "Pitch".into(), "Yaw".into(), "Roll".into()],
+            rows,
+        })
+        .note(
+            "The basis row is not reproduced: LinearMpc has no basis setting in this \
+             build (it is issue 4's work); the thesis values are shown for reference.",
+        ))
+}
+
+/// Table 6.2: prediction length, prediction time and compute time per step.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn table_6_2() -> Result<Experiment> {
+    let s = settings(None);
+    let q3 = fly(Run::Q3, &s, RUN_S)?;
+    let (mean, max) = q3.compute_mean_max;
+    let l = s.horizon;
+    let rows = vec![
+        vec![
+            "No basis functions (ours)".into(),
+            l.to_string(),
+            format!("{:.3}", l as f64 * s.dt),
+            format!("{max:.2e}"),
+            format!("{mean:.2e}"),
+        ],
+        vec![
+            "No basis functions (thesis)".into(),
+            "10".into(),
+            "0.25".into(),
+            "0.013".into(),
+            "n/a".into(),
+        ],
+        vec![
+            "Basis functions (thesis)".into(),
+            "15".into(),
+            "0.375".into(),
+            "0.015".into(),
+            "n/a".into(),
+        ],
+    ];
+    Ok(Experiment::new("table-6.2", "Table 6.2: prediction length and computation time")
+        .summary(
+            "Controller time per step over the 4001 steps of Q3 (QP set-up, dual active-set \
+             solve, expansion), measured offline inside the controller on this machine. \
+             The thesis measured the whole controller on a 500 MHz PC; it had no mean \
+             (ftime was unavailable under WinCon).",
+        )
+        .value("no_basis_horizon", Value::from(l))
+        .value("no_basis_prediction_s", num(l as f64 * s.dt))
+        .value("no_basis_max_s", num(max))
+        .value("no_basis_mean_s", num(mean))
+        .thesis("no_basis_horizon", Value::from(10))
+        .thesis("no_basis_prediction_s", num(0.25))
+        .thesis("no_basis_max_s", num(0.013))
+        .thesis("basis_horizon", Value::from(15))
+        .thesis("basis_prediction_s", num(0.375))
+        .thesis("basis_max_s", num(0.015))
+        .table(Table {
+            caption: "Prediction length and computation time".into(),
+            header: vec![
+                "Controller".into(),
+                "l".into(),
+                "Prediction (s)".into(),
+                "Max time (s)".into(),
+                "Mean time (s)".into(),
+            ],
+            rows,
+        })
+        .note(
+            "The basis row is not reproduced: LinearMpc has no basis setting in this build \
+             (issue 4).",
+        ))
+}

@@ -1,0 +1,291 @@
+//! The plant link: the stand-in for the rig's data-acquisition board. A
+//! plant process ([`server`]) simulates the helicopter in wall-clock time and
+//! streams measurements; the real-time controller ([`client`]) sends motor
+//! voltages. Datagrams over UDP; the wire format (version 1) is documented in
+//! `docs/plant-link.md` and implemented by [`Packet::encode`] / [`Packet::decode`].
+//!
+//! ```text
+//! offset size  field
+//!  0      4    magic "RCDL"
+//!  4      1    version (1)
+//!  5      1    kind: 1 HELLO, 2 COMMAND, 3 MEASUREMENT, 4 BYE
+//!  6      2    flags (u16): bit 0 FAULT, bit 1 ON_STOP
+//!  8      4    seq (u32): per sender, +1 per datagram
+//! 12      4    ack (u32): MEASUREMENT: seq of the last COMMAND applied
+//! 16      8    timestamp (u64): sender's monotonic clock, ns since it started
+//! 24      2    n (u16): number of f64 values
+//! 26      2    reserved (0)
+//! 28     8n    values (f64)
+//! ```
+//! All fields little-endian.
+
+use crate::error::{Result, SimError};
+
+pub mod client;
+pub mod server;
+
+/// The four bytes every datagram starts with.
+pub const MAGIC: [u8; 4] = *b"RCDL";
+/// The protocol version this build speaks.
+pub const VERSION: u8 = 1;
+/// Bytes before the values.
+pub const HEADER_LEN: usize = 28;
+/// Most values a datagram may carry.
+pub const MAX_VALUES: usize = 32;
+/// Largest datagram of this protocol (bytes).
+pub const MAX_DATAGRAM: usize = HEADER_LEN + 8 * MAX_VALUES;
+/// Flag: the plant lost the link and is ramping the motors to zero.
+pub const FLAG_FAULT: u16 = 1;
+/// Flag: the arm rests on the table stop.
+pub const FLAG_ON_STOP: u16 = 2;
+
+/// What a datagram is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// Controller -> plant: start a session (the plant resets to rest).
+    Hello = 1,
+    /// Controller -> plant: motor voltages `[v1, v2]` (V).
+    Command = 2,
+    /// Plant -> controller: `[t_plant, theta, thetadot, psi, psidot, phi, phidot, v1, v2]`.
+    Measurement = 3,
+    /// Controller -> plant: end the session (the plant ramps the motors to zero).
+    Bye = 4,
+}
+
+impl Kind {
+    fn from_u8(b: u8) -> Option<Kind> {
+        match b {
+            1 => Some(Kind::Hello),
+            2 => Some(Kind::Command),
+            3 => Some(Kind::Measurement),
+            4 => Some(Kind::Bye),
+            _ => None,
+        }
+    }
+}
+
+/// One datagram. `values` is a fixed array so that encoding and decoding
+/// do not allocate; `n` of them are used.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Packet {
+    /// The kind.
+    pub kind: Kind,
+    /// Flags (`FLAG_*`).
+    pub flags: u16,
+    /// Sender's sequence number.
+    pub seq: u32,
+    /// Acknowledged command sequence number (measurements).
+    pub ack: u32,
+    /// Sender's clock (ns since it started).
+    pub timestamp_ns: u64,
+    /// Number of values used.
+    pub n: usize,
+    /// The values (the first `n`).
+    pub values: [f64; MAX_VALUES],
+}
+
+impl Packet {
+    /// A packet of `kind` carrying `values` (at most [`MAX_VALUES`]; extra ones are dropped).
+    pub fn new(kind: Kind, seq: u32, timestamp_ns: u64, values: &[f64]) -> Packet {
+        let n = values.len().min(MAX_VALUES);
+        let mut v = [0.0; MAX_VALUES];
+        v[..n].copy_from_slice(&values[..n]);
+        Packet {
+            kind,
+            flags: 0,
+            seq,
+            ack: 0,
+            timestamp_ns,
+            n,
+            values: v,
+        }
+    }
+
+    /// The used values.
+    pub fn values(&self) -> &[f64] {
+        &self.values[..self.n]
+    }
+
+    /// Writes the datagram into `buf`; returns its length.
+    pub fn encode(&self, buf: &mut [u8; MAX_DATAGRAM]) -> usize {
+        buf[0..4].copy_from_slice(&MAGIC);
+        buf[4] = VERSION;
+        buf[5] = self.kind as u8;
+        buf[6..8].copy_from_slice(&self.flags.to_le_bytes());
+        buf[8..12].copy_from_slice(&self.seq.to_le_bytes());
+        buf[12..16].copy_from_slice(&self.ack.to_le_bytes());
+        buf[16..24].copy_from_slice(&self.timestamp_ns.to_le_bytes());
+        // n <= MAX_VALUES = 32 fits in u16.
+        buf[24..26].copy_from_slice(&(self.n as u16).to_le_bytes());
+        buf[26..28].copy_from_slice(&[0, 0]);
+        for (i, v) in self.values().iter().enumerate() {
+            let o = HEADER_LEN + 8 * i;
+            buf[o..o + 8].copy_from_slice(&v.to_le_bytes());
+        }
+        HEADER_LEN + 8 * self.n
+    }
+
+    /// Parses a datagram.
+    ///
+    /// # Errors
+    /// [`SimError::Datagram`] for a short or long datagram, a wrong magic or
+    /// version, an unknown kind, a length that disagrees with `n`, or a
+    /// non-finite value.
+    pub fn decode(data: &[u8]) -> Result<Packet> {
+        let bad = |reason: String| SimError::Datagram { reason };
+        if data.len() < HEADER_LEN {
+            return Err(bad(format!("{} bytes, shorter than the {HEADER_LEN}-byte header", data.len())));
+        }
+        if data[0..4] != MAGIC {
+            return Err(bad(format!("bad magic {:02x?}", &data[0..4])));
+        }
+        if data[4] != VERSION {
+            return Err(bad(format!("version {} (this build speaks {VERSION})", data[4])));
+        }
+        let kind = Kind::from_u8(data[5]).ok_or_else(|| bad(format!("unknown kind {}", data[5])))?;
+        let u16_at = |o: usize| u16::from_le_bytes([data[o], data[o + 1]]);
+        let u32_at = |o: usize| u32::from_le_bytes([data[o], data[o + 1], data[o + 2], data[o + 3]]);
+        let mut ts = [0u8; 8];
+        ts.copy_from_slice(&data[16..24]);
+        let n = usize::from(u16_at(24));
+        if n > MAX_VALUES {
+            return Err(bad(format!("{n} values, more than {MAX_VALUES}")));
+        }
+        if data.len() != HEADER_LEN + 8 * n {
+            return Err(bad(format!(
+                "{} bytes, but the header announces {n} values ({} bytes)",
+                data.len(),
+                HEADER_LEN + 8 * n
+            )));
+        }
+        let mut values = [0.0; MAX_VALUES];
+        for (i, v) in values.iter_mut().take(n).enumerate() {
+            let o = HEADER_LEN + 8 * i;
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&data[o..o + 8]);
+            *v = f64::from_le_bytes(b);
+            if !v.is_finite() {
+                return Err(bad(format!("value {i} is not finite")));
+            }
+        }
+        Ok(Packet {
+            kind,
+            flags: u16_at(6),
+            seq: u32_at(8),
+            ack: u32_at(12),
+            timestamp_ns: u64::from_le_bytes(ts),
+            n,
+            values,
+        })
+    }
+}
+
+/// Deterministic fault injection on the sending side of a link end (tests
+/// and demonstrations): counting the datagrams this end sends from 1,
+/// every `drop_every`-th is not sent, every `duplicate_every`-th is sent
+/// twice, and every `swap_every`-th is held back and sent after the next
+/// one (a reordering). 0 disables a fault.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FaultPlan {
+    /// Drop every n-th datagram.
+    pub drop_every: u32,
+    /// Send every n-th datagram twice.
+    pub duplicate_every: u32,
+    /// Swap every n-th datagram with the next.
+    pub swap_every: u32,
+}
+
+/// A UDP sender applying a [`FaultPlan`]; allocation-free.
+#[derive(Debug)]
+pub(crate) struct Sender {
+    plan: FaultPlan,
+    count: u32,
+    held: Option<([u8; MAX_DATAGRAM], usize)>,
+    buf: [u8; MAX_DATAGRAM],
+    /// Datagrams the OS refused to send.
+    pub(crate) send_errors: u64,
+}
+
+impl Sender {
+    pub(crate) fn new(plan: FaultPlan) -> Self {
+        Sender {
+            plan,
+            count: 0,
+            held: None,
+            buf: [0; MAX_DATAGRAM],
+            send_errors: 0,
+        }
+    }
+
+    fn raw(&mut self, sock: &std::net::UdpSocket, to: std::net::SocketAddr, data: &[u8]) {
+        if sock.send_to(data, to).is_err() {
+            self.send_errors += 1;
+        }
+    }
+
+    /// Encodes and sends `p` to `to`, applying the fault plan.
+    pub(crate) fn send(&mut self, sock: &std::net::UdpSocket, to: std::net::SocketAddr, p: &Packet) {
+        self.count = self.count.wrapping_add(1);
+        let c = self.count;
+        let hit = |every: u32| every > 0 && c % every == 0;
+        let len = p.encode(&mut self.buf);
+        if hit(self.plan.drop_every) {
+            return;
+        }
+        if hit(self.plan.swap_every) && self.held.is_none() {
+            self.held = Some((self.buf, len));
+            return;
+        }
+        let data = self.buf;
+        self.raw(sock, to, &data[..len]);
+        if hit(self.plan.duplicate_every) {
+            self.raw(sock, to, &data[..len]);
+        }
+        if let Some((h, hl)) = self.held.take() {
+            self.raw(sock, to, &h[..hl]);
+        }
+    }
+}
+
+/// Monotonic nanoseconds since `start`, saturating.
+pub(crate) fn nanos_since(start: std::time::Instant) -> u64 {
+    u64::try_from(start.elapsed().as_nanos()).unwrap_or(u64::MAX)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip() {
+        let mut p = Packet::new(Kind::Measurement, 7, 123_456_789, &[1.0, -2.5, 3.25]);
+        p.flags = FLAG_FAULT | FLAG_ON_STOP;
+        p.ack = 5;
+        let mut buf = [0u8; MAX_DATAGRAM];
+        let n = p.encode(&mut buf);
+        assert_eq!(n, HEADER_LEN + 24);
+        assert_eq!(&buf[0..4], b"RCDL");
+        assert_eq!(buf[8], 7); // little-endian seq
+        let q = Packet::decode(&buf[..n]).unwrap();
+        assert_eq!(p, q);
+    }
+
+    #[test]
+    fn malformed_datagrams_are_errors_not_panics() {
+        let mut buf = [0u8; MAX_DATAGRAM];
+        let n = Packet::new(Kind::Command, 1, 0, &[0.5, 0.5]).encode(&mut buf);
+        let cases: Vec<(Vec<u8>, &str)> = vec![
+            (vec![], "shorter"),
+            (buf[..n - 1].to_vec(), "announces"),
+            ({ let mut b = buf[..n].to_vec(); b[0] = b'X'; b }, "magic"),
+            ({ let mut b = buf[..n].to_vec(); b[4] = 9; b }, "version"),
+            ({ let mut b = buf[..n].to_vec(); b[5] = 77; b }, "kind"),
+            ({ let mut b = buf[..n].to_vec(); b[24] = 200; b }, "more than"),
+            ({ let mut b = buf[..n].to_vec(); b[28..36].copy_from_slice(&f64::NAN.to_le_bytes()); b }, "finite"),
+        ];
+        for (data, want) in cases {
+            let err = Packet::decode(&data).unwrap_err().to_string();
+            assert!(err.contains(want), "{err} should mention {want}");
+        }
+    }
+}

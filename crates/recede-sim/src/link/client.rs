@@ -1,0 +1,205 @@
+//! The controller end of the link: a [`PlantIo`] that sends motor voltages
+//! and keeps the newest measurement.
+//!
+//! The controller works in thrust deviations `u` (N); the link carries
+//! motor voltages `v = volts_per_newton (trim + u)` (5.5). Measurements are
+//! accepted only if their sequence number is newer than the last accepted
+//! one; gaps count as lost, older or repeated ones as stale/duplicate.
+
+use super::{nanos_since, FaultPlan, Kind, Packet, Sender, FLAG_FAULT, MAX_DATAGRAM};
+use crate::error::{Result, SimError};
+use crate::realtime::{Freshness, LinkStats, PlantIo};
+use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
+use std::time::{Duration, Instant};
+
+/// Settings of [`UdpPlant::connect`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClientSettings {
+    /// How long to wait for the first measurement after HELLO (s). Default 2.
+    pub connect_timeout: f64,
+    /// Voltage per newton (5.5). Default 2.
+    pub volts_per_newton: f64,
+    /// Hover thrust per motor added to the deviations (N). Default 0.25.
+    pub trim: f64,
+    /// Faults injected into the commands sent.
+    pub faults: FaultPlan,
+}
+
+impl Default for ClientSettings {
+    fn default() -> Self {
+        ClientSettings {
+            connect_timeout: 2.0,
+            volts_per_newton: 2.0,
+            trim: 0.25,
+            faults: FaultPlan::default(),
+        }
+    }
+}
+
+/// The plant behind a UDP link.
+#[derive(Debug)]
+pub struct UdpPlant {
+    sock: UdpSocket,
+    peer: SocketAddr,
+    settings: ClientSettings,
+    sender: Sender,
+    start: Instant,
+    seq: u32,
+    last_meas_seq: Option<u32>,
+    y: [f64; 6],
+    plant_time: f64,
+    plant_fault: bool,
+    stats: LinkStats,
+    buf: [u8; MAX_DATAGRAM + 1],
+}
+
+impl UdpPlant {
+    /// Binds an ephemeral local port, sends HELLO to `addr` and waits for
+    /// the first measurement (resending HELLO every 100 ms).
+    ///
+    /// # Errors
+    /// [`SimError::Link`] if the address does not resolve, the socket fails,
+    /// or no measurement arrives within `connect_timeout`.
+    pub fn connect(addr: &str, settings: ClientSettings) -> Result<UdpPlant> {
+        let err = |reason: String| SimError::Link {
+            addr: addr.to_string(),
+            reason,
+        };
+        let peer = addr
+            .to_socket_addrs()
+            .map_err(|e| err(format!("cannot resolve: {e}")))?
+            .next()
+            .ok_or_else(|| err("resolves to no address".into()))?;
+        let local = if peer.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
+        let sock = UdpSocket::bind(local).map_err(|e| err(format!("bind: {e}")))?;
+        sock.set_nonblocking(true)
+            .map_err(|e| err(format!("set_nonblocking: {e}")))?;
+        let mut c = UdpPlant {
+            sock,
+            peer,
+            sender: Sender::new(settings.faults),
+            settings,
+            start: Instant::now(),
+            seq: 0,
+            last_meas_seq: None,
+            y: [0.0; 6],
+            plant_time: 0.0,
+            plant_fault: false,
+            stats: LinkStats::default(),
+            buf: [0; MAX_DATAGRAM + 1],
+        };
+        let deadline = Instant::now() + Duration::from_secs_f64(c.settings.connect_timeout.max(0.0));
+        while Instant::now() < deadline {
+            c.send_raw(Kind::Hello, &[]);
+            let wait_until = Instant::now() + Duration::from_millis(100);
+            while Instant::now() < wait_until {
+                if c.drain() > 0 {
+                    return Ok(c);
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        Err(err(format!(
+            "no measurement within {} s of HELLO (is `recede plant serve` running?)",
+            c.settings.connect_timeout
+        )))
+    }
+
+    /// Plant time of the newest measurement (s since the session started).
+    pub fn plant_time(&self) -> f64 {
+        self.plant_time
+    }
+
+    /// Whether the plant flagged a link fault in its newest measurement.
+    pub fn plant_fault(&self) -> bool {
+        self.plant_fault
+    }
+
+    fn send_raw(&mut self, kind: Kind, values: &[f64]) {
+        self.seq = self.seq.wrapping_add(1);
+        let p = Packet::new(kind, self.seq, nanos_since(self.start), values);
+        // HELLO and BYE bypass the fault plan (they are not part of the stream under test).
+        if kind == Kind::Command {
+            self.sender.send(&self.sock, self.peer, &p);
+        } else {
+            let mut b = [0u8; MAX_DATAGRAM];
+            let n = p.encode(&mut b);
+            if self.sock.send_to(&b[..n], self.peer).is_err() {
+                self.sender.send_errors += 1;
+            }
+        }
+        self.stats.sent += 1;
+    }
+
+    /// Reads every queued datagram; returns how many measurements were accepted.
+    fn drain(&mut self) -> usize {
+        let mut accepted = 0;
+        loop {
+            let (len, from) = match self.sock.recv_from(&mut self.buf) {
+                Ok(v) => v,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                // WouldBlock (nothing queued), or an ICMP error reported by
+                // the OS (e.g. connection refused): nothing to read now.
+                Err(_) => break,
+            };
+            if from != self.peer {
+                self.stats.foreign += 1;
+                continue;
+            }
+            let p = match Packet::decode(&self.buf[..len]) {
+                Ok(p) if p.kind == Kind::Measurement && p.n == 9 => p,
+                _ => {
+                    self.stats.malformed += 1;
+                    continue;
+                }
+            };
+            if let Some(last) = self.last_meas_seq {
+                if p.seq <= last {
+                    self.stats.stale_or_duplicate += 1;
+                    continue;
+                }
+                self.stats.lost += u64::from(p.seq - last - 1);
+            }
+            self.last_meas_seq = Some(p.seq);
+            self.stats.received += 1;
+            self.plant_time = p.values[0];
+            self.y.copy_from_slice(&p.values[1..7]);
+            self.plant_fault = p.flags & FLAG_FAULT != 0;
+            accepted += 1;
+        }
+        accepted
+    }
+}
+
+impl PlantIo for UdpPlant {
+    fn ny(&self) -> usize {
+        6
+    }
+    fn nu(&self) -> usize {
+        2
+    }
+    fn read(&mut self, y: &mut [f64]) -> Result<Freshness> {
+        let fresh = self.drain() > 0;
+        y.copy_from_slice(&self.y);
+        Ok(if fresh {
+            Freshness::Fresh
+        } else {
+            Freshness::Stale
+        })
+    }
+    fn write(&mut self, u: &[f64]) -> Result<()> {
+        let s = &self.settings;
+        let v = [
+            s.volts_per_newton * (s.trim + u[0]),
+            s.volts_per_newton * (s.trim + u[1]),
+        ];
+        self.send_raw(Kind::Command, &v);
+        Ok(())
+    }
+    fn finish(&mut self) {
+        self.send_raw(Kind::Bye, &[]);
+    }
+    fn link_stats(&self) -> LinkStats {
+        self.stats
+    }
+}

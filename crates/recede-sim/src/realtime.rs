@@ -1,0 +1,598 @@
+//! The real-time loop: a fixed-rate cycle that reads the plant's
+//! measurements, has the controller compute within a deadline and writes
+//! the command, recording per-cycle compute time, wake-up jitter and
+//! deadline misses.
+//!
+//! The controller runs on a worker thread; the timing thread never waits
+//! for it beyond the cycle's compute budget. **Defined behaviour on a missed
+//! deadline**: the cycle applies the previous plan shifted by the number of
+//! cycles since it was computed (its last control held), counts a miss and
+//! moves on; a solve that finishes late is adopted as the newest plan (with
+//! its age), and no new solve is started while one is still running. So
+//! the loop never stalls, however long a solve takes. If the timing thread
+//! itself wakes after the next tick (an OS hiccup), the skipped ticks are
+//! counted as overruns and the loop re-aligns to the next tick.
+
+use crate::error::{Result, SimError};
+use crate::sim::Reference;
+use recede::Controller;
+use serde::Serialize;
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+/// Whether a read produced a new measurement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Freshness {
+    /// A measurement newer than the previous read.
+    Fresh,
+    /// Nothing new; the previous measurement was returned.
+    Stale,
+}
+
+/// The plant side of the loop: a local simulation or a link to another process.
+pub trait PlantIo {
+    /// Number of measured signals.
+    fn ny(&self) -> usize;
+    /// Number of inputs.
+    fn nu(&self) -> usize;
+    /// Writes the latest measurement into `y`.
+    ///
+    /// # Errors
+    /// A link failure that makes further reads pointless.
+    fn read(&mut self, y: &mut [f64]) -> Result<Freshness>;
+    /// Sends the command `u` (the controller's input units).
+    ///
+    /// # Errors
+    /// A link failure.
+    fn write(&mut self, u: &[f64]) -> Result<()>;
+    /// Ends the session (e.g. tells the plant to ramp down). Default: nothing.
+    fn finish(&mut self) {}
+    /// Link counters (lost, duplicated, reordered, malformed datagrams);
+    /// zero for a local plant.
+    fn link_stats(&self) -> LinkStats {
+        LinkStats::default()
+    }
+}
+
+/// Counters of a link end.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct LinkStats {
+    /// Datagrams accepted.
+    pub received: u64,
+    /// Gaps in the peer's sequence numbers (datagrams never seen).
+    pub lost: u64,
+    /// Datagrams dropped as duplicates or older than one already accepted.
+    pub stale_or_duplicate: u64,
+    /// Datagrams that failed to decode.
+    pub malformed: u64,
+    /// Datagrams from an unexpected sender.
+    pub foreign: u64,
+    /// Datagrams sent.
+    pub sent: u64,
+}
+
+/// Settings of [`run_realtime`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RtSettings {
+    /// Loop rate (Hz); `None`: `1 / (N Ts)` of the controller (40 Hz for Chapter 6).
+    pub rate_hz: Option<f64>,
+    /// Duration (s).
+    pub duration: f64,
+    /// Fraction of the period the controller may use before the cycle
+    /// falls back to the shifted plan. Default 0.9.
+    pub budget_fraction: f64,
+    /// The loop stops with a fault when no fresh measurement arrived for
+    /// this long (s). Default 0.25.
+    pub link_timeout: f64,
+    /// Keep the per-cycle trajectory (`y`, `u`, reference). Default true.
+    pub record_trajectory: bool,
+}
+
+impl Default for RtSettings {
+    fn default() -> Self {
+        RtSettings {
+            rate_hz: None,
+            duration: 20.0,
+            budget_fraction: 0.9,
+            link_timeout: 0.25,
+            record_trajectory: true,
+        }
+    }
+}
+
+/// What a real-time run recorded.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct RtReport {
+    /// Loop rate (Hz).
+    pub rate_hz: f64,
+    /// Cycles run.
+    pub cycles: usize,
+    /// Cycles whose solve did not finish within the budget (shifted plan applied).
+    pub deadline_misses: usize,
+    /// Ticks skipped because the timing thread woke after the next tick.
+    pub overruns: usize,
+    /// Cycles without a fresh measurement.
+    pub stale_measurements: usize,
+    /// Controller errors (the cycle applied the shifted plan).
+    pub controller_errors: usize,
+    /// Compute time per cycle (s) of solves that met their deadline; NaN otherwise.
+    pub compute: Vec<f64>,
+    /// Wake-up lateness per cycle (s).
+    pub jitter: Vec<f64>,
+    /// Cycle start times (s since the loop started).
+    pub t: Vec<f64>,
+    /// Measurements used per cycle.
+    pub y: Vec<Vec<f64>>,
+    /// Commands written per cycle.
+    pub u: Vec<Vec<f64>>,
+    /// Output reference per cycle.
+    pub reference: Vec<Vec<f64>>,
+    /// Link counters at the end.
+    pub link: LinkStats,
+    /// Why the loop stopped early, if it did.
+    pub fault: Option<String>,
+}
+
+/// Summary statistics of a sample (seconds).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Stats {
+    /// Samples.
+    pub n: usize,
+    /// Mean.
+    pub mean: f64,
+    /// 50th percentile.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile (nearest rank).
+    pub p999: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+impl Stats {
+    /// Statistics of the finite values of `v` (all NaN for none).
+    pub fn of(v: &[f64]) -> Stats {
+        let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+        if s.is_empty() {
+            return Stats {
+                n: 0,
+                mean: f64::NAN,
+                p50: f64::NAN,
+                p99: f64::NAN,
+                p999: f64::NAN,
+                max: f64::NAN,
+            };
+        }
+        s.sort_by(f64::total_cmp);
+        let n = s.len();
+        let rank = |p: f64| s[((p * n as f64).ceil() as usize).clamp(1, n) - 1];
+        Stats {
+            n,
+            mean: s.iter().sum::<f64>() / n as f64,
+            p50: rank(0.5),
+            p99: rank(0.99),
+            p999: rank(0.999),
+            max: s[n - 1],
+        }
+    }
+}
+
+impl RtReport {
+    /// Statistics of the compute times of the solves that met their deadline.
+    pub fn compute_stats(&self) -> Stats {
+        Stats::of(&self.compute)
+    }
+    /// Statistics of the wake-up jitter.
+    pub fn jitter_stats(&self) -> Stats {
+        Stats::of(&self.jitter)
+    }
+    /// A few lines for the terminal.
+    pub fn summary(&self) -> String {
+        let c = self.compute_stats();
+        let j = self.jitter_stats();
+        let l = &self.link;
+        let mut s = format!(
+            "{} cycles at {} Hz: {} deadline miss(es), {} overrun tick(s), {} stale measurement(s), {} controller error(s)\n\
+             compute: mean {:.1} us, p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us\n\
+             jitter:  mean {:.1} us, p99 {:.1} us, max {:.1} us\n\
+             link: {} received, {} lost, {} stale/duplicate, {} malformed, {} foreign, {} sent",
+            self.cycles, self.rate_hz, self.deadline_misses, self.overruns, self.stale_measurements,
+            self.controller_errors, c.mean * 1e6, c.p50 * 1e6, c.p99 * 1e6, c.p999 * 1e6, c.max * 1e6,
+            j.mean * 1e6, j.p99 * 1e6, j.max * 1e6, l.received, l.lost, l.stale_or_duplicate,
+            l.malformed, l.foreign, l.sent
+        );
+        if let Some(f) = &self.fault {
+            s.push_str(&format!("\nFAULT: {f}"));
+        }
+        s
+    }
+}
+
+/// The slot shared by the timing thread and the controller's worker.
+struct Slot {
+    job_pending: bool,
+    job_k: usize,
+    job_t: f64,
+    job_y: Vec<f64>,
+    job_ref: Vec<f64>,
+    busy: bool,
+    done_k: Option<usize>,
+    done_ok: bool,
+    done_plan: Vec<f64>,
+    done_time: f64,
+    quit: bool,
+}
+
+struct Shared {
+    slot: Mutex<Slot>,
+    cv: Condvar,
+}
+
+fn lock(s: &Shared) -> std::sync::MutexGuard<'_, Slot> {
+    // A poisoned lock means the other thread panicked mid-update; the slot's
+    // data are plain numbers, still usable, so recover them.
+    s.slot.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn worker(shared: Arc<Shared>, mut controller: Box<dyn Controller>, ny: usize, nr: usize) {
+    let l = controller.horizon();
+    let mut y = vec![0.0; ny];
+    let mut r = vec![0.0; l * nr];
+    let mut plan: Vec<f64> = Vec::new();
+    loop {
+        let (k, t) = {
+            let mut g = lock(&shared);
+            while !g.job_pending && !g.quit {
+                g = shared.cv.wait(g).unwrap_or_else(|e| e.into_inner());
+            }
+            if g.quit {
+                return;
+            }
+            g.job_pending = false;
+            g.busy = true;
+            y.copy_from_slice(&g.job_y);
+            r.copy_from_slice(&g.job_ref);
+            (g.job_k, g.job_t)
+        };
+        let start = Instant::now();
+        let ok = match controller.control(t, &y, &r, &[]) {
+            Ok(out) => {
+                if plan.len() != out.plan.len() {
+                    plan.resize(out.plan.len(), 0.0); // first solve only
+                }
+                plan.copy_from_slice(out.plan);
+                true
+            }
+            Err(_) => false,
+        };
+        let dt = start.elapsed().as_secs_f64();
+        let mut g = lock(&shared);
+        g.busy = false;
+        g.done_k = Some(k);
+        g.done_ok = ok;
+        if ok {
+            if g.done_plan.len() != plan.len() {
+                g.done_plan.resize(plan.len(), 0.0); // first solve only
+            }
+            g.done_plan.copy_from_slice(&plan);
+        }
+        g.done_time = dt;
+        shared.cv.notify_all();
+    }
+}
+
+/// Runs `controller` against `plant` at a fixed rate for `settings.duration`.
+///
+/// The controller's reference preview is taken from `reference` at the
+/// cycle time plus multiples of the controller's `Ts`.
+///
+/// # Errors
+/// [`SimError::Mpc`] for mismatched dimensions or a bad rate; link errors
+/// from the first read. A link that goes quiet later is not an error: the
+/// loop stops and reports it in [`RtReport::fault`].
+pub fn run_realtime(
+    plant: &mut dyn PlantIo,
+    controller: Box<dyn Controller>,
+    reference: &dyn Reference,
+    settings: &RtSettings,
+) -> Result<RtReport> {
+    let (ny, nu) = (plant.ny(), plant.nu());
+    if controller.nu() != nu || controller.nx() != ny {
+        return Err(recede::MpcError::dim(
+            "controller (nx, nu) vs plant (ny, nu)",
+            format!("({ny}, {nu})"),
+            format!("({}, {})", controller.nx(), controller.nu()),
+        )
+        .into());
+    }
+    let ts = controller.dt();
+    let rate = settings
+        .rate_hz
+        .unwrap_or(1.0 / (ts * controller.applied() as f64));
+    if !(rate.is_finite() && rate > 0.0 && settings.duration.is_finite() && settings.duration > 0.0)
+    {
+        return Err(recede::MpcError::setting("rate_hz", format!("need a positive rate and duration, got {rate} Hz"))
+            .into());
+    }
+    if !(settings.budget_fraction > 0.0 && settings.budget_fraction <= 1.0) {
+        return Err(recede::MpcError::setting("budget_fraction", "must be in (0, 1]").into());
+    }
+    let period = 1.0 / rate;
+    let l = controller.horizon();
+    let nr = controller.ny();
+    let shared = Arc::new(Shared {
+        slot: Mutex::new(Slot {
+            job_pending: false,
+            job_k: 0,
+            job_t: 0.0,
+            job_y: vec![0.0; ny],
+            job_ref: vec![0.0; l * nr],
+            busy: false,
+            done_k: None,
+            done_ok: false,
+            done_plan: Vec::new(),
+            done_time: 0.0,
+            quit: false,
+        }),
+        cv: Condvar::new(),
+    });
+    let w_shared = Arc::clone(&shared);
+    let handle = std::thread::Builder::new()
+        .name("recede-controller".into())
+        .spawn(move || worker(w_shared, controller, ny, nr))
+        .map_err(|e| SimError::Link {
+            addr: "controller thread".into(),
+            reason: e.to_string(),
+        })?;
+    let result = timing_loop(plant, reference, settings, &shared, period, ts, l, nr, nu, ny);
+    {
+        let mut g = lock(&shared);
+        g.quit = true;
+        shared.cv.notify_all();
+    }
+    // The worker exits after its current solve. Wait for that at most 1 s;
+    // a solve that takes longer is left to finish on its own (detached), so
+    // returning never hangs on the controller.
+    let waited = Instant::now();
+    while !handle.is_finished() && waited.elapsed() < Duration::from_secs(1) {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    if handle.is_finished() {
+        let _ = handle.join();
+    }
+    plant.finish();
+    let mut rep = result?;
+    rep.link = plant.link_stats();
+    Ok(rep)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn timing_loop(
+    plant: &mut dyn PlantIo,
+    reference: &dyn Reference,
+    settings: &RtSettings,
+    shared: &Shared,
+    period: f64,
+    ts: f64,
+    l: usize,
+    nr: usize,
+    nu: usize,
+    ny: usize,
+) -> Result<RtReport> {
+    let n_cycles = (settings.duration / period).round() as usize;
+    let mut rep = RtReport {
+        rate_hz: 1.0 / period,
+        compute: Vec::with_capacity(n_cycles),
+        jitter: Vec::with_capacity(n_cycles),
+        t: Vec::with_capacity(n_cycles),
+        ..Default::default()
+    };
+    if settings.record_trajectory {
+        rep.y.reserve(n_cycles);
+        rep.u.reserve(n_cycles);
+        rep.reference.reserve(n_cycles);
+    }
+    let mut y = vec![0.0; ny];
+    let mut preview = vec![0.0; l * nr];
+    let mut r_now = vec![0.0; nr];
+    let mut plan: Vec<f64> = vec![0.0; nu];
+    let mut plan_k: usize = 0;
+    let mut have_plan = false;
+    let mut u = vec![0.0; nu];
+    // The first read must succeed (it checks the link is up).
+    plant.read(&mut y)?;
+    let start = Instant::now();
+    let mut last_fresh = 0.0f64;
+    let mut k = 0usize;
+    while k < n_cycles {
+        let tick = k as f64 * period;
+        sleep_until(start, tick);
+        let now = start.elapsed().as_secs_f64();
+        if now >= tick + period {
+            // Woke after the next tick: skip to the current one.
+            let cur = ((now / period).floor() as usize).max(k + 1);
+            rep.overruns += cur - k;
+            k = cur;
+            continue;
+        }
+        rep.jitter.push(now - tick);
+        rep.t.push(tick);
+        match plant.read(&mut y) {
+            Ok(Freshness::Fresh) => last_fresh = now,
+            Ok(Freshness::Stale) => {
+                rep.stale_measurements += 1;
+                if now - last_fresh > settings.link_timeout {
+                    rep.fault = Some(format!(
+                        "no measurement for {:.3} s (link timeout {} s) at t = {now:.3} s",
+                        now - last_fresh,
+                        settings.link_timeout
+                    ));
+                    break;
+                }
+            }
+            Err(e) => {
+                rep.fault = Some(format!("link read failed at t = {now:.3} s: {e}"));
+                break;
+            }
+        }
+        reference.at(tick, &mut r_now);
+        for i in 0..l {
+            reference.at(tick + i as f64 * ts, &mut preview[i * nr..(i + 1) * nr]);
+        }
+        let deadline = tick + settings.budget_fraction * period;
+        let mut compute = f64::NAN;
+        let mut errored = false;
+        {
+            let mut g = lock(shared);
+            let posted = !g.busy && !g.job_pending;
+            if posted {
+                g.job_y.copy_from_slice(&y);
+                g.job_ref.copy_from_slice(&preview);
+                g.job_k = k;
+                g.job_t = tick;
+                g.job_pending = true;
+                shared.cv.notify_all();
+            }
+            while posted && g.done_k != Some(k) {
+                let left = deadline - start.elapsed().as_secs_f64();
+                if left <= 0.0 {
+                    break;
+                }
+                g = shared
+                    .cv
+                    .wait_timeout(g, Duration::from_secs_f64(left))
+                    .unwrap_or_else(|e| e.into_inner())
+                    .0;
+            }
+            // Adopt the newest finished plan (on time, or late with its age).
+            if let Some(dk) = g.done_k {
+                if g.done_ok && (!have_plan || dk > plan_k) {
+                    if plan.len() != g.done_plan.len() {
+                        plan.resize(g.done_plan.len(), 0.0); // first plan only
+                    }
+                    plan.copy_from_slice(&g.done_plan);
+                    plan_k = dk;
+                    have_plan = true;
+                }
+                if dk == k {
+                    if g.done_ok {
+                        compute = g.done_time;
+                    } else {
+                        errored = true;
+                    }
+                }
+            }
+        }
+        rep.compute.push(compute);
+        if errored {
+            rep.controller_errors += 1;
+        } else if compute.is_nan() {
+            rep.deadline_misses += 1;
+        }
+        // The plan computed at cycle plan_k, shifted by k - plan_k, last control held.
+        let steps = plan.len() / nu;
+        if have_plan && steps > 0 {
+            let idx = (k - plan_k).min(steps - 1);
+            u.copy_from_slice(&plan[idx * nu..(idx + 1) * nu]);
+        } else {
+            u.fill(0.0);
+        }
+        if let Err(e) = plant.write(&u) {
+            rep.fault = Some(format!("link write failed at t = {now:.3} s: {e}"));
+            break;
+        }
+        if settings.record_trajectory {
+            rep.y.push(y.clone());
+            rep.u.push(u.clone());
+            rep.reference.push(r_now.clone());
+        }
+        rep.cycles += 1;
+        k += 1;
+    }
+    Ok(rep)
+}
+
+/// Sleeps until `offset` seconds after `start` (returns at once if past).
+fn sleep_until(start: Instant, offset: f64) {
+    let target = start + Duration::from_secs_f64(offset.max(0.0));
+    let now = Instant::now();
+    if target > now {
+        std::thread::sleep(target - now);
+    }
+}
+
+/// A [`Plant`](crate::plant::Plant) in this process, advanced in wall-clock
+/// time: each read or write first integrates the plant from the previous
+/// call to now under the held input. Measurements are always fresh.
+pub struct LocalPlant<P> {
+    plant: P,
+    u: Vec<f64>,
+    clock: Option<Instant>,
+    t: f64,
+}
+
+impl<P: crate::plant::Plant> LocalPlant<P> {
+    /// Wraps `plant`; its clock starts at the first read.
+    pub fn new(plant: P) -> Self {
+        let nu = plant.nu();
+        LocalPlant {
+            plant,
+            u: vec![0.0; nu],
+            clock: None,
+            t: 0.0,
+        }
+    }
+
+    /// The wrapped plant.
+    pub fn plant(&self) -> &P {
+        &self.plant
+    }
+
+    fn catch_up(&mut self) {
+        let now = match self.clock {
+            Some(c) => c.elapsed().as_secs_f64(),
+            None => {
+                self.clock = Some(Instant::now());
+                0.0
+            }
+        };
+        if now > self.t {
+            self.plant.advance(self.t, now - self.t, &self.u);
+            self.t = now;
+        }
+    }
+}
+
+impl<P: crate::plant::Plant> PlantIo for LocalPlant<P> {
+    fn ny(&self) -> usize {
+        self.plant.ny()
+    }
+    fn nu(&self) -> usize {
+        self.plant.nu()
+    }
+    fn read(&mut self, y: &mut [f64]) -> Result<Freshness> {
+        self.catch_up();
+        self.plant.measure(y);
+        Ok(Freshness::Fresh)
+    }
+    fn write(&mut self, u: &[f64]) -> Result<()> {
+        self.catch_up();
+        self.u.copy_from_slice(u);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_by_nearest_rank() {
+        let v: Vec<f64> = (1..=1000).map(f64::from).collect();
+        let s = Stats::of(&v);
+        assert_eq!((s.p50, s.p99, s.p999, s.max), (500.0, 990.0, 999.0, 1000.0));
+        let s = Stats::of(&[f64::NAN, 2.0]);
+        assert_eq!((s.n, s.max), (1, 2.0));
+    }
+}
