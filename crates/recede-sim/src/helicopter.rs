@@ -175,8 +175,8 @@ impl Default for Ch6Settings {
 /// reported by the experiments).
 ///
 /// # Errors
-/// Controller construction errors (e.g. a zero horizon); a basis request,
-/// which this build of `LinearMpc` does not support.
+/// Controller construction errors (e.g. a zero horizon, a basis that does
+/// not fit the control horizon).
 pub fn ch6_mpc(s: &Ch6Settings) -> Result<LinearMpc> {
     let model = Helicopter::new(s.params)?.hover_model(s.dt)?;
     let mut c = Constraints::input_limits(&[CH6_U_MAX, CH6_U_MAX]);
@@ -187,15 +187,9 @@ pub fn ch6_mpc(s: &Ch6Settings) -> Result<LinearMpc> {
         c.y_max = vec![inf, inf, inf, inf, r, inf];
         c.soft_outputs = Some(SoftPenalty::default());
     }
-    if s.basis.is_some() {
-        return Err(recede::MpcError::setting(
-            "basis",
-            "LinearMpc in this build has no basis setting (issue 4)",
-        )
-        .into());
-    }
     let settings = LinearMpcSettings {
         constraints: Some(c),
+        basis: s.basis.clone(),
         ..LinearMpcSettings::new(s.horizon, Weights::diagonal(&s.q, &[CH6_R, CH6_R]))
     };
     Ok(LinearMpc::new(model, settings)?)

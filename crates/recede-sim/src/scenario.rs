@@ -21,8 +21,8 @@ use crate::helicopter::HelicopterPlant;
 use crate::plant::{Plant, SimulatedPlant};
 use crate::sim::{Constant, Reference};
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
-use recede::qp::Backend;
 use recede::model::{linearize, LinearizeSettings};
+use recede::qp::Backend;
 use recede::{Controller, Dynamics, LinearModel};
 use recede_plants::helicopter::{Helicopter, HelicopterParams, SensorParams};
 use recede_plants::pendulum::{Pendulum, PendulumParams};
@@ -135,6 +135,10 @@ pub struct ControllerSpec {
     /// Constraints; absent for the unconstrained (least-squares) controller.
     #[serde(default)]
     pub constraints: Option<ConstraintSpec>,
+    /// Basis of the control history, e.g. `{ kind = "legendre", counts = 10 }`
+    /// (absent: plain pulses). See [`recede::basis::BasisSpec`].
+    #[serde(default)]
+    pub basis: Option<recede::basis::BasisSpec>,
 }
 
 /// Limits of a constrained controller; `inf`/`-inf` and absent mean none.
@@ -326,11 +330,17 @@ impl Scenario {
             ));
         }
         if !(c.dt.is_finite() && c.dt > 0.0) {
-            return Err(err("controller.dt", format!("must be positive, got {}", c.dt)));
+            return Err(err(
+                "controller.dt",
+                format!("must be positive, got {}", c.dt),
+            ));
         }
         let d = self.simulation.duration;
         if !(d.is_finite() && d > 0.0) {
-            return Err(err("simulation.duration", format!("must be positive, got {d}")));
+            return Err(err(
+                "simulation.duration",
+                format!("must be positive, got {d}"),
+            ));
         }
         if self.simulation.substeps == Some(0) {
             return Err(err("simulation.substeps", "must be at least 1".into()));
@@ -435,7 +445,10 @@ impl Scenario {
         let model = discretize(&cont, c.dt, c.discretization).map_err(|e| wrap("controller.dt", e))?;
         let ny = model.ny();
         if c.q.len() != ny {
-            return Err(wrap("controller.q", recede::MpcError::dim("Q diagonal", ny, c.q.len())));
+            return Err(wrap(
+                "controller.q",
+                recede::MpcError::dim("Q diagonal", ny, c.q.len()),
+            ));
         }
         if c.r.len() != model.nu() {
             return Err(wrap(
@@ -462,9 +475,13 @@ impl Scenario {
             applied: c.applied.unwrap_or(1),
             prestabilize: None,
             constraints: match &c.constraints {
-                Some(spec) => Some(spec.build().map_err(|e| wrap("controller.constraints", e))?),
+                Some(spec) => Some(
+                    spec.build()
+                        .map_err(|e| wrap("controller.constraints", e))?,
+                ),
                 None => None,
             },
+            basis: c.basis.clone(),
         };
         let controller = LinearMpc::new(model, settings).map_err(|e| {
             let key = match &e {
@@ -522,7 +539,11 @@ fn numerical<D: Dynamics>(model: &D, c: &ControllerSpec, nx: usize) -> recede::R
 ///
 /// # Errors
 /// As [`LinearModel::zoh`].
-pub fn discretize(model: &LinearModel, dt: f64, how: Discretization) -> recede::Result<LinearModel> {
+pub fn discretize(
+    model: &LinearModel,
+    dt: f64,
+    how: Discretization,
+) -> recede::Result<LinearModel> {
     match how {
         Discretization::Zoh => model.zoh(dt),
         Discretization::Euler => model.euler(dt),
