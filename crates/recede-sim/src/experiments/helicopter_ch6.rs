@@ -7,6 +7,7 @@ use crate::helicopter::{ch6_mpc, Ch6Settings, HelicopterPlant, Run};
 use crate::plot::{Figure, Panel};
 use crate::report::{num, nums, Experiment, Table};
 use crate::sim::{simulate, SimResult};
+use recede::basis::{BasisKind, BasisSpec};
 use serde_json::Value;
 
 /// Duration of every run (s).
@@ -140,6 +141,17 @@ fn settings(roll: Option<f64>) -> Ch6Settings {
     }
 }
 
+/// The basis variant (6.5): l = m = 15, Legendre degrees 0..9 per input
+/// (10 of the 15 pulses per input), orthonormalised (same span as raw D.3).
+pub fn basis_settings(roll: Option<f64>) -> Ch6Settings {
+    Ch6Settings {
+        horizon: 15,
+        roll_limit_deg: roll,
+        basis: Some(BasisSpec::new(BasisKind::Legendre, 10)),
+        ..Default::default()
+    }
+}
+
 /// Figs 6-3..6-5: Q1, pitch steps.
 ///
 /// # Errors
@@ -210,6 +222,42 @@ pub fn fig_6_12_14() -> Result<Experiment> {
     )
 }
 
+/// Figs 6-15..6-17: Q2 with the roll limit +-35 deg and basis functions.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn fig_6_15_17() -> Result<Experiment> {
+    flight_experiment(
+        "fig-6-15-17",
+        "Figs 6-15..6-17: Q2 yaw steps, roll limit +-35 deg, Legendre basis (l = m = 15)",
+        Run::Q2,
+        &basis_settings(Some(35.0)),
+        &[("compute_max_s", num(0.024))],
+        "Q2 with |roll| <= 35 deg (soft) and the basis variant: l = m = 15, Legendre \
+         degrees 0..9 per input (20 unknowns instead of 30). The thesis saw more roll \
+         violations and oscillation than without the basis.",
+    )
+}
+
+/// Figs 6-18..6-20: Q3 with basis functions.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn fig_6_18_20() -> Result<Experiment> {
+    flight_experiment(
+        "fig-6-18-20",
+        "Figs 6-18..6-20: Q3 pitch sinusoid and yaw ramp, Legendre basis (l = m = 15)",
+        Run::Q3,
+        &basis_settings(None),
+        &[
+            ("rms_deg", nums(&[1.34, 13.69, 2.26])),
+            ("compute_max_s", num(0.015)),
+        ],
+        "Q3 with the basis variant (l = m = 15, Legendre degrees 0..9 per input), input \
+         limits only.",
+    )
+}
+
 /// Table 6.1: RMS errors of Q3 without (and, when available, with) basis
 /// functions, and the Q1 RMS errors.
 ///
@@ -217,6 +265,7 @@ pub fn fig_6_12_14() -> Result<Experiment> {
 /// Controller or simulation errors.
 pub fn table_6_1() -> Result<Experiment> {
     let q3 = fly(Run::Q3, &settings(None), RUN_S)?;
+    let q3b = fly(Run::Q3, &basis_settings(None), RUN_S)?;
     let q1 = fly(Run::Q1, &settings(None), RUN_S)?;
     let row = |name: &str, v: &[f64]| {
         let mut r = vec![name.to_string()];
@@ -226,6 +275,7 @@ pub fn table_6_1() -> Result<Experiment> {
     let rows = vec![
         row("No basis functions (ours)", &q3.rms_deg),
         row("No basis functions (thesis)", &[1.46, 14.99, 2.61]),
+        row("Basis functions (ours)", &q3b.rms_deg),
         row("Basis functions (thesis)", &[1.34, 13.69, 2.26]),
         row("Q1 pitch steps (ours)", &q1.rms_deg),
         row("Q1 pitch steps (thesis)", &[2.77, 2.42]),
@@ -236,6 +286,7 @@ pub fn table_6_1() -> Result<Experiment> {
              [10, 100] s for Q3 (pitch sinusoid, yaw ramp) and, for comparison, Q1.",
         )
         .value("no_basis", nums(&q3.rms_deg))
+        .value("basis", nums(&q3b.rms_deg))
         .value("q1", nums(&q1.rms_deg[..2]))
         .value("q1_roll", num(q1.rms_deg[2]))
         .thesis("no_basis", nums(&[1.46, 14.99, 2.61]))
@@ -247,8 +298,10 @@ pub fn table_6_1() -> Result<Experiment> {
             rows,
         })
         .note(
-            "The basis row is not reproduced: LinearMpc has no basis setting in this \
-             build (it is issue 4's work); the thesis values are shown for reference.",
+            "Basis: l = m = 15, Legendre degrees 0..9 per input (orthonormalised). \
+             Q1's yaw and roll are 0 here: the model is symmetric and noise-free, so \
+             pitch steps excite neither (the rig's 2.42 deg yaw error came from \
+             disturbances and asymmetries that SPEC 8 does not model).",
         ))
 }
 
@@ -261,6 +314,10 @@ pub fn table_6_2() -> Result<Experiment> {
     let q3 = fly(Run::Q3, &s, RUN_S)?;
     let (mean, max) = q3.compute_mean_max;
     let l = s.horizon;
+    let sb = basis_settings(None);
+    let q3b = fly(Run::Q3, &sb, RUN_S)?;
+    let (mean_b, max_b) = q3b.compute_mean_max;
+    let lb = sb.horizon;
     let rows = vec![
         vec![
             "No basis functions (ours)".into(),
@@ -268,6 +325,13 @@ pub fn table_6_2() -> Result<Experiment> {
             format!("{:.3}", l as f64 * s.dt),
             format!("{max:.2e}"),
             format!("{mean:.2e}"),
+        ],
+        vec![
+            "Basis functions (ours)".into(),
+            lb.to_string(),
+            format!("{:.3}", lb as f64 * sb.dt),
+            format!("{max_b:.2e}"),
+            format!("{mean_b:.2e}"),
         ],
         vec![
             "No basis functions (thesis)".into(),
@@ -295,6 +359,10 @@ pub fn table_6_2() -> Result<Experiment> {
         .value("no_basis_prediction_s", num(l as f64 * s.dt))
         .value("no_basis_max_s", num(max))
         .value("no_basis_mean_s", num(mean))
+        .value("basis_horizon", Value::from(lb))
+        .value("basis_prediction_s", num(lb as f64 * sb.dt))
+        .value("basis_max_s", num(max_b))
+        .value("basis_mean_s", num(mean_b))
         .thesis("no_basis_horizon", Value::from(10))
         .thesis("no_basis_prediction_s", num(0.25))
         .thesis("no_basis_max_s", num(0.013))
@@ -313,7 +381,7 @@ pub fn table_6_2() -> Result<Experiment> {
             rows,
         })
         .note(
-            "The basis row is not reproduced: LinearMpc has no basis setting in this build \
-             (issue 4).",
+            "The maximum is a single worst step on a shared, loaded 2-core machine; the \
+             mean is the typical cost. Both are far below the 25 ms period.",
         ))
 }

@@ -79,6 +79,16 @@ pub fn registry() -> Vec<Entry> {
             run: helicopter_ch6::fig_6_12_14,
         },
         Entry {
+            id: "fig-6-15-17",
+            about: "helicopter Q2, roll limit +-35 deg, Legendre basis (l = m = 15)",
+            run: helicopter_ch6::fig_6_15_17,
+        },
+        Entry {
+            id: "fig-6-18-20",
+            about: "helicopter Q3 with the Legendre basis (l = m = 15)",
+            run: helicopter_ch6::fig_6_18_20,
+        },
+        Entry {
             id: "table-6.1",
             about: "helicopter RMS errors (Q3, Q1) beside the thesis",
             run: helicopter_ch6::table_6_1,

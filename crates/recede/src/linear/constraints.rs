@@ -242,7 +242,8 @@ impl QpStage {
             _ => None,
         };
         let n_out = out_rows.len();
-        let z_len = soft.as_ref().map_or(0, |(sp, _)| sp.n());
+        // The augmented problem's solution: the n variables plus one slack per soft row.
+        let z_len = soft.as_ref().map_or(0, |(sp, _)| sp.n() + sp.soft_rows().len());
         Ok(QpStage {
             solver,
             soft,
