@@ -176,10 +176,9 @@ impl Helicopter {
         let psdd = (p.arm_length * total * sp + 2.0 * p.inertia_yaw * st * ct * thd * psd
             - p.damping_yaw * psd)
             / (p.inertia_yaw * ct * ct);
-        let phdd = (p.half_span * (thrust[0] - thrust[1])
-            - p.lambda * sp * ct
-            - p.damping_roll * phd)
-            / p.inertia_roll;
+        let phdd =
+            (p.half_span * (thrust[0] - thrust[1]) - p.lambda * sp * ct - p.damping_roll * phd)
+                / p.inertia_roll;
         [thdd, psdd, phdd]
     }
 
@@ -213,7 +212,15 @@ impl Helicopter {
     /// # Errors
     /// [`recede::MpcError::Setting`] for a non-positive `dt`.
     pub fn hover_model(&self, dt: f64) -> recede::Result<LinearModel> {
-        linearize(self, 0.0, &[0.0; 6], &[0.0; 2], &[], LinearizeSettings::default())?.zoh(dt)
+        linearize(
+            self,
+            0.0,
+            &[0.0; 6],
+            &[0.0; 2],
+            &[],
+            LinearizeSettings::default(),
+        )?
+        .zoh(dt)
     }
 }
 
@@ -338,8 +345,15 @@ mod tests {
     #[test]
     fn numerical_linearisation_matches_the_analytic_jacobian() {
         let h = heli();
-        let num = linearize(&h, 0.0, &[0.0; 6], &[0.0; 2], &[], LinearizeSettings::default())
-            .unwrap();
+        let num = linearize(
+            &h,
+            0.0,
+            &[0.0; 6],
+            &[0.0; 2],
+            &[],
+            LinearizeSettings::default(),
+        )
+        .unwrap();
         let (a, b) = h.hover_jacobian();
         // Central differences with h ~ 6e-6 on entries of size <= 7:
         // truncation ~ h^2 |f'''| ~ 1e-10, round-off ~ eps |f| / h ~ 1e-10.

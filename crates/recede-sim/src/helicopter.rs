@@ -270,7 +270,10 @@ mod tests {
         p.set_state(&[0.0, 0.0, 0.0, 0.0, 0.01, 0.0]);
         p.advance(0.0, 10.0, &[0.0, 0.0]);
         let x = p.state();
-        assert!(x[4].abs() < 0.01 && x[0].abs() < 1e-3 && x[2].abs() < 0.05, "{x:?}");
+        assert!(
+            x[4].abs() < 0.01 && x[0].abs() < 1e-3 && x[2].abs() < 0.05,
+            "{x:?}"
+        );
     }
 
     #[test]

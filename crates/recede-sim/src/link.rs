@@ -134,17 +134,25 @@ impl Packet {
     pub fn decode(data: &[u8]) -> Result<Packet> {
         let bad = |reason: String| SimError::Datagram { reason };
         if data.len() < HEADER_LEN {
-            return Err(bad(format!("{} bytes, shorter than the {HEADER_LEN}-byte header", data.len())));
+            return Err(bad(format!(
+                "{} bytes, shorter than the {HEADER_LEN}-byte header",
+                data.len()
+            )));
         }
         if data[0..4] != MAGIC {
             return Err(bad(format!("bad magic {:02x?}", &data[0..4])));
         }
         if data[4] != VERSION {
-            return Err(bad(format!("version {} (this build speaks {VERSION})", data[4])));
+            return Err(bad(format!(
+                "version {} (this build speaks {VERSION})",
+                data[4]
+            )));
         }
-        let kind = Kind::from_u8(data[5]).ok_or_else(|| bad(format!("unknown kind {}", data[5])))?;
+        let kind =
+            Kind::from_u8(data[5]).ok_or_else(|| bad(format!("unknown kind {}", data[5])))?;
         let u16_at = |o: usize| u16::from_le_bytes([data[o], data[o + 1]]);
-        let u32_at = |o: usize| u32::from_le_bytes([data[o], data[o + 1], data[o + 2], data[o + 3]]);
+        let u32_at =
+            |o: usize| u32::from_le_bytes([data[o], data[o + 1], data[o + 2], data[o + 3]]);
         let mut ts = [0u8; 8];
         ts.copy_from_slice(&data[16..24]);
         let n = usize::from(u16_at(24));
@@ -224,7 +232,12 @@ impl Sender {
     }
 
     /// Encodes and sends `p` to `to`, applying the fault plan.
-    pub(crate) fn send(&mut self, sock: &std::net::UdpSocket, to: std::net::SocketAddr, p: &Packet) {
+    pub(crate) fn send(
+        &mut self,
+        sock: &std::net::UdpSocket,
+        to: std::net::SocketAddr,
+        p: &Packet,
+    ) {
         self.count = self.count.wrapping_add(1);
         let c = self.count;
         let hit = |every: u32| every > 0 && c % every == 0;
@@ -277,11 +290,46 @@ mod tests {
         let cases: Vec<(Vec<u8>, &str)> = vec![
             (vec![], "shorter"),
             (buf[..n - 1].to_vec(), "announces"),
-            ({ let mut b = buf[..n].to_vec(); b[0] = b'X'; b }, "magic"),
-            ({ let mut b = buf[..n].to_vec(); b[4] = 9; b }, "version"),
-            ({ let mut b = buf[..n].to_vec(); b[5] = 77; b }, "kind"),
-            ({ let mut b = buf[..n].to_vec(); b[24] = 200; b }, "more than"),
-            ({ let mut b = buf[..n].to_vec(); b[28..36].copy_from_slice(&f64::NAN.to_le_bytes()); b }, "finite"),
+            (
+                {
+                    let mut b = buf[..n].to_vec();
+                    b[0] = b'X';
+                    b
+                },
+                "magic",
+            ),
+            (
+                {
+                    let mut b = buf[..n].to_vec();
+                    b[4] = 9;
+                    b
+                },
+                "version",
+            ),
+            (
+                {
+                    let mut b = buf[..n].to_vec();
+                    b[5] = 77;
+                    b
+                },
+                "kind",
+            ),
+            (
+                {
+                    let mut b = buf[..n].to_vec();
+                    b[24] = 200;
+                    b
+                },
+                "more than",
+            ),
+            (
+                {
+                    let mut b = buf[..n].to_vec();
+                    b[28..36].copy_from_slice(&f64::NAN.to_le_bytes());
+                    b
+                },
+                "finite",
+            ),
         ];
         for (data, want) in cases {
             let err = Packet::decode(&data).unwrap_err().to_string();

@@ -312,8 +312,11 @@ pub fn run_realtime(
         .unwrap_or(1.0 / (ts * controller.applied() as f64));
     if !(rate.is_finite() && rate > 0.0 && settings.duration.is_finite() && settings.duration > 0.0)
     {
-        return Err(recede::MpcError::setting("rate_hz", format!("need a positive rate and duration, got {rate} Hz"))
-            .into());
+        return Err(recede::MpcError::setting(
+            "rate_hz",
+            format!("need a positive rate and duration, got {rate} Hz"),
+        )
+        .into());
     }
     if !(settings.budget_fraction > 0.0 && settings.budget_fraction <= 1.0) {
         return Err(recede::MpcError::setting("budget_fraction", "must be in (0, 1]").into());
@@ -345,7 +348,9 @@ pub fn run_realtime(
             addr: "controller thread".into(),
             reason: e.to_string(),
         })?;
-    let result = timing_loop(plant, reference, settings, &shared, period, ts, l, nr, nu, ny);
+    let result = timing_loop(
+        plant, reference, settings, &shared, period, ts, l, nr, nu, ny,
+    );
     {
         let mut g = lock(&shared);
         g.quit = true;

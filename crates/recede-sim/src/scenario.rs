@@ -347,7 +347,9 @@ impl Scenario {
         }
         let (name, nx, initial_state) = match &self.plant {
             PlantSpec::Pendulum { initial_state, .. } => ("pendulum", 4, Some(initial_state)),
-            PlantSpec::Helicopter { initial_state, .. } => ("helicopter", 6, initial_state.as_ref()),
+            PlantSpec::Helicopter { initial_state, .. } => {
+                ("helicopter", 6, initial_state.as_ref())
+            }
         };
         if let Some(x0) = initial_state {
             if x0.len() != nx {
@@ -357,7 +359,10 @@ impl Scenario {
                 ));
             }
             if let Some(i) = x0.iter().position(|v| !v.is_finite()) {
-                return Err(err("plant.initial_state", format!("entry {i} is not finite")));
+                return Err(err(
+                    "plant.initial_state",
+                    format!("entry {i} is not finite"),
+                ));
             }
         }
         if let Some(steps) = &self.reference.schedule {
@@ -365,7 +370,10 @@ impl Scenario {
                 if !s.t.is_finite() || (i > 0 && s.t < steps[i - 1].t) {
                     return Err(err(
                         "reference.schedule",
-                        format!("step {i}: times must be finite and non-decreasing, got {}", s.t),
+                        format!(
+                            "step {i}: times must be finite and non-decreasing, got {}",
+                            s.t
+                        ),
                     ));
                 }
             }
@@ -412,7 +420,9 @@ impl Scenario {
                     initial_state,
                 } => {
                     let heli = Helicopter::new(*params)?;
-                    let x0 = initial_state.clone().unwrap_or_else(|| heli.rest_state().to_vec());
+                    let x0 = initial_state
+                        .clone()
+                        .unwrap_or_else(|| heli.rest_state().to_vec());
                     let plant = HelicopterPlant::new(*params, *sensors, &x0, max_step.min(1e-3))?;
                     let cont = match c.linearization {
                         Linearization::Analytic => {
@@ -442,7 +452,8 @@ impl Scenario {
                 }
             };
         let cont = cont.map_err(|e| wrap("controller.operating_state", e))?;
-        let model = discretize(&cont, c.dt, c.discretization).map_err(|e| wrap("controller.dt", e))?;
+        let model =
+            discretize(&cont, c.dt, c.discretization).map_err(|e| wrap("controller.dt", e))?;
         let ny = model.ny();
         if c.q.len() != ny {
             return Err(wrap(
@@ -490,7 +501,11 @@ impl Scenario {
             };
             wrap(&key, e)
         })?;
-        let initial = self.reference.value.clone().unwrap_or_else(|| vec![0.0; ny]);
+        let initial = self
+            .reference
+            .value
+            .clone()
+            .unwrap_or_else(|| vec![0.0; ny]);
         if initial.len() != ny {
             return Err(wrap(
                 "reference.value",
@@ -505,12 +520,19 @@ impl Scenario {
                     if s.value.len() != ny {
                         return Err(wrap(
                             "reference.schedule",
-                            recede::MpcError::dim(format!("reference schedule step {i}"), ny, s.value.len()),
+                            recede::MpcError::dim(
+                                format!("reference schedule step {i}"),
+                                ny,
+                                s.value.len(),
+                            ),
                         ));
                     }
                     out.push((s.t, s.value.clone()));
                 }
-                Box::new(Schedule { initial, steps: out })
+                Box::new(Schedule {
+                    initial,
+                    steps: out,
+                })
             }
         };
         Ok(Built {
@@ -532,7 +554,14 @@ impl Scenario {
 /// The numerical linearisation at the controller's operating state (default zero), zero input.
 fn numerical<D: Dynamics>(model: &D, c: &ControllerSpec, nx: usize) -> recede::Result<LinearModel> {
     let x_op = c.operating_state.clone().unwrap_or_else(|| vec![0.0; nx]);
-    linearize(model, 0.0, &x_op, &vec![0.0; model.nu()], &[], LinearizeSettings::default())
+    linearize(
+        model,
+        0.0,
+        &x_op,
+        &vec![0.0; model.nu()],
+        &[],
+        LinearizeSettings::default(),
+    )
 }
 
 /// Discretises a continuous model.

@@ -63,14 +63,28 @@ fn controller_keeps_control_through_dropped_reordered_and_duplicated_datagrams()
     assert!(rep.fault.is_none(), "{:?}", rep.fault);
     assert_eq!(rep.cycles + rep.overruns, 120, "{}", rep.summary());
     // The client saw the server's drops (gaps) and its swaps/duplicates.
-    assert!(rep.link.lost > 0 && rep.link.stale_or_duplicate > 0, "{}", rep.summary());
+    assert!(
+        rep.link.lost > 0 && rep.link.stale_or_duplicate > 0,
+        "{}",
+        rep.summary()
+    );
     // The server saw the client's.
-    assert!(srv.link.lost > 0 && srv.link.stale_or_duplicate > 0, "{srv:?}");
+    assert!(
+        srv.link.lost > 0 && srv.link.stale_or_duplicate > 0,
+        "{srv:?}"
+    );
     assert_eq!(srv.link.malformed, 1, "{srv:?}");
-    assert_eq!(srv.link_faults, 0, "a 1-in-4 command loss is not a quiet link");
+    assert_eq!(
+        srv.link_faults, 0,
+        "a 1-in-4 command loss is not a quiet link"
+    );
     // Keeps control: from the table (-25 deg) to near the 0 deg reference in 3 s.
     let theta_end = rep.y.last().unwrap()[0].to_degrees();
-    assert!(theta_end > -8.0, "theta at the end {theta_end} deg; {}", rep.summary());
+    assert!(
+        theta_end > -8.0,
+        "theta at the end {theta_end} deg; {}",
+        rep.summary()
+    );
     assert_eq!(srv.byes, 1);
 }
 

@@ -30,7 +30,13 @@ impl Controller for Slow {
     fn dt(&self) -> f64 {
         0.01
     }
-    fn control(&mut self, _t: f64, _x: &[f64], _r: &[f64], _d: &[f64]) -> recede::Result<ControlOutput<'_>> {
+    fn control(
+        &mut self,
+        _t: f64,
+        _x: &[f64],
+        _r: &[f64],
+        _d: &[f64],
+    ) -> recede::Result<ControlOutput<'_>> {
         self.calls += 1;
         if self.calls % self.every == 0 {
             std::thread::sleep(self.slow);
@@ -99,5 +105,8 @@ fn a_missed_deadline_applies_the_shifted_plan_and_never_stalls() {
         }
     }
     assert!(seen_shift >= 5 * 3, "{seen_shift}");
-    assert_eq!(rep.compute.iter().filter(|c| c.is_nan()).count(), rep.deadline_misses);
+    assert_eq!(
+        rep.compute.iter().filter(|c| c.is_nan()).count(),
+        rep.deadline_misses
+    );
 }

@@ -83,7 +83,9 @@ fn flight_figure(name: &str, title: &str, f: &Flight, roll_limit: Option<f64>) -
             .dashed("reference", r.t.clone(), deg_col(r, &r.reference, i));
         if i == 4 {
             if let Some(lim) = roll_limit {
-                p = p.hline(lim, format!("+{lim} deg")).hline(-lim, format!("-{lim} deg"));
+                p = p
+                    .hline(lim, format!("+{lim} deg"))
+                    .hline(-lim, format!("-{lim} deg"));
             }
         }
         fig = fig.panel(p);
@@ -141,15 +143,56 @@ fn settings(roll: Option<f64>) -> Ch6Settings {
     }
 }
 
+/// Weight on the yaw rate added for the l = 15 runs (see [`basis_settings`]).
+pub const BASIS_Q_PSIDOT: f64 = 5.0;
+
 /// The basis variant (6.5): l = m = 15, Legendre degrees 0..9 per input
 /// (10 of the 15 pulses per input), orthonormalised (same span as raw D.3).
+///
+/// **Tuned**: with the thesis weights (6.1) the unconstrained l = 15 law is
+/// unstable on the reconstructed model (a yaw mode outside the unit circle,
+/// for l from about 12 to 40, with or without the basis); a yaw-rate
+/// weight `Q(psidot) = 5` is the smallest of 0.5, 1, 2, 5, 10 that makes
+/// l = 12..50 stable. The experiments report the spectral radii.
 pub fn basis_settings(roll: Option<f64>) -> Ch6Settings {
+    let mut q = crate::helicopter::CH6_Q;
+    q[3] = BASIS_Q_PSIDOT;
     Ch6Settings {
         horizon: 15,
         roll_limit_deg: roll,
         basis: Some(BasisSpec::new(BasisKind::Legendre, 10)),
+        q,
         ..Default::default()
     }
+}
+
+/// Largest closed-loop pole magnitude of the unconstrained law of `s` on
+/// its own linear model (> 1: unstable).
+///
+/// # Errors
+/// Controller construction or eigenvalue errors.
+pub fn spectral_radius(s: &Ch6Settings) -> Result<f64> {
+    let mpc = ch6_mpc(s)?;
+    let k = mpc.state_feedback();
+    let p = recede::analysis::closed_loop_poles(mpc.model(), &k)?;
+    Ok(p.iter().map(|c| c.norm()).fold(0.0, f64::max))
+}
+
+/// Values and a note on the stability of the thesis weights against the tuned ones.
+fn stability_note(e: Experiment, tuned: &Ch6Settings) -> Result<Experiment> {
+    let thesis_w = Ch6Settings {
+        q: crate::helicopter::CH6_Q,
+        ..tuned.clone()
+    };
+    let (r0, r1) = (spectral_radius(&thesis_w)?, spectral_radius(tuned)?);
+    Ok(e.value("closed_loop_radius_thesis_weights", num(r0))
+        .value("closed_loop_radius_tuned", num(r1))
+        .note(format!(
+            "Tuned: with the thesis weights (6.1) the unconstrained l = m = {} law with this \
+             basis has closed-loop spectral radius {r0:.5} on the reconstructed model \
+             (unstable, a yaw mode); the runs add Q(psidot) = {BASIS_Q_PSIDOT}, radius {r1:.5}.",
+            tuned.horizon
+        )))
 }
 
 /// Figs 6-3..6-5: Q1, pitch steps.
@@ -227,7 +270,7 @@ pub fn fig_6_12_14() -> Result<Experiment> {
 /// # Errors
 /// Controller or simulation errors.
 pub fn fig_6_15_17() -> Result<Experiment> {
-    flight_experiment(
+    let e = flight_experiment(
         "fig-6-15-17",
         "Figs 6-15..6-17: Q2 yaw steps, roll limit +-35 deg, Legendre basis (l = m = 15)",
         Run::Q2,
@@ -236,7 +279,8 @@ pub fn fig_6_15_17() -> Result<Experiment> {
         "Q2 with |roll| <= 35 deg (soft) and the basis variant: l = m = 15, Legendre \
          degrees 0..9 per input (20 unknowns instead of 30). The thesis saw more roll \
          violations and oscillation than without the basis.",
-    )
+    )?;
+    stability_note(e, &basis_settings(Some(35.0)))
 }
 
 /// Figs 6-18..6-20: Q3 with basis functions.
@@ -244,7 +288,7 @@ pub fn fig_6_15_17() -> Result<Experiment> {
 /// # Errors
 /// Controller or simulation errors.
 pub fn fig_6_18_20() -> Result<Experiment> {
-    flight_experiment(
+    let e = flight_experiment(
         "fig-6-18-20",
         "Figs 6-18..6-20: Q3 pitch sinusoid and yaw ramp, Legendre basis (l = m = 15)",
         Run::Q3,
@@ -255,7 +299,8 @@ pub fn fig_6_18_20() -> Result<Experiment> {
         ],
         "Q3 with the basis variant (l = m = 15, Legendre degrees 0..9 per input), input \
          limits only.",
-    )
+    )?;
+    stability_note(e, &basis_settings(None))
 }
 
 /// Table 6.1: RMS errors of Q3 without (and, when available, with) basis
@@ -267,6 +312,11 @@ pub fn table_6_1() -> Result<Experiment> {
     let q3 = fly(Run::Q3, &settings(None), RUN_S)?;
     let q3b = fly(Run::Q3, &basis_settings(None), RUN_S)?;
     let q1 = fly(Run::Q1, &settings(None), RUN_S)?;
+    let tuned = Ch6Settings {
+        q: basis_settings(None).q,
+        ..settings(None)
+    };
+    let q3t = fly(Run::Q3, &tuned, RUN_S)?;
     let row = |name: &str, v: &[f64]| {
         let mut r = vec![name.to_string()];
         r.extend(v.iter().map(|x| format!("{x:.2}")));
@@ -275,7 +325,8 @@ pub fn table_6_1() -> Result<Experiment> {
     let rows = vec![
         row("No basis functions (ours)", &q3.rms_deg),
         row("No basis functions (thesis)", &[1.46, 14.99, 2.61]),
-        row("Basis functions (ours)", &q3b.rms_deg),
+        row("No basis functions, basis-run weights (ours)", &q3t.rms_deg),
+        row("Basis functions (ours, Q(psidot) = 5)", &q3b.rms_deg),
         row("Basis functions (thesis)", &[1.34, 13.69, 2.26]),
         row("Q1 pitch steps (ours)", &q1.rms_deg),
         row("Q1 pitch steps (thesis)", &[2.77, 2.42]),
@@ -287,6 +338,7 @@ pub fn table_6_1() -> Result<Experiment> {
         )
         .value("no_basis", nums(&q3.rms_deg))
         .value("basis", nums(&q3b.rms_deg))
+        .value("no_basis_basis_weights", nums(&q3t.rms_deg))
         .value("q1", nums(&q1.rms_deg[..2]))
         .value("q1_roll", num(q1.rms_deg[2]))
         .thesis("no_basis", nums(&[1.46, 14.99, 2.61]))
@@ -294,11 +346,19 @@ pub fn table_6_1() -> Result<Experiment> {
         .thesis("q1", nums(&[2.77, 2.42]))
         .table(Table {
             caption: "RMS error (deg)".into(),
-            header: vec!["Controller".into(), "Pitch".into(), "Yaw".into(), "Roll".into()],
+            header: vec![
+                "Controller".into(),
+                "Pitch".into(),
+                "Yaw".into(),
+                "Roll".into(),
+            ],
             rows,
         })
         .note(
-            "Basis: l = m = 15, Legendre degrees 0..9 per input (orthonormalised). \
+            "Basis: l = m = 15, Legendre degrees 0..9 per input (orthonormalised), with \
+             the yaw-rate weight Q(psidot) = 5 added because the thesis weights give an \
+             unstable l = 15 loop on the reconstructed model (see fig-6-18-20); the row \
+             'basis-run weights' is l = 10 without basis under those same weights. \
              Q1's yaw and roll are 0 here: the model is symmetric and noise-free, so \
              pitch steps excite neither (the rig's 2.42 deg yaw error came from \
              disturbances and asymmetries that SPEC 8 does not model).",
@@ -348,40 +408,43 @@ pub fn table_6_2() -> Result<Experiment> {
             "n/a".into(),
         ],
     ];
-    Ok(Experiment::new("table-6.2", "Table 6.2: prediction length and computation time")
-        .summary(
-            "Controller time per step over the 4001 steps of Q3 (QP set-up, dual active-set \
+    Ok(Experiment::new(
+        "table-6.2",
+        "Table 6.2: prediction length and computation time",
+    )
+    .summary(
+        "Controller time per step over the 4001 steps of Q3 (QP set-up, dual active-set \
              solve, expansion), measured offline inside the controller on this machine. \
              The thesis measured the whole controller on a 500 MHz PC; it had no mean \
              (ftime was unavailable under WinCon).",
-        )
-        .value("no_basis_horizon", Value::from(l))
-        .value("no_basis_prediction_s", num(l as f64 * s.dt))
-        .value("no_basis_max_s", num(max))
-        .value("no_basis_mean_s", num(mean))
-        .value("basis_horizon", Value::from(lb))
-        .value("basis_prediction_s", num(lb as f64 * sb.dt))
-        .value("basis_max_s", num(max_b))
-        .value("basis_mean_s", num(mean_b))
-        .thesis("no_basis_horizon", Value::from(10))
-        .thesis("no_basis_prediction_s", num(0.25))
-        .thesis("no_basis_max_s", num(0.013))
-        .thesis("basis_horizon", Value::from(15))
-        .thesis("basis_prediction_s", num(0.375))
-        .thesis("basis_max_s", num(0.015))
-        .table(Table {
-            caption: "Prediction length and computation time".into(),
-            header: vec![
-                "Controller".into(),
-                "l".into(),
-                "Prediction (s)".into(),
-                "Max time (s)".into(),
-                "Mean time (s)".into(),
-            ],
-            rows,
-        })
-        .note(
-            "The maximum is a single worst step on a shared, loaded 2-core machine; the \
+    )
+    .value("no_basis_horizon", Value::from(l))
+    .value("no_basis_prediction_s", num(l as f64 * s.dt))
+    .value("no_basis_max_s", num(max))
+    .value("no_basis_mean_s", num(mean))
+    .value("basis_horizon", Value::from(lb))
+    .value("basis_prediction_s", num(lb as f64 * sb.dt))
+    .value("basis_max_s", num(max_b))
+    .value("basis_mean_s", num(mean_b))
+    .thesis("no_basis_horizon", Value::from(10))
+    .thesis("no_basis_prediction_s", num(0.25))
+    .thesis("no_basis_max_s", num(0.013))
+    .thesis("basis_horizon", Value::from(15))
+    .thesis("basis_prediction_s", num(0.375))
+    .thesis("basis_max_s", num(0.015))
+    .table(Table {
+        caption: "Prediction length and computation time".into(),
+        header: vec![
+            "Controller".into(),
+            "l".into(),
+            "Prediction (s)".into(),
+            "Max time (s)".into(),
+            "Mean time (s)".into(),
+        ],
+        rows,
+    })
+    .note(
+        "The maximum is a single worst step on a shared, loaded 2-core machine; the \
              mean is the typical cost. Both are far below the 25 ms period.",
-        ))
+    ))
 }

@@ -9,6 +9,7 @@ use crate::report::Experiment;
 pub mod common;
 pub mod helicopter_ch6;
 pub mod linear_ch3;
+pub mod realtime;
 
 /// An experiment: its ID and the function that runs it.
 pub struct Entry {
@@ -97,6 +98,11 @@ pub fn registry() -> Vec<Entry> {
             id: "table-6.2",
             about: "helicopter prediction length and compute time per step",
             run: helicopter_ch6::table_6_2,
+        },
+        Entry {
+            id: "realtime",
+            about: "real-time loop: longest 40 Hz horizon (with/without basis), 200 Hz, 1 kHz",
+            run: realtime::realtime,
         },
     ]
 }

@@ -70,7 +70,11 @@ impl UdpPlant {
             .map_err(|e| err(format!("cannot resolve: {e}")))?
             .next()
             .ok_or_else(|| err("resolves to no address".into()))?;
-        let local = if peer.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
+        let local = if peer.is_ipv4() {
+            "0.0.0.0:0"
+        } else {
+            "[::]:0"
+        };
         let sock = UdpSocket::bind(local).map_err(|e| err(format!("bind: {e}")))?;
         sock.set_nonblocking(true)
             .map_err(|e| err(format!("set_nonblocking: {e}")))?;
@@ -88,7 +92,8 @@ impl UdpPlant {
             stats: LinkStats::default(),
             buf: [0; MAX_DATAGRAM + 1],
         };
-        let deadline = Instant::now() + Duration::from_secs_f64(c.settings.connect_timeout.max(0.0));
+        let deadline =
+            Instant::now() + Duration::from_secs_f64(c.settings.connect_timeout.max(0.0));
         while Instant::now() < deadline {
             c.send_raw(Kind::Hello, &[]);
             let wait_until = Instant::now() + Duration::from_millis(100);

@@ -103,7 +103,11 @@ pub fn serve(bind: &str, settings: &ServeSettings, stop: &AtomicBool) -> Result<
 ///
 /// # Errors
 /// [`SimError::Link`] if the socket cannot be made non-blocking, or a bad rate.
-pub fn serve_on(sock: UdpSocket, settings: &ServeSettings, stop: &AtomicBool) -> Result<ServeReport> {
+pub fn serve_on(
+    sock: UdpSocket,
+    settings: &ServeSettings,
+    stop: &AtomicBool,
+) -> Result<ServeReport> {
     let addr = sock
         .local_addr()
         .map(|a| a.to_string())
@@ -115,7 +119,10 @@ pub fn serve_on(sock: UdpSocket, settings: &ServeSettings, stop: &AtomicBool) ->
     sock.set_nonblocking(true)
         .map_err(|e| link_err(format!("set_nonblocking: {e}")))?;
     if !(settings.physics_hz.is_finite() && settings.physics_hz > 0.0) {
-        return Err(link_err(format!("physics rate must be positive, got {}", settings.physics_hz)));
+        return Err(link_err(format!(
+            "physics rate must be positive, got {}",
+            settings.physics_hz
+        )));
     }
     let tick = 1.0 / settings.physics_hz;
     let mut plant = HelicopterPlant::at_rest();
@@ -223,7 +230,11 @@ pub fn serve_on(sock: UdpSocket, settings: &ServeSettings, stop: &AtomicBool) ->
             if s.ending {
                 let dv = settings.ramp_rate * dt.max(0.0);
                 for v in &mut volts {
-                    *v = if v.abs() <= dv { 0.0 } else { *v - dv * v.signum() };
+                    *v = if v.abs() <= dv {
+                        0.0
+                    } else {
+                        *v - dv * v.signum()
+                    };
                 }
                 session_over = volts == [0.0, 0.0];
             }

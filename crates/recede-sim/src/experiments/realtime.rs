@@ -1,0 +1,257 @@
+//! Beyond the thesis (issue 6, item 5): the Chapter 6 controller in the
+//! real-time loop with long horizons and at higher rates.
+//!
+//! Everything here is wall-clock timing on the machine that runs it; the
+//! numbers vary with load and are reported with their sample counts.
+
+use super::common::DEG;
+use super::helicopter_ch6::{metrics, BASIS_Q_PSIDOT};
+use crate::error::Result;
+use crate::helicopter::{ch6_mpc, Ch6Settings, HelicopterPlant, Run, CH6_Q};
+use crate::plot::{Figure, Panel};
+use crate::realtime::{run_realtime, LocalPlant, RtReport, RtSettings, Stats};
+use crate::report::{num, Experiment, Table};
+use crate::sim::simulate;
+use recede::basis::{BasisKind, BasisSpec};
+use serde_json::{json, Value};
+
+/// The 40 Hz period (s): the compute budget of the horizon search.
+const PERIOD_40HZ: f64 = 0.025;
+/// Largest horizon tried (memory: the condensed matrices grow as l^2).
+const L_CAP: usize = 640;
+/// Simulated seconds per offline probe of the horizon search.
+const PROBE_S: f64 = 6.0;
+/// Seconds of each real-time run.
+const RT_S: f64 = 3.0;
+
+/// The long-horizon controller: Chapter 6 weights plus Q(psidot) (the l = 15
+/// tuning, which keeps every l >= 12 stable), the input limits and a soft
+/// roll limit of +-35 deg (long horizons otherwise plan rolls the linear
+/// model cannot fly), optionally a Legendre basis of 10 per input.
+fn long_settings(l: usize, dt: f64, basis: bool) -> Ch6Settings {
+    let mut q = CH6_Q;
+    q[3] = BASIS_Q_PSIDOT;
+    Ch6Settings {
+        dt,
+        horizon: l,
+        roll_limit_deg: Some(35.0),
+        basis: basis.then(|| BasisSpec::new(BasisKind::Legendre, 10.min(l))),
+        q,
+        ..Default::default()
+    }
+}
+
+/// p99.9 of the per-step compute time of Q3 simulated offline for `PROBE_S`.
+fn offline_p999(s: &Ch6Settings) -> Result<(Stats, f64)> {
+    let mut mpc = ch6_mpc(s)?;
+    let mut plant = HelicopterPlant::at_rest();
+    let reference = |t: f64, r: &mut [f64]| Run::Q3.reference(t, r);
+    let res = simulate(&mut plant, &mut mpc, &reference, PROBE_S)?;
+    let st = Stats::of(&res.solve_times());
+    let f = metrics(res);
+    Ok((st, f.max_roll_deg))
+}
+
+/// The real-time loop at `rate` Hz for `RT_S` seconds of Q3 with a local plant.
+fn rt_run(s: &Ch6Settings) -> Result<RtReport> {
+    let mpc = ch6_mpc(s)?;
+    let mut plant = LocalPlant::new(HelicopterPlant::at_rest());
+    let reference = |t: f64, r: &mut [f64]| Run::Q3.reference(t, r);
+    let settings = RtSettings {
+        duration: RT_S,
+        record_trajectory: true,
+        ..Default::default()
+    };
+    run_realtime(&mut plant, Box::new(mpc), &reference, &settings)
+}
+
+struct Search {
+    tried: Vec<(usize, Stats, f64)>,
+    longest: usize,
+    capped: bool,
+}
+
+/// Doubling from l = 10 until the offline p99.9 reaches the period (or the
+/// cap), then two bisection steps between the last pass and the first fail.
+fn search(basis: bool) -> Result<Search> {
+    let mut tried = Vec::new();
+    let probe = |l: usize, tried: &mut Vec<(usize, Stats, f64)>| -> Result<bool> {
+        let (st, roll) = offline_p999(&long_settings(l, PERIOD_40HZ, basis))?;
+        tried.push((l, st, roll));
+        Ok(st.p999 < PERIOD_40HZ)
+    };
+    let (mut good, mut bad) = (0usize, None);
+    let mut l = 10;
+    while l <= L_CAP {
+        if probe(l, &mut tried)? {
+            good = l;
+            l *= 2;
+        } else {
+            bad = Some(l);
+            break;
+        }
+    }
+    if let Some(mut hi) = bad {
+        let mut lo = good;
+        for _ in 0..2 {
+            let mid = (lo + hi) / 2;
+            if mid <= lo || mid >= hi {
+                break;
+            }
+            if probe(mid, &mut tried)? {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        good = lo;
+    }
+    Ok(Search {
+        tried,
+        longest: good,
+        capped: bad.is_none(),
+    })
+}
+
+fn rt_values(r: &RtReport) -> Value {
+    let c = r.compute_stats();
+    let j = r.jitter_stats();
+    let roll = r.y.iter().map(|y| y[4].abs() * DEG).fold(0.0f64, f64::max);
+    json!({
+        "rate_hz": r.rate_hz, "cycles": r.cycles, "deadline_misses": r.deadline_misses,
+        "overruns": r.overruns, "samples": c.n, "compute_mean_s": c.mean, "compute_p999_s": c.p999,
+        "compute_max_s": c.max, "jitter_p99_s": j.p99, "jitter_max_s": j.max,
+        "max_abs_roll_deg": roll,
+        "pitch_at_end_deg": r.y.last().map_or(f64::NAN, |y| y[0] * DEG),
+    })
+}
+
+/// The `realtime` experiment.
+///
+/// # Errors
+/// Controller construction or simulation errors.
+pub fn realtime() -> Result<Experiment> {
+    let plain = search(false)?;
+    let basis = search(true)?;
+    let rt_plain = rt_run(&long_settings(plain.longest.max(10), PERIOD_40HZ, false))?;
+    let rt_basis = rt_run(&long_settings(basis.longest.max(10), PERIOD_40HZ, true))?;
+    let mut rates = Vec::new();
+    for hz in [40.0, 200.0, 1000.0] {
+        let s = Ch6Settings {
+            dt: 1.0 / hz,
+            ..Default::default()
+        };
+        rates.push((hz, rt_run(&s)?));
+    }
+    let mut e = Experiment::new("realtime", "Real-time loop: long horizons and higher rates")
+        .summary(format!(
+            "The Chapter 6 controller in the fixed-rate loop against the nonlinear helicopter \
+             simulated in the same process in wall-clock time (Q3 from rest). Longest horizon: \
+             l = m doubled from 10 (then bisected twice) while the p99.9 of the per-step \
+             compute time over {PROBE_S} s of Q3 simulated offline ({} steps) stays under the \
+             25 ms period, capped at l = {L_CAP}; the winner is then run {RT_S} s in the real \
+             loop. Long-horizon runs use Q(psidot) = {BASIS_Q_PSIDOT} and a soft roll limit of \
+             35 deg; the basis is Legendre, 10 per input. Rates: l = m = 10 at 40, 200 and \
+             1000 Hz (prediction 0.25, 0.05, 0.01 s), {RT_S} s each. With fewer than 1000 \
+             samples the p99.9 is the maximum (conservative).",
+            (PROBE_S / PERIOD_40HZ).round() as usize + 1
+        ))
+        .value("longest_horizon_40hz", Value::from(plain.longest))
+        .value("longest_horizon_40hz_basis", Value::from(basis.longest))
+        .value("longest_horizon_40hz_capped", Value::from(plain.capped))
+        .value(
+            "longest_horizon_40hz_basis_capped",
+            Value::from(basis.capped),
+        )
+        .value("rt_at_longest_horizon", rt_values(&rt_plain))
+        .value("rt_at_longest_horizon_basis", rt_values(&rt_basis))
+        .thesis("longest_horizon_40hz", Value::from(10))
+        .thesis("longest_horizon_40hz_basis", Value::from(15));
+    for (hz, r) in &rates {
+        let key = format!("rate_{}hz", *hz as usize);
+        e = e.value(key, rt_values(r));
+    }
+    let mut rows = Vec::new();
+    for (what, s) in [("pulses", &plain), ("Legendre basis", &basis)] {
+        for (l, st, roll) in &s.tried {
+            rows.push(vec![
+                what.to_string(),
+                l.to_string(),
+                st.n.to_string(),
+                format!("{:.3}", st.mean * 1e3),
+                format!("{:.3}", st.p999 * 1e3),
+                format!("{roll:.1}"),
+            ]);
+        }
+    }
+    e = e.table(Table {
+        caption: "Horizon search at 40 Hz (offline probes of Q3)".into(),
+        header: [
+            "controller",
+            "l = m",
+            "steps",
+            "mean (ms)",
+            "p99.9 (ms)",
+            "max |roll| (deg)",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows,
+    });
+    let mut rrows = Vec::new();
+    let mut label_runs: Vec<(String, &RtReport)> = vec![
+        (format!("l = {} pulses, 40 Hz", plain.longest), &rt_plain),
+        (format!("l = {} basis, 40 Hz", basis.longest), &rt_basis),
+    ];
+    for (hz, r) in &rates {
+        label_runs.push((format!("l = 10, {hz} Hz"), r));
+    }
+    for (label, r) in &label_runs {
+        let c = r.compute_stats();
+        let j = r.jitter_stats();
+        rrows.push(vec![
+            label.clone(),
+            r.cycles.to_string(),
+            r.deadline_misses.to_string(),
+            r.overruns.to_string(),
+            format!("{:.3}", c.mean * 1e3),
+            format!("{:.3}", c.p999 * 1e3),
+            format!("{:.3}", j.p99 * 1e3),
+            format!("{:.3}", j.max * 1e3),
+        ]);
+    }
+    e = e.table(Table {
+        caption: "Real-time runs (compute and wake-up jitter in ms)".into(),
+        header: [
+            "run",
+            "cycles",
+            "misses",
+            "overruns",
+            "mean",
+            "p99.9",
+            "jitter p99",
+            "jitter max",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: rrows,
+    });
+    let mut fig = Figure::new(
+        "realtime-compute",
+        "Per-cycle compute time in the real-time loop",
+    );
+    for (label, r) in &label_runs {
+        let ms: Vec<f64> = r.compute.iter().map(|c| c * 1e3).collect();
+        let k: Vec<f64> = (0..ms.len()).map(|i| i as f64).collect();
+        fig = fig.panel(
+            Panel::new(label.clone(), "cycle", "compute (ms)")
+                .points("compute", k, ms)
+                .hline(1e3 / r.rate_hz, "period"),
+        );
+    }
+    e = e.figure(fig.columns(2)).note(
+        "Measured on a shared 2-core machine with other builds running: treat the \
+         timings as upper bounds of what the code needs, not as properties of the code.",
+    );
+    Ok(e.value("period_40hz_s", num(PERIOD_40HZ)))
+}
