@@ -124,15 +124,20 @@ impl Plant for HelicopterPlant {
         self.model.enforce_stop(&mut self.x);
         self.sensors.reset(&self.x);
     }
-    fn advance(&mut self, _t: f64, dt: f64, u: &[f64]) {
-        if !(dt > 0.0) {
-            return;
+    fn advance(&mut self, _t: f64, dt: f64, u: &[f64]) -> recede::Result<()> {
+        recede::check::len("helicopter input u", u, 2)?;
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(recede::MpcError::setting(
+                "dt",
+                format!("plant step must be positive and finite, got {dt}"),
+            ));
         }
         let steps = (dt / self.max_step).ceil().max(1.0) as usize;
         let h = dt / steps as f64;
         for _ in 0..steps {
             self.rk4(h, u);
         }
+        Ok(())
     }
     fn measure(&self, y: &mut [f64]) {
         self.sensors.read(y);
@@ -261,14 +266,14 @@ mod tests {
             1e-3,
         )
         .unwrap();
-        p.advance(0.0, 10.0, &[0.0, 0.0]);
+        p.advance(0.0, 10.0, &[0.0, 0.0]).unwrap();
         // Hover is an exact equilibrium of SPEC 8 (the rhs is 0 to rounding),
         // so RK4 stays within a few ulps; 1e-9 rad leaves room for rounding.
         assert!(p.state().iter().all(|v| v.abs() < 1e-9), "{:?}", p.state());
         // A 0.01 rad roll perturbation stays bounded: roll is damped by
         // lambda and d_phi, and yaw (driven by roll) drifts only a little.
         p.set_state(&[0.0, 0.0, 0.0, 0.0, 0.01, 0.0]);
-        p.advance(0.0, 10.0, &[0.0, 0.0]);
+        p.advance(0.0, 10.0, &[0.0, 0.0]).unwrap();
         let x = p.state();
         assert!(
             x[4].abs() < 0.01 && x[0].abs() < 1e-3 && x[2].abs() < 0.05,
@@ -282,12 +287,12 @@ mod tests {
         let off = -p.model().trim_thrust();
         let stop = p.model().params().pitch_stop;
         for _ in 0..400 {
-            p.advance(0.0, 0.025, &[off, off]);
+            p.advance(0.0, 0.025, &[off, off]).unwrap();
             assert_eq!(p.state()[0], stop);
         }
         assert_eq!(p.state()[1], 0.0);
         // Pushing down harder does not pass it either.
-        p.advance(0.0, 1.0, &[-1.25, -1.25]);
+        p.advance(0.0, 1.0, &[-1.25, -1.25]).unwrap();
         assert_eq!(p.state()[0], stop);
     }
 

@@ -8,6 +8,7 @@
 //! one error type.
 #![deny(missing_docs)]
 
+pub mod bench;
 pub mod error;
 pub mod experiments;
 pub mod helicopter;
@@ -16,6 +17,7 @@ pub mod output;
 pub mod plant;
 pub mod plot;
 pub mod realtime;
+pub mod qpseq;
 pub mod report;
 pub mod scenario;
 pub mod sim;

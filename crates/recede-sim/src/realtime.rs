@@ -554,7 +554,7 @@ impl<P: crate::plant::Plant> LocalPlant<P> {
         &self.plant
     }
 
-    fn catch_up(&mut self) {
+    fn catch_up(&mut self) -> Result<()> {
         let now = match self.clock {
             Some(c) => c.elapsed().as_secs_f64(),
             None => {
@@ -563,9 +563,10 @@ impl<P: crate::plant::Plant> LocalPlant<P> {
             }
         };
         if now > self.t {
-            self.plant.advance(self.t, now - self.t, &self.u);
+            self.plant.advance(self.t, now - self.t, &self.u)?;
             self.t = now;
         }
+        Ok(())
     }
 }
 
@@ -577,12 +578,12 @@ impl<P: crate::plant::Plant> PlantIo for LocalPlant<P> {
         self.plant.nu()
     }
     fn read(&mut self, y: &mut [f64]) -> Result<Freshness> {
-        self.catch_up();
+        self.catch_up()?;
         self.plant.measure(y);
         Ok(Freshness::Fresh)
     }
     fn write(&mut self, u: &[f64]) -> Result<()> {
-        self.catch_up();
+        self.catch_up()?;
         self.u.copy_from_slice(u);
         Ok(())
     }

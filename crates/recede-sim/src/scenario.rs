@@ -395,6 +395,12 @@ impl Scenario {
         };
         let c = &self.controller;
         let substeps = self.simulation.substeps.unwrap_or(10);
+        if substeps == 0 {
+            return Err(wrap(
+                "simulation.substeps",
+                recede::MpcError::setting("substeps", "must be at least 1"),
+            ));
+        }
         let max_step = c.dt / substeps as f64;
         let (plant, cont, state_names, input_names): (Box<dyn Plant>, _, &[&str], &[&str]) =
             match &self.plant {
@@ -407,8 +413,16 @@ impl Scenario {
                         Linearization::Analytic => pend.linear_upright(),
                         Linearization::Numerical => numerical(&pend, c, 4),
                     };
+                    let plant =
+                        SimulatedPlant::new(pend, initial_state, max_step).map_err(|e| {
+                            let key = match &e {
+                                recede::MpcError::Setting { .. } => "controller.dt",
+                                _ => "plant.initial_state",
+                            };
+                            wrap(key, e)
+                        })?;
                     (
-                        Box::new(SimulatedPlant::new(pend, initial_state, max_step)),
+                        Box::new(plant),
                         cont,
                         &["x (ft)", "xdot (ft/s)", "theta (rad)", "thetadot (rad/s)"],
                         &["u (lbf)"],

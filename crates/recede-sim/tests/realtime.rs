@@ -70,7 +70,9 @@ impl Plant for Still {
     fn set_state(&mut self, x: &[f64]) {
         self.0[0] = x[0];
     }
-    fn advance(&mut self, _t: f64, _dt: f64, _u: &[f64]) {}
+    fn advance(&mut self, _t: f64, _dt: f64, _u: &[f64]) -> recede::Result<()> {
+        Ok(())
+    }
 }
 
 #[test]

@@ -244,7 +244,10 @@ pub fn serve_on(
             for i in 0..2 {
                 u[i] = heli.deviation(volts[i]);
             }
-            plant.advance(t_plant, dt, &u);
+            // u has 2 entries and dt > 0 is finite: advance cannot fail.
+            plant
+                .advance(t_plant, dt, &u)
+                .map_err(|e| link_err(format!("plant step: {e}")))?;
             t_plant += dt;
             last_step = now;
         }

@@ -238,7 +238,7 @@ impl LinearMpc {
         let gains = unconstrained_gains(&form)?;
         let _ = nv;
         let qp = match &settings.constraints {
-            Some(c) => Some(QpStage::new(&form, c, l, m)?),
+            Some(c) => Some(QpStage::new(&form, c, l, m, settings.applied)?),
             None => None,
         };
         Ok(LinearMpc {
