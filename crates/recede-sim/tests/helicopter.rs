@@ -1,5 +1,6 @@
 //! The Chapter 6 controller: roll limits on its own linear model, the
 //! scenario file, and the Q1 flight from the table.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use recede::LinearModel;
 use recede_sim::experiments::helicopter_ch6::fly;
@@ -52,13 +53,24 @@ fn roll_limits_hold_on_the_linear_model() {
         };
         let reference = |t: f64, r: &mut [f64]| Run::Q2.reference(t, r);
         let res = simulate(&mut plant, &mut mpc, &reference, 60.0).unwrap();
-        let peak = res.x.iter().map(|x| x[4].abs()).fold(0.0, f64::max).to_degrees();
+        let peak = res
+            .x
+            .iter()
+            .map(|x| x[4].abs())
+            .fold(0.0, f64::max)
+            .to_degrees();
         // On its own model the predicted y(k+1) is the true one, so the hard
         // limit holds up to the QP's feasibility tolerance (~1e-9 rad); the
         // yaw steps drive roll to the limit.
         assert!(peak <= lim + 1e-6, "limit {lim}: peak roll {peak} deg");
-        assert!(peak > lim - 1.0, "limit {lim}: the limit was never approached ({peak})");
-        assert_eq!(res.max_relaxation, 0.0, "no softening needed on the model itself");
+        assert!(
+            peak > lim - 1.0,
+            "limit {lim}: the limit was never approached ({peak})"
+        );
+        assert_eq!(
+            res.max_relaxation, 0.0,
+            "no softening needed on the model itself"
+        );
         assert!(res.u.iter().flatten().all(|u| u.abs() <= 1.25 + 1e-9));
     }
 }
@@ -87,7 +99,13 @@ fn the_heli_q1_scenario_builds_and_runs() {
     let (sc, src) = Scenario::load(&path).unwrap();
     let mut b = sc.build(&src, &path).unwrap();
     assert_eq!(b.state_names.len(), 6);
-    let res = simulate(b.plant.as_mut(), b.controller.as_mut(), b.reference.as_ref(), 25.0).unwrap();
+    let res = simulate(
+        b.plant.as_mut(),
+        b.controller.as_mut(),
+        b.reference.as_ref(),
+        25.0,
+    )
+    .unwrap();
     // The schedule: pitch 0 until 20 s, then +10 deg.
     let k = (22.0 / 0.025) as usize;
     assert!((res.reference[k][0].to_degrees() - 10.0).abs() < 1e-9);
@@ -99,6 +117,11 @@ fn a_bad_helicopter_initial_state_names_its_line() {
     let src = "[plant]\nkind = \"helicopter\"\ninitial_state = [0.0, 1.0]\n\
                [controller]\nkind = \"linear\"\ndt = 0.025\nhorizon = 10\n\
                q = [1.0, 0.0, 1.0, 0.0, 1.0, 0.0]\nr = [1.0, 1.0]\n[simulation]\nduration = 1.0\n";
-    let err = Scenario::parse(src, Path::new("bad.toml")).unwrap_err().to_string();
-    assert!(err.contains("bad.toml:3") && err.contains("6 states"), "{err}");
+    let err = Scenario::parse(src, Path::new("bad.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("bad.toml:3") && err.contains("6 states"),
+        "{err}"
+    );
 }

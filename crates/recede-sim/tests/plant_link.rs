@@ -1,5 +1,6 @@
 //! The plant link on loopback: server and real-time controller in one
 //! process, with injected datagram faults, and with the link killed.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use recede_sim::helicopter::{ch6_mpc, Ch6Settings, Run};
 use recede_sim::link::client::{ClientSettings, UdpPlant};

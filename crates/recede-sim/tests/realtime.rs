@@ -1,4 +1,5 @@
 //! The real-time loop's deadline behaviour with a deliberately slow controller.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use recede::{ControlOutput, Controller, SolveStats};
 use recede_sim::plant::Plant;
