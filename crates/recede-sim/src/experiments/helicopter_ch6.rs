@@ -127,6 +127,17 @@ fn flight_experiment(
     for (k, v) in thesis {
         e = e.thesis(*k, v.clone());
     }
+    let radius = spectral_radius(settings)?;
+    e = e.value("closed_loop_radius", num(radius));
+    if run == Run::Q2 {
+        e = e.note(format!(
+            "The unconstrained law of this controller has closed-loop spectral radius \
+             {radius:.5} on the reconstructed linear model: a yaw mode that decays over tens \
+             of seconds (the 0.25 s prediction does not see the yaw rate the roll builds up; \
+             Q(psidot) = 0 as in (6.1)). The large yaw steps therefore overshoot and ring, and \
+             the yaw RMS is dominated by that; the thesis printed no RMS for Q2."
+        ));
+    }
     let fig = flight_figure(id, title, &f, settings.roll_limit_deg);
     Ok(e.figure(fig).note(
         "RMS errors of the sensed (encoder) angles against the reference over [10, 100] s, \
