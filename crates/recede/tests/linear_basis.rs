@@ -119,6 +119,17 @@ fn pulse_basis_is_exactly_the_plain_controller() {
             }
         }
     }
+    // Two inputs: the full-count matrix is a permutation, still the plain controller.
+    let model = two_input();
+    let mut base = settings(15, 10, &[1.0, 1.0], &[0.1, 0.1]);
+    base.constraints = Some(Constraints::input_limits(&[0.5, 0.5]));
+    let mut plain = LinearMpc::new(model.clone(), base.clone()).unwrap();
+    let want = closed_loop(&mut plain, &model, &[1.0, -0.5, 0.8], 15);
+    base.basis = Some(BasisSpec::pulses(10));
+    let mut mpc = LinearMpc::new(model.clone(), base).unwrap();
+    assert!(mpc.basis().is_none());
+    let d = max_diff(&closed_loop(&mut mpc, &model, &[1.0, -0.5, 0.8], 15), &want);
+    assert!(d <= 1e-12, "two inputs: {d}");
 }
 
 #[test]
@@ -375,4 +386,48 @@ fn bad_bases_are_named_errors() {
     s.basis = Some(BasisSpec::move_blocking(vec![5, 4]));
     let e = LinearMpc::new(model, s).unwrap_err();
     assert!(e.to_string().contains("basis.move_blocking"), "{e}");
+}
+
+#[test]
+fn soft_fallback_copies_the_augmented_solution() {
+    // Regression: the softened QP's solution (hard variables and slacks) was
+    // copied into a buffer of the hard size and panicked. From theta = 0.5 rad
+    // with |u| <= 20 lbf and |x| <= 6 ft the hard QP is infeasible (checked);
+    // the soft fallback must return a solved plan that honours the hard input
+    // limit (1e-8) and reports the relaxation, with and without a basis.
+    let inf = f64::INFINITY;
+    for basis in [None, Some(BasisSpec::new(BasisKind::Legendre, 10))] {
+        let mut s = settings(40, 40, &[1.0; 4], &[1.0]);
+        s.basis = basis.clone();
+        let mut limits = Constraints {
+            u_min: vec![-20.0],
+            u_max: vec![20.0],
+            y_min: vec![-6.0, -inf, -inf, -inf],
+            y_max: vec![6.0, inf, inf, inf],
+            ..Default::default()
+        };
+        s.constraints = Some(limits.clone());
+        let x = [0.0, 0.0, 0.5, 0.0];
+        let mut hard = LinearMpc::new(pendulum(0.1), s.clone()).unwrap();
+        let status = hard.control(0.0, &x, &[0.0; 4], &[]).unwrap().stats.status;
+        assert_eq!(status, recede::qp::QpStatus::Infeasible, "basis {basis:?}");
+        limits.soft_outputs = Some(recede::linear::SoftPenalty::default());
+        s.constraints = Some(limits);
+        let mut soft = LinearMpc::new(pendulum(0.1), s).unwrap();
+        let out = soft.control(0.0, &x, &[0.0; 4], &[]).unwrap();
+        assert!(out.stats.status.is_solved(), "{:?}", out.stats.status);
+        assert!(
+            out.stats.relaxed > 0 && out.stats.max_relaxation > 1e-3,
+            "{:?}",
+            out.stats
+        );
+        assert!(peak(out.plan.iter().copied()) <= 20.0 + 1e-8);
+        // The relaxation is what the prediction exceeds the limit by (1e-6 ft).
+        let over = peak(out.predicted.iter().step_by(4).copied()) - 6.0;
+        assert!(
+            (over - out.stats.max_relaxation).abs() < 1e-6,
+            "{over} vs {}",
+            out.stats.max_relaxation
+        );
+    }
 }

@@ -6,6 +6,7 @@
 use crate::error::{Result, SimError};
 use crate::report::Experiment;
 
+pub mod basis_ch4;
 pub mod common;
 pub mod constrained;
 pub mod helicopter_ch6;
@@ -74,6 +75,21 @@ pub fn registry() -> Vec<Entry> {
             id: "fig-4-1",
             about: "Table 4.3 on log axes with an O(n^2) slope",
             run: constrained::fig_4_1,
+        },
+        Entry {
+            id: "table-4.1",
+            about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 20 (500 and 100,000 draws)",
+            run: basis_ch4::table_4_1,
+        },
+        Entry {
+            id: "table-4.2",
+            about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 40 (500 and 100,000 draws)",
+            run: basis_ch4::table_4_2,
+        },
+        Entry {
+            id: "table-4.3-basis",
+            about: "solve time of the constrained pendulum with a Legendre basis vs pulses, and the cost",
+            run: basis_ch4::table_4_3_basis,
         },
         Entry {
             id: "fig-6-3-5",

@@ -274,6 +274,7 @@ impl QpStage {
         let in_pos = position(&in_rows, m * nu, out_rows.len());
         let rate_pos = position(&rate_rows, m * nu, out_rows.len() + in_rows.len());
         let n_out = out_rows.len();
+        // The softened problem has the slacks after the n hard variables.
         let z_len = soft.as_ref().map_or(0, |(sp, _)| sp.problem().n());
         Ok(QpStage {
             solver,
