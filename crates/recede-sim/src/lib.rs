@@ -11,10 +11,13 @@
 pub mod bench;
 pub mod error;
 pub mod experiments;
+pub mod helicopter;
+pub mod link;
 pub mod output;
 pub mod plant;
 pub mod plot;
 pub mod qpseq;
+pub mod realtime;
 pub mod report;
 pub mod scenario;
 pub mod sim;

@@ -6,10 +6,13 @@
 use crate::error::{Result, SimError};
 use crate::report::Experiment;
 
+pub mod basis_ch4;
 pub mod common;
 pub mod constrained;
+pub mod helicopter_ch6;
 pub mod linear_ch3;
 pub mod nonlinear_ch7;
+pub mod realtime;
 
 /// An experiment: its ID and the function that runs it.
 pub struct Entry {
@@ -93,6 +96,66 @@ pub fn registry() -> Vec<Entry> {
             id: "table-7-timing",
             about: "nonlinear MPC time per control step: pulses against a Legendre basis",
             run: nonlinear_ch7::table_7_timing,
+        },
+        Entry {
+            id: "table-4.1",
+            about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 20 (500 and 100,000 draws)",
+            run: basis_ch4::table_4_1,
+        },
+        Entry {
+            id: "table-4.2",
+            about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 40 (500 and 100,000 draws)",
+            run: basis_ch4::table_4_2,
+        },
+        Entry {
+            id: "table-4.3-basis",
+            about: "solve time of the constrained pendulum with a Legendre basis vs pulses, and the cost",
+            run: basis_ch4::table_4_3_basis,
+        },
+        Entry {
+            id: "fig-6-3-5",
+            about: "helicopter Q1: pitch steps, |u| <= 1.25 N",
+            run: helicopter_ch6::fig_6_3_5,
+        },
+        Entry {
+            id: "fig-6-6-8",
+            about: "helicopter Q2: yaw steps, roll limit +-35 deg",
+            run: helicopter_ch6::fig_6_6_8,
+        },
+        Entry {
+            id: "fig-6-9-11",
+            about: "helicopter Q2: yaw steps, roll limit +-25 deg",
+            run: helicopter_ch6::fig_6_9_11,
+        },
+        Entry {
+            id: "fig-6-12-14",
+            about: "helicopter Q3: pitch sinusoid and yaw ramp",
+            run: helicopter_ch6::fig_6_12_14,
+        },
+        Entry {
+            id: "fig-6-15-17",
+            about: "helicopter Q2, roll limit +-35 deg, Legendre basis (l = m = 15)",
+            run: helicopter_ch6::fig_6_15_17,
+        },
+        Entry {
+            id: "fig-6-18-20",
+            about: "helicopter Q3 with the Legendre basis (l = m = 15)",
+            run: helicopter_ch6::fig_6_18_20,
+        },
+        Entry {
+            id: "table-6.1",
+            about: "helicopter RMS errors (Q3, Q1) beside the thesis",
+            run: helicopter_ch6::table_6_1,
+        },
+        Entry {
+            id: "table-6.2",
+            about: "helicopter prediction length and compute time per step",
+            run: helicopter_ch6::table_6_2,
+        },
+        Entry {
+            id: "realtime",
+            about: "real-time loop: longest 40 Hz horizon (with/without basis), 200 Hz, 1 kHz",
+            run: realtime::realtime,
         },
     ]
 }

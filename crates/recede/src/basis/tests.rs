@@ -16,6 +16,9 @@ fn gram_error(q: &DMatrix<f64>) -> f64 {
 
 #[test]
 fn every_family_is_orthonormal_after_orthonormalisation() {
+    // Q'Q = I to 1e-12: two passes of Gram-Schmidt (or Householder) leave
+    // O(n eps) ~ 1e-14 departures at n <= 40; 1e-12 is round-off with margin.
+    // Move blocks are exact 0/1 columns scaled by 1/sqrt(len): 1e-15.
     let mut kinds: Vec<BasisKind> = POLYS.to_vec();
     kinds.push(BasisKind::Fourier);
     for kind in &kinds {
@@ -39,24 +42,39 @@ fn every_family_is_orthonormal_after_orthonormalisation() {
 
 #[test]
 fn recurrences_match_closed_forms() {
+    // Closed forms of degrees 2-4 printed in Appendix C: C.4-C.6 (Legendre),
+    // C.10-C.12 (Chebyshev), C.16-C.18 (Laguerre), C.22-C.24 (Hermite),
+    // evaluated on each family's D.3 grid. Tolerance 1e-12 relative to
+    // max(|value|, 1): the recurrence and the closed form round differently
+    // (values reach 25^4 ~ 4e5 for Hermite, 50^4/24 ~ 3e5 for Laguerre).
     type Closed = fn(f64) -> f64;
-    let cases: [(BasisKind, usize, Closed); 8] = [
+    let cases: [(BasisKind, usize, Closed); 12] = [
         (BasisKind::Legendre, 2, |x| (3.0 * x * x - 1.0) / 2.0),
         (BasisKind::Legendre, 3, |x| {
             (5.0 * x.powi(3) - 3.0 * x) / 2.0
         }),
+        (BasisKind::Legendre, 4, |x| {
+            (35.0 * x.powi(4) - 30.0 * x * x + 3.0) / 8.0
+        }),
         (BasisKind::Chebyshev, 2, |x| 2.0 * x * x - 1.0),
         (BasisKind::Chebyshev, 3, |x| 4.0 * x.powi(3) - 3.0 * x),
+        (BasisKind::Chebyshev, 4, |x| {
+            8.0 * x.powi(4) - 8.0 * x * x + 1.0
+        }),
         (BasisKind::Laguerre, 2, |x| (x * x - 4.0 * x + 2.0) / 2.0),
         (BasisKind::Laguerre, 3, |x| {
             (-x.powi(3) + 9.0 * x * x - 18.0 * x + 6.0) / 6.0
         }),
+        (BasisKind::Laguerre, 4, |x| {
+            (x.powi(4) - 16.0 * x.powi(3) + 72.0 * x * x - 96.0 * x + 24.0) / 24.0
+        }),
         (BasisKind::Hermite, 2, |x| x * x - 1.0),
         (BasisKind::Hermite, 3, |x| x.powi(3) - 3.0 * x),
+        (BasisKind::Hermite, 4, |x| x.powi(4) - 6.0 * x * x + 3.0),
     ];
     for (kind, degree, closed) in cases {
         let m = 21;
-        let raw = raw_columns(&kind, m, 4).unwrap();
+        let raw = raw_columns(&kind, m, 5).unwrap();
         let x = grid(&kind, m).unwrap();
         for (i, &xi) in x.iter().enumerate() {
             let want = closed(xi);
@@ -91,7 +109,8 @@ fn grids_follow_d3() {
 #[test]
 fn orthonormalisation_is_the_qr_of_the_raw_columns() {
     // Where Householder QR of the raw block is accurate (Legendre, Chebyshev
-    // at moderate n), the Arnoldi Q agrees with it (positive diag(R)).
+    // at moderate n), the Arnoldi Q agrees with it (positive diag(R)), to
+    // 1e-10: the raw block's condition number (~1e3 at n = 10) times eps.
     for kind in [BasisKind::Legendre, BasisKind::Chebyshev] {
         let raw = raw_columns(&kind, 20, 10).unwrap();
         let qr = raw.qr();
@@ -108,6 +127,8 @@ fn orthonormalisation_is_the_qr_of_the_raw_columns() {
 
 #[test]
 fn polynomial_families_span_the_same_space() {
+    // Equal projectors Q Q' to 1e-10: each Q is orthonormal to 1e-12, and
+    // the projector of a 30-dimensional subspace sums 30 such terms.
     for (m, n) in [(20, 5), (20, 15), (40, 30)] {
         let p = orthonormal_columns(&BasisKind::Legendre, m, n).unwrap();
         let proj = &p * p.transpose();
@@ -121,7 +142,8 @@ fn polynomial_families_span_the_same_space() {
 
 #[test]
 fn full_count_spans_everything() {
-    // With n = m every polynomial family spans R^m: projection = I.
+    // With n = m every polynomial family spans R^m: projection = I, to 1e-9
+    // (m = 40 Arnoldi steps; the last columns are the least accurate).
     for kind in &POLYS {
         for m in [5, 20, 40] {
             let q = orthonormal_columns(kind, m, m).unwrap();
@@ -237,6 +259,11 @@ fn kinds_parse_and_serialise_in_lowercase() {
 }
 
 proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, rng_seed: proptest::test_runner::RngSeed::Fixed(4), ..ProptestConfig::default() })]
+    /// Any blocks, any coefficients, one or two inputs, raw or orthonormal:
+    /// U = Phi_b c is constant on each block of each input, with the value
+    /// c_b (times 1/sqrt(len) when orthonormalised). 1e-12: one product
+    /// and a square root per entry, values up to 15.
     #[test]
     fn move_blocking_expands_to_piecewise_constant(
         blocks in proptest::collection::vec(1usize..5, 1..6),
@@ -267,7 +294,91 @@ proptest! {
 }
 
 #[test]
+fn full_span_bases_give_cost_ratio_one() {
+    // Basis::new turns a full count into the identity (D.3), which makes the
+    // ratio trivially 1. Here the bases are genuinely different matrices that
+    // span R^m: the orthonormal polynomial blocks with n = m, raw Legendre and
+    // Chebyshev with n = m (condition numbers below 1e8 at m = 12), and
+    // Fourier with n = m - 1 plus a unit pulse at the aliased end point
+    // (the closed grid makes m Fourier columns rank m - 1). The ratio is 1
+    // to 1e-9 (two SVD solves of the same least-squares problem).
+    let e: Vec<f64> = (0..12).map(|i| ((i * 7) % 5) as f64 / 5.0 + 0.1).collect();
+    let m = 12;
+    let mut work = vec![0.0; m];
+    let mut mats: Vec<(String, DMatrix<f64>)> = Vec::new();
+    for kind in &POLYS {
+        mats.push((
+            format!("{kind} orthonormal"),
+            orthonormal_columns(kind, m, m).unwrap(),
+        ));
+    }
+    for kind in [BasisKind::Legendre, BasisKind::Chebyshev] {
+        mats.push((format!("{kind} raw"), raw_columns(&kind, m, m).unwrap()));
+    }
+    let mut f = DMatrix::zeros(m, m);
+    f.columns_mut(0, m - 1)
+        .copy_from(&orthonormal_columns(&BasisKind::Fourier, m, m - 1).unwrap());
+    f[(m - 1, m - 1)] = 1.0;
+    mats.push(("fourier + end pulse".into(), f));
+    for (name, phi) in mats {
+        assert!(
+            (&phi - DMatrix::identity(m, m)).amax() > 0.1,
+            "{name} is the identity"
+        );
+        let ops = cost_ratio::CostOperators::from_matrix(&phi).unwrap();
+        let r = ops.ratio(&e, &mut work);
+        assert!((r - 1.0).abs() < 1e-9, "{name}: {r}");
+    }
+}
+
+#[test]
+fn project_expand_and_columns_agree_with_the_matrix() {
+    // Two inputs, orthonormal and raw: project is the least-squares fit
+    // (Phi_b^+ U, checked against an SVD solve to 1e-10), expand(project(U))
+    // is the orthogonal projection (idempotent to 1e-12), add_column adds the
+    // matrix column exactly.
+    let u: Vec<f64> = (0..16).map(|i| ((i * 5) % 7) as f64 - 3.0).collect();
+    for spec in [
+        BasisSpec::per_input(BasisKind::Legendre, vec![3, 5]),
+        BasisSpec::per_input(BasisKind::Chebyshev, vec![4, 2]).raw(),
+        BasisSpec::move_blocking(vec![2, 2, 4]),
+    ] {
+        let b = Basis::new(&spec, 8, 2).unwrap();
+        let phi = b.matrix();
+        let mut c = vec![0.0; b.n()];
+        b.project(&u, &mut c).unwrap();
+        let want = phi
+            .clone()
+            .svd(true, true)
+            .solve(&nalgebra::DVector::from_column_slice(&u), 1e-12)
+            .unwrap();
+        for (a, w) in c.iter().zip(want.iter()) {
+            assert!((a - w).abs() < 1e-10, "{spec:?}: {a} vs {w}");
+        }
+        let mut p = vec![0.0; 16];
+        b.expand(&c, &mut p).unwrap();
+        let mut c2 = vec![0.0; b.n()];
+        let mut p2 = vec![0.0; 16];
+        b.project(&p, &mut c2).unwrap();
+        b.expand(&c2, &mut p2).unwrap();
+        assert!(p.iter().zip(&p2).all(|(x, y)| (x - y).abs() < 1e-12));
+        let mut v = u.clone();
+        b.add_column(1, 2.5, &mut v).unwrap();
+        for i in 0..16 {
+            assert_eq!(v[i], u[i] + 2.5 * phi[(i, 1)]);
+        }
+        assert_eq!(b.column(1).unwrap(), phi.column(1).as_slice());
+        assert!(b.column(b.n()).is_none());
+        assert!(b.add_column(b.n(), 1.0, &mut v).is_err());
+        assert!(b.project(&u[..15], &mut c).is_err());
+    }
+}
+
+#[test]
 fn full_count_gives_cost_ratio_one() {
+    // Through the public API a full count is the identity (D.3), so this is
+    // the plumbing check (1e-9: two SVD solves); see
+    // full_span_bases_give_cost_ratio_one for genuinely different bases.
     let e: Vec<f64> = (0..12).map(|i| ((i * 7) % 5) as f64 / 5.0).collect();
     let mut kinds: Vec<BasisKind> = POLYS.to_vec();
     kinds.extend([BasisKind::Fourier, BasisKind::Pulse]);
@@ -287,6 +398,7 @@ fn full_count_gives_cost_ratio_one() {
 
 #[test]
 fn polynomial_families_give_equal_cost_ratios() {
+    // Same span and same draws: the ratios differ by round-off only (1e-10).
     for (m, frac) in [(20, 0.75), (20, 0.25), (40, 0.5)] {
         let r0 = mean_cost_ratio(&BasisKind::Legendre, m, frac, 200, 3).unwrap();
         for kind in &POLYS[1..] {
@@ -368,4 +480,60 @@ fn raw_hermite_loses_rank_under_matlab_tolerance() {
         ..ortho
     };
     assert!((leg.run().unwrap() - leg_o.run().unwrap()).abs() < 1e-9);
+}
+
+#[test]
+fn ratio_statistics_match_a_direct_loop() {
+    // The same ChaCha8 draws fed one by one through cost_ratio: mean and
+    // two-pass sample standard deviation agree with the running (Welford)
+    // statistics to 1e-12 (different summation order only).
+    use rand::{Rng, SeedableRng};
+    let (m, n, draws, seed) = (10, 4, 60, 9);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let ratios: Vec<f64> = (0..draws)
+        .map(|_| {
+            let e: Vec<f64> = (0..m).map(|_| rng.random::<f64>()).collect();
+            cost_ratio(&BasisKind::Chebyshev, m, n, &e).unwrap()
+        })
+        .collect();
+    let mean = ratios.iter().sum::<f64>() / draws as f64;
+    let sd = (ratios.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (draws - 1) as f64).sqrt();
+    let exp = CostRatioExperiment {
+        kind: BasisKind::Chebyshev,
+        m,
+        fraction: 0.4,
+        draws,
+        seed,
+        orthonormalize: true,
+    };
+    let s = exp.stats().unwrap();
+    assert!((s.mean - mean).abs() < 1e-12 && (s.std_dev - sd).abs() < 1e-12);
+    assert_eq!(s.min, ratios.iter().copied().fold(f64::INFINITY, f64::min));
+    assert!((s.standard_error(4) - sd / 2.0).abs() < 1e-12);
+    let phi = orthonormal_columns(&BasisKind::Chebyshev, m, n).unwrap();
+    let direct = cost_ratio_stats(&phi, draws, seed).unwrap();
+    assert!((direct.mean - mean).abs() < 1e-12);
+    assert!(cost_ratio_stats(&DMatrix::zeros(3, 4), 10, 0).is_err());
+    assert!(cost_ratio_stats(&phi, 0, 0).is_err());
+}
+
+#[test]
+fn full_counts_with_two_inputs_expand_like_the_matrix() {
+    // Regression: a full count for every input was treated as the identity,
+    // so expand copied the coefficients; with two inputs the matrix is a
+    // permutation (columns input-major, rows time-major). expand must equal
+    // the matrix product exactly (one nonzero per row).
+    let b = Basis::new(&BasisSpec::pulses(3), 3, 2).unwrap();
+    assert!(b.is_permutation() && !b.is_identity());
+    let c = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+    let mut u = [0.0; 6];
+    b.expand(&c, &mut u).unwrap();
+    // u(i) = [input 0 coefficient i, input 1 coefficient i].
+    assert_eq!(u, [1.0, 4.0, 2.0, 5.0, 3.0, 6.0]);
+    let want = b.matrix() * nalgebra::DVector::from_column_slice(&c);
+    assert_eq!(u.as_slice(), want.as_slice());
+    let legendre = Basis::new(&BasisSpec::new(BasisKind::Legendre, 3), 3, 1).unwrap();
+    assert!(legendre.is_identity() && legendre.is_permutation());
+    let partial = Basis::new(&BasisSpec::new(BasisKind::Legendre, 2), 3, 1).unwrap();
+    assert!(!partial.is_identity() && !partial.is_permutation());
 }
