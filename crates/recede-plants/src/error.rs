@@ -15,6 +15,36 @@ pub enum PlantError {
         /// What is wrong.
         reason: String,
     },
+    /// A wind-profile file is malformed.
+    #[error("{}:{line}: {column}: {reason}", file.display())]
+    WindFile {
+        /// The file (or the name given to the text).
+        file: std::path::PathBuf,
+        /// The 1-based line (for an empty file, the line after the last).
+        line: usize,
+        /// The column: its 1-based number and name (`column 3 (w_east_ftps)`),
+        /// or the missing column's name.
+        column: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A wind-profile file could not be read.
+    #[error("{}: {source}", file.display())]
+    Io {
+        /// The file.
+        file: std::path::PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A setting (of a wind generator, a sensor) is out of range.
+    #[error("invalid setting {name}: {reason}")]
+    Setting {
+        /// The setting.
+        name: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// An error from the core library.
     #[error(transparent)]
     Mpc(#[from] recede::MpcError),
@@ -30,7 +60,11 @@ pub type Result<T, E = PlantError> = std::result::Result<T, E>;
 pub fn positive(name: &str, value: f64, allow_zero: bool) -> Result<()> {
     let ok = value.is_finite() && (value > 0.0 || (allow_zero && value == 0.0));
     if !ok {
-        let req = if allow_zero { "non-negative" } else { "positive" };
+        let req = if allow_zero {
+            "non-negative"
+        } else {
+            "positive"
+        };
         return Err(PlantError::Parameter {
             name: name.into(),
             value,

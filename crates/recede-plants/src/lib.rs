@@ -1,9 +1,13 @@
-//! Plants for recede: the inverted pendulum on a cart (Appendix A), and (to
-//! come) the Quanser 3DOF helicopter, the guided parafoil, wind profiles and
-//! a LIDAR wind sensor.
+//! Plants for recede: the inverted pendulum on a cart (Appendix A) and the
+//! guided parafoil (Chapters 8, 9) with its wind profiles and LIDAR wind
+//! sensor; the Quanser 3DOF helicopter is to come.
 #![deny(missing_docs)]
 
 pub mod error;
+pub mod lidar;
+pub mod parafoil;
 pub mod pendulum;
+mod random;
+pub mod wind;
 
 pub use error::{PlantError, Result};

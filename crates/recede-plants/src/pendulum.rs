@@ -160,7 +160,15 @@ mod tests {
     #[test]
     fn numerical_linearisation_reproduces_a17() {
         let p = Pendulum::new(PendulumParams::default()).unwrap();
-        let num = linearize(&p, 0.0, &[0.0; 4], &[0.0], &[], LinearizeSettings::default()).unwrap();
+        let num = linearize(
+            &p,
+            0.0,
+            &[0.0; 4],
+            &[0.0],
+            &[],
+            LinearizeSettings::default(),
+        )
+        .unwrap();
         let ana = p.linear_upright().unwrap();
         // Central differences with h ~ 6e-6: truncation O(h^2 f''') ~ 1e-10 and
         // round-off O(eps f / h) ~ 1e-10 for entries of size ~10; 1e-8 is safe.
@@ -172,7 +180,13 @@ mod tests {
     fn hanging_is_an_equilibrium() {
         let p = Pendulum::new(PendulumParams::default()).unwrap();
         let mut dx = [0.0; 4];
-        p.rhs(0.0, &[0.0, 0.0, std::f64::consts::PI, 0.0], &[0.0], &[], &mut dx);
+        p.rhs(
+            0.0,
+            &[0.0, 0.0, std::f64::consts::PI, 0.0],
+            &[0.0],
+            &[],
+            &mut dx,
+        );
         assert!(dx.iter().all(|d| d.abs() < 1e-12));
     }
 
