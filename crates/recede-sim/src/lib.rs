@@ -11,6 +11,7 @@
 pub mod error;
 pub mod experiments;
 pub mod output;
+pub mod parafoil;
 pub mod plant;
 pub mod plot;
 pub mod report;

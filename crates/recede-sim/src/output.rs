@@ -45,7 +45,11 @@ pub fn write_csv(
         row.extend(res.u[k].iter().map(|v| format!("{v}")));
         row.extend(res.reference[k].iter().map(|v| format!("{v}")));
         let st = res.solve_time[k];
-        row.push(if st.is_nan() { String::new() } else { format!("{st}") });
+        row.push(if st.is_nan() {
+            String::new()
+        } else {
+            format!("{st}")
+        });
         row.push(format!("{}", res.iterations[k]));
         w.write_record(&row).map_err(|e| io(e.into()))?;
     }

@@ -20,8 +20,8 @@ use crate::error::{Result, SimError};
 use crate::plant::{Plant, SimulatedPlant};
 use crate::sim::{Constant, Reference};
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
-use recede::qp::Backend;
 use recede::model::{linearize, LinearizeSettings};
+use recede::qp::Backend;
 use recede::{Controller, Dynamics, LinearModel};
 use recede_plants::pendulum::{Pendulum, PendulumParams};
 use serde::Deserialize;
@@ -276,11 +276,17 @@ impl Scenario {
             ));
         }
         if !(c.dt.is_finite() && c.dt > 0.0) {
-            return Err(err("controller.dt", format!("must be positive, got {}", c.dt)));
+            return Err(err(
+                "controller.dt",
+                format!("must be positive, got {}", c.dt),
+            ));
         }
         let d = self.simulation.duration;
         if !(d.is_finite() && d > 0.0) {
-            return Err(err("simulation.duration", format!("must be positive, got {d}")));
+            return Err(err(
+                "simulation.duration",
+                format!("must be positive, got {d}"),
+            ));
         }
         if self.simulation.substeps == Some(0) {
             return Err(err("simulation.substeps", "must be at least 1".into()));
@@ -293,7 +299,10 @@ impl Scenario {
             ));
         }
         if let Some(i) = initial_state.iter().position(|v| !v.is_finite()) {
-            return Err(err("plant.initial_state", format!("entry {i} is not finite")));
+            return Err(err(
+                "plant.initial_state",
+                format!("entry {i} is not finite"),
+            ));
         }
         Ok(())
     }
@@ -331,10 +340,14 @@ impl Scenario {
             ),
         }
         .map_err(|e| wrap("controller.operating_state", e))?;
-        let model = discretize(&cont, c.dt, c.discretization).map_err(|e| wrap("controller.dt", e))?;
+        let model =
+            discretize(&cont, c.dt, c.discretization).map_err(|e| wrap("controller.dt", e))?;
         let ny = model.ny();
         if c.q.len() != ny {
-            return Err(wrap("controller.q", recede::MpcError::dim("Q diagonal", ny, c.q.len())));
+            return Err(wrap(
+                "controller.q",
+                recede::MpcError::dim("Q diagonal", ny, c.q.len()),
+            ));
         }
         if c.r.len() != model.nu() {
             return Err(wrap(
@@ -361,7 +374,10 @@ impl Scenario {
             applied: c.applied.unwrap_or(1),
             prestabilize: None,
             constraints: match &c.constraints {
-                Some(spec) => Some(spec.build().map_err(|e| wrap("controller.constraints", e))?),
+                Some(spec) => Some(
+                    spec.build()
+                        .map_err(|e| wrap("controller.constraints", e))?,
+                ),
                 None => None,
             },
         };
@@ -372,7 +388,12 @@ impl Scenario {
             };
             wrap(&key, e)
         })?;
-        let reference = Constant(self.reference.value.clone().unwrap_or_else(|| vec![0.0; ny]));
+        let reference = Constant(
+            self.reference
+                .value
+                .clone()
+                .unwrap_or_else(|| vec![0.0; ny]),
+        );
         if reference.0.len() != ny {
             return Err(wrap(
                 "reference.value",
@@ -401,7 +422,11 @@ impl Scenario {
 ///
 /// # Errors
 /// As [`LinearModel::zoh`].
-pub fn discretize(model: &LinearModel, dt: f64, how: Discretization) -> recede::Result<LinearModel> {
+pub fn discretize(
+    model: &LinearModel,
+    dt: f64,
+    how: Discretization,
+) -> recede::Result<LinearModel> {
     match how {
         Discretization::Zoh => model.zoh(dt),
         Discretization::Euler => model.euler(dt),

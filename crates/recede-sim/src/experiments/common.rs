@@ -44,7 +44,11 @@ pub fn pendulum_plant(x0: &[f64], ts: f64) -> SimulatedPlant<Pendulum> {
 ///
 /// # Errors
 /// Simulation errors.
-pub fn run_pendulum(mpc: &mut dyn recede::Controller, theta0: f64, duration: f64) -> Result<SimResult> {
+pub fn run_pendulum(
+    mpc: &mut dyn recede::Controller,
+    theta0: f64,
+    duration: f64,
+) -> Result<SimResult> {
     let mut plant = pendulum_plant(&[0.0, 0.0, theta0, 0.0], mpc.dt());
     let reference = Constant(vec![0.0; 4]);
     simulate(&mut plant as &mut dyn Plant, mpc, &reference, duration)

@@ -10,7 +10,8 @@ use recede::analysis::{self, FreqGrid, SisoDiscrete};
 use serde_json::{json, Map, Value};
 
 const THESIS_OPEN: [f64; 4] = [0.742, 0.937, 1.000, 1.316];
-const THESIS_CLOSED: [(f64, f64); 4] = [(0.735, 0.0), (0.763, 0.0), (0.932, -0.030), (0.932, 0.030)];
+const THESIS_CLOSED: [(f64, f64); 4] =
+    [(0.735, 0.0), (0.763, 0.0), (0.932, -0.030), (0.932, 0.030)];
 
 fn poles_json(p: &[analysis::Complex<f64>]) -> Value {
     Value::Array(p.iter().map(|c| complex_json(c.re, c.im)).collect())
@@ -72,22 +73,34 @@ pub fn table_3_1() -> Result<Experiment> {
     );
     thesis.insert(
         "closed_loop_poles".into(),
-        Value::Array(THESIS_CLOSED.iter().map(|&(r, i)| complex_json(r, i)).collect()),
+        Value::Array(
+            THESIS_CLOSED
+                .iter()
+                .map(|&(r, i)| complex_json(r, i))
+                .collect(),
+        ),
     );
     thesis.insert("gain_margin_db".into(), num(-5.6));
     thesis.insert("phase_margin_deg".into(), num(43.4));
 
-    let fig = Figure::new("table-3-1-horizon", "Finding l: closed-loop pole mismatch against Table 3.1")
-        .panel(
-            Panel::new("Largest distance to the printed closed-loop poles", "l = m", "mismatch")
-                .line(
-                    "|p(l) - p_thesis|max",
-                    sweep.iter().map(|s| s.0 as f64).collect(),
-                    sweep.iter().map(|s| s.1).collect(),
-                )
-                .log_y()
-                .vline(best as f64, format!("l = {best}")),
-        );
+    let fig = Figure::new(
+        "table-3-1-horizon",
+        "Finding l: closed-loop pole mismatch against Table 3.1",
+    )
+    .panel(
+        Panel::new(
+            "Largest distance to the printed closed-loop poles",
+            "l = m",
+            "mismatch",
+        )
+        .line(
+            "|p(l) - p_thesis|max",
+            sweep.iter().map(|s| s.0 as f64).collect(),
+            sweep.iter().map(|s| s.1).collect(),
+        )
+        .log_y()
+        .vline(best as f64, format!("l = {best}")),
+    );
     let rows = sweep
         .iter()
         .filter(|s| s.0 % 10 == 0 || s.0 == best)
@@ -163,7 +176,13 @@ fn sweep_experiment(
         st.push(settle_time(&r.t, &th, 1.0));
     }
     let mut values = Map::new();
-    values.insert("cases".into(), json!(cases.iter().map(|c| vec![c.0, c.1 as f64]).collect::<Vec<_>>()));
+    values.insert(
+        "cases".into(),
+        json!(cases
+            .iter()
+            .map(|c| vec![c.0, c.1 as f64])
+            .collect::<Vec<_>>()),
+    );
     values.insert("peak_abs_x_ft".into(), nums(&px));
     values.insert("peak_abs_u_lbf".into(), nums(&pu));
     values.insert("theta_settle_1deg_s".into(), nums(&st));
@@ -215,9 +234,12 @@ pub fn fig_3_7() -> Result<Experiment> {
         let i = nearest(&b.omega, p.omega);
         ph = ph.marker(b.omega[i], b.phase_deg[i], format!("PM {:.1} deg", p.deg));
     }
-    let fig = Figure::new("fig-3-7", "Fig 3-7: loop transfer L(z), Ts = 0.1 s, l = m = 40")
-        .panel(mag)
-        .panel(ph);
+    let fig = Figure::new(
+        "fig-3-7",
+        "Fig 3-7: loop transfer L(z), Ts = 0.1 s, l = m = 40",
+    )
+    .panel(mag)
+    .panel(ph);
     let mut values = Map::new();
     values.insert("gain_margin_db".into(), num(m.gain_margin_db));
     values.insert("phase_margin_deg".into(), num(m.phase_margin_deg));
@@ -279,14 +301,22 @@ pub fn fig_3_8() -> Result<Experiment> {
     for (i, n) in names.iter().enumerate() {
         fig = fig.panel(
             Panel::new(format!("Gain on {n}"), "l = m", "gain")
-                .line("MPC K0 Psi", lx.clone(), gains.iter().map(|k| k[(0, i)]).collect())
+                .line(
+                    "MPC K0 Psi",
+                    lx.clone(),
+                    gains.iter().map(|k| k[(0, i)]).collect(),
+                )
                 .hline(lqr.k[(0, i)], "dlqr"),
         );
     }
     fig = fig.panel(
-        Panel::new("Relative difference", "l = m", "|K0 Psi - K_dlqr| / |K_dlqr|")
-            .line("relative difference", lx, rel.clone())
-            .log_y(),
+        Panel::new(
+            "Relative difference",
+            "l = m",
+            "|K0 Psi - K_dlqr| / |K_dlqr|",
+        )
+        .line("relative difference", lx, rel.clone())
+        .log_y(),
     );
     let mut values = Map::new();
     values.insert("dlqr_gain".into(), nums(lqr.k.as_slice()));
@@ -327,20 +357,32 @@ pub fn fig_3_9() -> Result<Experiment> {
         .map(|k| (k - &lqr.k).norm() / lqr.k.norm())
         .collect();
     let names = ["x", "xdot", "theta", "thetadot"];
-    let mut fig = Figure::new("fig-3-9", "Fig 3-9: K0 Psi against continuous LQR (l Ts = 5 s)").columns(2);
+    let mut fig = Figure::new(
+        "fig-3-9",
+        "Fig 3-9: K0 Psi against continuous LQR (l Ts = 5 s)",
+    )
+    .columns(2);
     for (i, n) in names.iter().enumerate() {
         fig = fig.panel(
             Panel::new(format!("Gain on {n}"), "Ts (s)", "gain")
-                .line("MPC K0 Psi", tss.to_vec(), gains.iter().map(|k| k[(0, i)]).collect())
+                .line(
+                    "MPC K0 Psi",
+                    tss.to_vec(),
+                    gains.iter().map(|k| k[(0, i)]).collect(),
+                )
                 .hline(lqr.k[(0, i)], "lqr")
                 .log_x(),
         );
     }
     fig = fig.panel(
-        Panel::new("Relative difference", "Ts (s)", "|K0 Psi - K_lqr| / |K_lqr|")
-            .line("relative difference", tss.to_vec(), rel.clone())
-            .log_x()
-            .log_y(),
+        Panel::new(
+            "Relative difference",
+            "Ts (s)",
+            "|K0 Psi - K_lqr| / |K_lqr|",
+        )
+        .line("relative difference", tss.to_vec(), rel.clone())
+        .log_x()
+        .log_y(),
     );
     let mut values = Map::new();
     values.insert("lqr_gain".into(), nums(lqr.k.as_slice()));
@@ -392,7 +434,10 @@ pub fn fig_3_10_12() -> Result<Experiment> {
         ("discrete, ZOH".to_string(), &zoh),
         ("same gain, continuous".to_string(), &cont),
     ];
-    let mut fig = Figure::new("fig-3-10-12", "Figs 3-10..3-12: ZOH against continuous application");
+    let mut fig = Figure::new(
+        "fig-3-10-12",
+        "Figs 3-10..3-12: ZOH against continuous application",
+    );
     for p in pendulum_panels(&runs) {
         fig = fig.panel(p);
     }
@@ -403,10 +448,22 @@ pub fn fig_3_10_12() -> Result<Experiment> {
         .map(|(a, b)| (a[2] - b[2]).abs() * DEG)
         .fold(0.0, f64::max);
     let mut values = Map::new();
-    values.insert("peak_abs_u_zoh_lbf".into(), num(peak(&SimResult::column(&zoh.u, 0))));
-    values.insert("peak_abs_u_continuous_lbf".into(), num(peak(&SimResult::column(&cont.u, 0))));
-    values.insert("peak_abs_x_zoh_ft".into(), num(peak(&SimResult::column(&zoh.x, 0))));
-    values.insert("peak_abs_x_continuous_ft".into(), num(peak(&SimResult::column(&cont.x, 0))));
+    values.insert(
+        "peak_abs_u_zoh_lbf".into(),
+        num(peak(&SimResult::column(&zoh.u, 0))),
+    );
+    values.insert(
+        "peak_abs_u_continuous_lbf".into(),
+        num(peak(&SimResult::column(&cont.u, 0))),
+    );
+    values.insert(
+        "peak_abs_x_zoh_ft".into(),
+        num(peak(&SimResult::column(&zoh.x, 0))),
+    );
+    values.insert(
+        "peak_abs_x_continuous_ft".into(),
+        num(peak(&SimResult::column(&cont.x, 0))),
+    );
     values.insert("max_theta_difference_deg".into(), num(dtheta));
     Ok(Experiment {
         id: "fig-3-10-12".into(),

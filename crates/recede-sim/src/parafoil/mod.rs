@@ -1,0 +1,17 @@
+//! The guided parafoil of Chapter 9: drops, guidance, drop studies.
+//!
+//! [`drop`] flies one drop against a [`Guidance`] law; [`reference`] holds
+//! the line-of-sight heading and radius references of 9.2 (and a baseline
+//! guidance law); [`study`] runs a grid of drops (drop points x winds x
+//! look-ahead x LIDAR x seeds) in parallel and writes CSV, a summary table
+//! and plots.
+
+pub mod drop;
+pub mod guidance;
+pub mod outputs;
+pub mod reference;
+pub mod study;
+
+pub use drop::{fly, DropResult, DropSettings, DropStart, Guidance};
+pub use guidance::GuidanceSpec;
+pub use reference::{heading_reference, radius_reference, LineOfSight};
