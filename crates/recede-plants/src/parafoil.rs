@@ -143,11 +143,15 @@ pub fn wrap_angle(a: f64) -> f64 {
 
 /// The parafoil model with the wind as the disturbance input (`nv = 2`).
 ///
-/// The plant saturates the input: `u` is clamped to `[-1, 1]` inside
-/// [`Dynamics::rhs`].
+/// By default the model saturates the input (`u` clamped to `[-1, 1]`
+/// inside [`Dynamics::rhs`], as the real brakes do); a predictor whose
+/// sensitivities come from perturbed controls uses
+/// [`Parafoil::unsaturated`], so that a perturbation beyond the limits is
+/// not flattened.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Parafoil {
     p: ParafoilParams,
+    saturate: bool,
 }
 
 impl Parafoil {
@@ -164,7 +168,23 @@ impl Parafoil {
     /// [`PlantError::Parameter`] for a bad parameter.
     pub fn new(params: ParafoilParams) -> Result<Self> {
         params.validate()?;
-        Ok(Parafoil { p: params })
+        Ok(Parafoil {
+            p: params,
+            saturate: true,
+        })
+    }
+
+    /// The same model without input saturation (for predictors).
+    pub fn unsaturated(self) -> Self {
+        Parafoil {
+            saturate: false,
+            ..self
+        }
+    }
+
+    /// Whether the input is clamped to `[-1, 1]`.
+    pub fn saturates(&self) -> bool {
+        self.saturate
     }
 
     /// The parameters.
@@ -180,7 +200,7 @@ impl Parafoil {
             numerator: [b2, b1, b0],
             denominator: [a2, a1, a0],
         } = self.p;
-        let u = u.clamp(-1.0, 1.0);
+        let u = if self.saturate { u.clamp(-1.0, 1.0) } else { u };
         let (s, c) = x[PSI].sin_cos();
         let s1 = x[4];
         dx[X] = h0 * c + wx;

@@ -110,6 +110,15 @@ impl WindProfile {
         self.east.push(east);
     }
 
+    /// Replaces the samples by those of `other`; does not allocate when the
+    /// capacity suffices (the LIDAR preview handed to a predictor).
+    pub fn assign(&mut self, other: &WindProfile) {
+        self.clear();
+        self.altitude.extend_from_slice(&other.altitude);
+        self.north.extend_from_slice(&other.north);
+        self.east.extend_from_slice(&other.east);
+    }
+
     /// The sample altitudes (ft).
     pub fn altitudes(&self) -> &[f64] {
         &self.altitude

@@ -8,6 +8,7 @@ use crate::report::Experiment;
 
 pub mod common;
 pub mod linear_ch3;
+pub mod parafoil_ch9;
 
 /// An experiment: its ID and the function that runs it.
 pub struct Entry {
@@ -56,6 +57,31 @@ pub fn registry() -> Vec<Entry> {
             id: "fig-3-10-12",
             about: "discrete controller with ZOH vs the same gain applied continuously",
             run: linear_ch3::fig_3_10_12,
+        },
+        Entry {
+            id: "fig-9-4-6",
+            about: "parafoil prediction integrators: Euler, PC4, RK4 at Ts 1, 0.5, 0.1 s",
+            run: parafoil_ch9::fig_9_4_6,
+        },
+        Entry {
+            id: "fig-9-7-9",
+            about: "parafoil tail-wind drops (10, 20 ft/s), L = 200 ft, LIDAR",
+            run: parafoil_ch9::fig_9_7_9,
+        },
+        Entry {
+            id: "fig-9-11-14",
+            about: "parafoil constant-wind drop-point sweep (32 points x 6 winds x 3 L x LIDAR)",
+            run: parafoil_ch9::fig_9_11_14,
+        },
+        Entry {
+            id: "table-9.1",
+            about: "parafoil in realistic winds: mean miss for L = 100/200/300, with/without LIDAR",
+            run: parafoil_ch9::table_9_1,
+        },
+        Entry {
+            id: "lidar-errors",
+            about: "parafoil mean miss against LIDAR bias and noise (beyond the thesis, 10.1)",
+            run: parafoil_ch9::lidar_errors,
         },
     ]
 }

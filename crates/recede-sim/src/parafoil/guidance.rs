@@ -1,6 +1,7 @@
 //! The guidance laws a study can use, as plain data.
 
 use super::drop::Guidance;
+use super::nmpc::{NmpcGuidance, NmpcGuidanceSettings};
 use super::reference::LineOfSight;
 use crate::error::{Result, SimError};
 use recede_plants::parafoil::Parafoil;
@@ -8,8 +9,10 @@ use serde::{Deserialize, Serialize};
 
 /// Which guidance flies the drops.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "snake_case")]
 pub enum GuidanceSpec {
+    /// The SPEC 9 nonlinear MPC ([`NmpcGuidance`]).
+    Nmpc(NmpcGuidanceSettings),
     /// The proportional line-of-sight baseline ([`LineOfSight`]; not from the thesis).
     LineOfSight {
         /// Sample time (s). Default 0.5.
@@ -36,11 +39,7 @@ fn two() -> f64 {
 
 impl Default for GuidanceSpec {
     fn default() -> Self {
-        GuidanceSpec::LineOfSight {
-            dt: 0.5,
-            k_psi: 1.0,
-            k_rate: 2.0,
-        }
+        GuidanceSpec::Nmpc(NmpcGuidanceSettings::default())
     }
 }
 
@@ -51,6 +50,7 @@ impl GuidanceSpec {
     /// [`SimError::Mpc`] with a setting error naming the field.
     pub fn validate(&self) -> Result<()> {
         match *self {
+            GuidanceSpec::Nmpc(s) => Ok(s.validate()?),
             GuidanceSpec::LineOfSight { dt, k_psi, k_rate } => {
                 for (name, v) in [("dt", dt), ("k_psi", k_psi), ("k_rate", k_rate)] {
                     if !(v.is_finite() && v >= 0.0) || (name == "dt" && v == 0.0) {
@@ -69,8 +69,9 @@ impl GuidanceSpec {
     ///
     /// # Errors
     /// Construction errors of the controller.
-    pub fn build(&self, parafoil: &Parafoil, _look_ahead: f64) -> Result<Box<dyn Guidance>> {
+    pub fn build(&self, parafoil: &Parafoil, look_ahead: f64) -> Result<Box<dyn Guidance>> {
         match *self {
+            GuidanceSpec::Nmpc(s) => Ok(Box::new(NmpcGuidance::new(parafoil, look_ahead, s)?)),
             GuidanceSpec::LineOfSight { dt, k_psi, k_rate } => Ok(Box::new(LineOfSight {
                 dt,
                 k_psi,

@@ -8,10 +8,12 @@
 
 pub mod drop;
 pub mod guidance;
+pub mod nmpc;
 pub mod outputs;
 pub mod reference;
 pub mod study;
 
 pub use drop::{fly, DropResult, DropSettings, DropStart, Guidance};
 pub use guidance::GuidanceSpec;
+pub use nmpc::{NmpcGuidance, NmpcGuidanceSettings};
 pub use reference::{heading_reference, radius_reference, LineOfSight};
