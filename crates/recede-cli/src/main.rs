@@ -4,6 +4,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
+mod drop;
 mod run;
 
 /// recede: Model Predictive Control toolkit (Alaniz 2004, and beyond).
@@ -33,6 +34,18 @@ enum Command {
         #[arg(long, default_value = "out/report")]
         out: PathBuf,
     },
+    /// Run a parafoil drop study (TOML, e.g. scenarios/parafoil-constant.toml):
+    /// writes drops.csv, summary.csv and SVG plots, prints the summary.
+    Drop {
+        /// The study file.
+        study: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "out/drop")]
+        out: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// List the experiment IDs.
     List,
 }
@@ -52,6 +65,11 @@ fn main() -> Result<()> {
             );
             Ok(())
         }
+        Command::Drop {
+            study,
+            out,
+            threads,
+        } => drop::drop_study(&study, &out, threads),
         Command::List => {
             for e in recede_sim::experiments::registry() {
                 println!("{:14} {}", e.id, e.about);

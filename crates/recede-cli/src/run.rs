@@ -10,7 +10,12 @@ use std::path::Path;
 pub fn run(path: &Path, out: &Path) -> Result<()> {
     let (sc, src) = Scenario::load(path)?;
     let mut b = sc.build(&src, path)?;
-    let res = simulate(b.plant.as_mut(), b.controller.as_mut(), b.reference.as_ref(), b.duration)?;
+    let res = simulate(
+        b.plant.as_mut(),
+        b.controller.as_mut(),
+        b.reference.as_ref(),
+        b.duration,
+    )?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let csv = out.join(format!("{}.csv", sc.name()));
     write_csv(&csv, &res, &b.state_names, &b.input_names)?;
@@ -18,7 +23,13 @@ pub fn run(path: &Path, out: &Path) -> Result<()> {
         .state_names
         .iter()
         .enumerate()
-        .map(|(i, n)| (n.clone(), n.clone(), vec![(n.clone(), SimResult::column(&res.x, i))]))
+        .map(|(i, n)| {
+            (
+                n.clone(),
+                n.clone(),
+                vec![(n.clone(), SimResult::column(&res.x, i))],
+            )
+        })
         .collect();
     let fig = time_series_figure(
         &format!("{}-states", sc.name()),
@@ -31,7 +42,13 @@ pub fn run(path: &Path, out: &Path) -> Result<()> {
         .input_names
         .iter()
         .enumerate()
-        .map(|(i, n)| (n.clone(), n.clone(), vec![(n.clone(), SimResult::column(&res.u, i))]))
+        .map(|(i, n)| {
+            (
+                n.clone(),
+                n.clone(),
+                vec![(n.clone(), SimResult::column(&res.u, i))],
+            )
+        })
         .collect();
     let fig = time_series_figure(
         &format!("{}-inputs", sc.name()),
