@@ -83,6 +83,11 @@ pub fn registry() -> Vec<Entry> {
             about: "parafoil mean miss against LIDAR bias and noise (beyond the thesis, 10.1)",
             run: parafoil_ch9::lidar_errors,
         },
+        Entry {
+            id: "parafoil-basis",
+            about: "parafoil miss against look-ahead for pulses and Legendre bases of round(l/2), round(l/4)",
+            run: parafoil_ch9::parafoil_basis,
+        },
     ]
 }
 

@@ -606,3 +606,83 @@ pub fn lidar_errors() -> Result<Experiment> {
         .table(summary_table("Mean miss by error level", &rows))
         .note("The thesis assumed a perfect sensor and names these errors as future work (10.1); there are no thesis values."))
 }
+
+/// Sensitivity to the basis size (SPEC 9: the divisor of round(l/?) is
+/// unreadable in the OCR): mean and median miss in a 20 ft/s constant wind,
+/// 32 drop points, L = 100, 200, 300 ft, with and without LIDAR, for pulses
+/// (no basis, l unknowns) and Legendre bases of round(l/2) and round(l/4)
+/// coefficients.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn parafoil_basis() -> Result<Experiment> {
+    let mut e = Experiment::new("parafoil-basis", "Parafoil: sensitivity to the basis size");
+    let mut rows_all = Vec::new();
+    let mut walls = Vec::new();
+    let mut panels = Vec::new();
+    for (divisor, label) in [(0.0, "pulses"), (2.0, "legendre_l2"), (4.0, "legendre_l4")] {
+        let mut spec = base_spec(
+            &format!("parafoil-basis-{label}"),
+            WindsSpec {
+                constant_speeds: vec![20.0],
+                ..WindsSpec::default()
+            },
+            PointsSpec::default(),
+            LidarSpec::default(),
+        );
+        spec.guidance = GuidanceSpec::Nmpc(NmpcGuidanceSettings {
+            basis_divisor: divisor,
+            ..NmpcGuidanceSettings::default()
+        });
+        let (study, records, wall) = run_study(spec)?;
+        walls.push(wall);
+        let mut rows = summarise(&study, &records);
+        let pick = |lidar: bool, median: bool| -> Vec<f64> {
+            LOOK_AHEADS
+                .iter()
+                .map(|&l| {
+                    rows.iter()
+                        .find(|r| r.look_ahead == l && r.lidar == lidar)
+                        .map_or(f64::NAN, |r| if median { r.median_miss } else { r.mean_miss })
+                })
+                .collect()
+        };
+        let (no, yes) = (pick(false, false), pick(true, false));
+        let (no_med, yes_med) = (pick(false, true), pick(true, true));
+        panels.push(
+            Panel::new(format!("{label}: mean miss, 20 ft/s"), "look-ahead L (ft)", "mean miss (ft)")
+                .line("no LIDAR", LOOK_AHEADS.to_vec(), no.clone())
+                .line("LIDAR", LOOK_AHEADS.to_vec(), yes.clone()),
+        );
+        e = e
+            .value(format!("no_lidar_{label}"), nums(&no))
+            .value(format!("lidar_{label}"), nums(&yes))
+            .value(format!("no_lidar_median_{label}"), nums(&no_med))
+            .value(format!("lidar_median_{label}"), nums(&yes_med));
+        for r in &mut rows {
+            r.wind = format!("{label}, {}", r.wind);
+        }
+        rows_all.extend(rows);
+    }
+    let mut fig = Figure::new("parafoil-basis", "Mean miss against look-ahead by basis").columns(3);
+    for p in panels {
+        fig = fig.panel(p);
+    }
+    Ok(e
+        .summary(format!(
+            "The fig-9-11-14 set-up at 20 ft/s (32 drop points, L = 100, 200, 300 ft, perfect LIDAR \
+             and none) for three parametrisations of the control history: unit pulses (the thesis's \
+             basic method, l unknowns), and Legendre bases of round(l/2) (the SPEC 9 default) and \
+             round(l/4) coefficients. Wall time {:.1} / {:.1} / {:.1} s.",
+            walls[0], walls[1], walls[2]
+        ))
+        .value("look_ahead_ft", nums(&LOOK_AHEADS))
+        .value("wall_time_s", nums(&walls))
+        .thesis(
+            "finding",
+            json!("(9.4) without LIDAR a longer look-ahead is worse; with LIDAR it is not"),
+        )
+        .figure(fig)
+        .table(summary_table("Miss by basis, look-ahead and LIDAR (20 ft/s)", &rows_all))
+        .note("Means over 32 drops are sensitive to single outliers (a drop that misses its final turn lands 500-1200 ft away); the medians are given beside them."))
+}
