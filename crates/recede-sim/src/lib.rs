@@ -8,12 +8,14 @@
 //! one error type.
 #![deny(missing_docs)]
 
+pub mod bench;
 pub mod error;
 pub mod experiments;
 pub mod output;
 pub mod parafoil;
 pub mod plant;
 pub mod plot;
+pub mod qpseq;
 pub mod report;
 pub mod scenario;
 pub mod sim;

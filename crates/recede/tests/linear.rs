@@ -1,5 +1,6 @@
 //! Linear MPC: discretisation, condensing and the unconstrained solution,
 //! against independent derivations.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;

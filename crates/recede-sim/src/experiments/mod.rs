@@ -7,7 +7,9 @@ use crate::error::{Result, SimError};
 use crate::report::Experiment;
 
 pub mod common;
+pub mod constrained;
 pub mod linear_ch3;
+pub mod nonlinear_ch7;
 pub mod parafoil_ch9;
 
 /// An experiment: its ID and the function that runs it.
@@ -57,6 +59,41 @@ pub fn registry() -> Vec<Entry> {
             id: "fig-3-10-12",
             about: "discrete controller with ZOH vs the same gain applied continuously",
             run: linear_ch3::fig_3_10_12,
+        },
+        Entry {
+            id: "fig-3-13-15",
+            about: "constrained linear MPC with |x| <= 12, 10, 8, 6 ft",
+            run: constrained::fig_3_13_15,
+        },
+        Entry {
+            id: "table-4.3",
+            about: "QP time per step against the size of U, every backend; cond(H) with/without pre-stabilisation",
+            run: constrained::table_4_3,
+        },
+        Entry {
+            id: "fig-4-1",
+            about: "Table 4.3 on log axes with an O(n^2) slope",
+            run: constrained::fig_4_1,
+        },
+        Entry {
+            id: "fig-7-2-4",
+            about: "Euler, PC4, RK4 (second-order forms) against the reference, Ts = 0.25/0.1/0.05",
+            run: nonlinear_ch7::fig_7_2_4,
+        },
+        Entry {
+            id: "fig-7-6-8",
+            about: "nonlinear MPC swing-up, unconstrained and constrained with infinite bounds",
+            run: nonlinear_ch7::fig_7_6_8,
+        },
+        Entry {
+            id: "fig-7-9-11",
+            about: "constrained nonlinear MPC swing-up, |x| <= 4, 3, 2, 1 ft",
+            run: nonlinear_ch7::fig_7_9_11,
+        },
+        Entry {
+            id: "table-7-timing",
+            about: "nonlinear MPC time per control step: pulses against a Legendre basis",
+            run: nonlinear_ch7::table_7_timing,
         },
         Entry {
             id: "fig-9-4-6",
