@@ -377,10 +377,6 @@ impl SecondOrderIntegrator for Pc4Second {
 
 /// A second-order method chosen at run time (from an
 /// [`IntegratorKind`](super::IntegratorKind)), dispatched statically.
-// The variants are workspaces built once per trajectory, never moved in a
-// hot loop: their size difference does not matter, boxing would add an
-// indirection to every step.
-#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 // Built once per predictor and never moved in a hot loop: the size difference
 // between the variants costs nothing, boxing would add an indirection per step.
