@@ -5,7 +5,7 @@
 //! interpolates linearly between them; below the lowest and above the
 //! highest sample the end values are held. Profiles come from
 //! [`WindProfile::constant`], from a file in the SPEC 10 format
-//! ([`WindProfile::load`], [`WindProfile::parse`]; see [`file`]), scaled to a
+//! ([`WindProfile::load`], [`WindProfile::parse`]; see [`mod@file`]), scaled to a
 //! target mean speed ([`WindProfile::scaled_to_mean`]), or from the seeded
 //! synthetic generator [`synthetic::SyntheticWind`] (log or power law,
 //! random direction, veer, Dryden turbulence).

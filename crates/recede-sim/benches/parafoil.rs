@@ -10,25 +10,34 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use recede_plants::parafoil::Parafoil;
 use recede_plants::wind::WindProfile;
-use recede_sim::parafoil::study::{Center, InitialHeading, Pairing, PointsSpec, Study, StudySpec, WindsSpec};
+use recede_sim::parafoil::study::{
+    Center, InitialHeading, Pairing, PointsSpec, Study, StudySpec, WindsSpec,
+};
 use recede_sim::parafoil::{Guidance, NmpcGuidance, NmpcGuidanceSettings};
 use std::hint::black_box;
 use std::path::PathBuf;
 
 fn control_step(c: &mut Criterion) {
     let p = Parafoil::new(Default::default()).expect("default parafoil");
-    let preview = WindProfile::new(vec![700.0, 1000.0], vec![5.0, 12.0], vec![-3.0, 2.0]).expect("profile");
+    let preview =
+        WindProfile::new(vec![700.0, 1000.0], vec![5.0, 12.0], vec![-3.0, 2.0]).expect("profile");
     let x = Parafoil::initial_state(-2500.0, 300.0, 1000.0, 0.3);
     let mut group = c.benchmark_group("parafoil_control_step");
     for look_ahead in [100.0, 200.0, 300.0] {
-        let mut g = NmpcGuidance::new(&p, look_ahead, NmpcGuidanceSettings::default()).expect("controller");
+        let mut g =
+            NmpcGuidance::new(&p, look_ahead, NmpcGuidanceSettings::default()).expect("controller");
         let mut u = [0.0; 2];
-        group.bench_with_input(BenchmarkId::from_parameter(look_ahead), &look_ahead, |b, _| {
-            b.iter(|| {
-                g.command(0.0, black_box(&x), [8.0, 1.0], &preview, &mut u).expect("control");
-                black_box(u[0])
-            })
-        });
+        group.bench_with_input(
+            BenchmarkId::from_parameter(look_ahead),
+            &look_ahead,
+            |b, _| {
+                b.iter(|| {
+                    g.command(0.0, black_box(&x), [8.0, 1.0], &preview, &mut u)
+                        .expect("control");
+                    black_box(u[0])
+                })
+            },
+        );
     }
     group.finish();
 }

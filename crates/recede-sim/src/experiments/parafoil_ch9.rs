@@ -643,16 +643,23 @@ pub fn parafoil_basis() -> Result<Experiment> {
                 .map(|&l| {
                     rows.iter()
                         .find(|r| r.look_ahead == l && r.lidar == lidar)
-                        .map_or(f64::NAN, |r| if median { r.median_miss } else { r.mean_miss })
+                        .map_or(
+                            f64::NAN,
+                            |r| if median { r.median_miss } else { r.mean_miss },
+                        )
                 })
                 .collect()
         };
         let (no, yes) = (pick(false, false), pick(true, false));
         let (no_med, yes_med) = (pick(false, true), pick(true, true));
         panels.push(
-            Panel::new(format!("{label}: mean miss, 20 ft/s"), "look-ahead L (ft)", "mean miss (ft)")
-                .line("no LIDAR", LOOK_AHEADS.to_vec(), no.clone())
-                .line("LIDAR", LOOK_AHEADS.to_vec(), yes.clone()),
+            Panel::new(
+                format!("{label}: mean miss, 20 ft/s"),
+                "look-ahead L (ft)",
+                "mean miss (ft)",
+            )
+            .line("no LIDAR", LOOK_AHEADS.to_vec(), no.clone())
+            .line("LIDAR", LOOK_AHEADS.to_vec(), yes.clone()),
         );
         e = e
             .value(format!("no_lidar_{label}"), nums(&no))

@@ -1,6 +1,6 @@
 //! The guided parafoil of Chapter 9: drops, guidance, drop studies.
 //!
-//! [`drop`] flies one drop against a [`Guidance`] law; [`reference`] holds
+//! [`mod@drop`] flies one drop against a [`Guidance`] law; [`mod@reference`] holds
 //! the line-of-sight heading and radius references of 9.2 (and a baseline
 //! guidance law); [`study`] runs a grid of drops (drop points x winds x
 //! look-ahead x LIDAR x seeds) in parallel and writes CSV, a summary table
