@@ -190,7 +190,7 @@ pub fn fig_9_7_9() -> Result<Experiment> {
             &mut g,
             DropSettings::default(),
         )?;
-        let (x, y) = track_with_arrows(&r.track, 5.0);
+        let (x, y) = track_with_arrows(&r.track, 5.0, 60.0);
         track = track.line(format!("tail wind {w} ft/s"), x, y);
         let t: Vec<f64> = r.track.iter().map(|s| s[0]).collect();
         // Unwrapped heading in degrees, as in Fig 9-8.

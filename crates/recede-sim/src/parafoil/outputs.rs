@@ -1,12 +1,14 @@
 //! The outputs of a drop study: per-drop CSV, summary CSV and table, plots.
 
-use super::study::{summarise, DropRecord, Study, SummaryRow};
+use super::study::{summarise, DropRecord, Pairing, Study, SummaryRow};
 use crate::error::{Result, SimError};
 use crate::plot::{Figure, LineStyle, Panel};
 use std::path::Path;
 
-/// Length of the heading arrows on ground tracks (ft).
-const ARROW: f64 = 120.0;
+/// Length of the heading arrows as a fraction of a panel's extent.
+const ARROW: f64 = 0.03;
+/// Tracks drawn per panel at most (the first drop points: the outer circle).
+const TRACKS: usize = 8;
 
 /// Writes `drops.csv`, `summary.csv`, `tracks.svg`, `touchdown.svg` and
 /// `miss_vs_wind.svg` into `dir` (created if needed) and returns the summary.
@@ -19,18 +21,28 @@ pub fn write_outputs(dir: &Path, study: &Study, records: &[DropRecord]) -> Resul
     let rows = summarise(study, records);
     write_summary_csv(&dir.join("summary.csv"), &rows)?;
     let first_wind = records.first().map(|r| r.case.wind);
+    // With one wind per drop point every wind is drawn; crossed, the first.
+    let per_point = study.spec.winds.pairing == Pairing::PerPoint;
+    let wind_label = match first_wind {
+        Some(_) if per_point => "one wind per drop point".to_string(),
+        Some(w) => study.winds[w].label.clone(),
+        None => String::new(),
+    };
     let tracks = tracks_figure(
         "tracks",
-        &format!("{}: ground tracks, heading every 5 s", study.name),
+        &format!(
+            "{}: ground tracks of the outer drop points, heading every 5 s ({wind_label})",
+            study.name
+        ),
         study,
         records,
-        |r| Some(r.case.wind) == first_wind,
+        |r| per_point || Some(r.case.wind) == first_wind,
     );
     tracks.write_svg(&dir.join("tracks.svg"))?;
     let wind = first_wind.map_or(String::new(), |w| study.winds[w].group.clone());
     touchdown_figure(
         "touchdown",
-        &format!("{}: touchdown points", study.name),
+        &format!("{}: touchdown points ({wind})", study.name),
         study,
         records,
         &wind,
@@ -210,7 +222,8 @@ fn settings(records: &[&DropRecord]) -> Vec<String> {
 }
 
 /// Ground tracks (East across, North up) with heading arrows every 5 s, one
-/// panel per sensor setting, of the records `keep` selects (at most 6 panels).
+/// panel per sensor setting, of the records `keep` selects (at most 6 panels
+/// of the first 8 drop points each, so that the tracks stay legible).
 pub fn tracks_figure(
     name: &str,
     title: &str,
@@ -222,8 +235,16 @@ pub fn tracks_figure(
     let mut fig = Figure::new(name, title).columns(2);
     for label in settings(&kept).into_iter().take(6) {
         let mut p = Panel::new(label.clone(), "East (ft)", "North (ft)").marker(0.0, 0.0, "target");
-        for r in kept.iter().filter(|r| setting_label(r) == label) {
-            let (x, y) = track_with_arrows(&r.result.track, 5.0);
+        let sel: Vec<&&DropRecord> = kept
+            .iter()
+            .filter(|r| setting_label(r) == label && r.case.point < TRACKS)
+            .collect();
+        let extent = sel
+            .iter()
+            .flat_map(|r| r.result.track.iter())
+            .fold(0.0f64, |m, s| m.max(s[1].abs()).max(s[2].abs()));
+        for r in sel {
+            let (x, y) = track_with_arrows(&r.result.track, 5.0, ARROW * 2.0 * extent.max(100.0));
             p = p.line("", x, y);
         }
         fig = fig.panel(p);
@@ -231,9 +252,10 @@ pub fn tracks_figure(
     fig
 }
 
-/// A track as `(east, north)` with arrows every `every` seconds appended
-/// after NaN breaks (so they share the track's colour).
-pub fn track_with_arrows(track: &[[f64; 4]], every: f64) -> (Vec<f64>, Vec<f64>) {
+/// A track as `(east, north)` with heading arrows of length `arrow` ft
+/// every `every` seconds, appended after NaN breaks (so they share the
+/// track's colour).
+pub fn track_with_arrows(track: &[[f64; 4]], every: f64, arrow: f64) -> (Vec<f64>, Vec<f64>) {
     let mut x: Vec<f64> = track.iter().map(|s| s[2]).collect();
     let mut y: Vec<f64> = track.iter().map(|s| s[1]).collect();
     let mut next = 0.0;
@@ -243,11 +265,11 @@ pub fn track_with_arrows(track: &[[f64; 4]], every: f64) -> (Vec<f64>, Vec<f64>)
         }
         next += every;
         let (e, n, psi) = (s[2], s[1], s[3]);
-        let tip = (e + ARROW * psi.sin(), n + ARROW * psi.cos());
+        let tip = (e + arrow * psi.sin(), n + arrow * psi.cos());
         let wing = |a: f64| {
             (
-                tip.0 - 0.35 * ARROW * (psi + a).sin(),
-                tip.1 - 0.35 * ARROW * (psi + a).cos(),
+                tip.0 - 0.35 * arrow * (psi + a).sin(),
+                tip.1 - 0.35 * arrow * (psi + a).cos(),
             )
         };
         let (l, r) = (wing(0.5), wing(-0.5));
