@@ -11,3 +11,8 @@ mod random;
 pub mod wind;
 
 pub use error::{PlantError, Result};
+
+/// The README's library example, compiled and run as a doctest.
+#[doc = include_str!("../../../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeExample;
