@@ -266,6 +266,12 @@ impl Guidance for NmpcGuidance {
         }
         let out = self.mpc.control(t, x, &self.reference, &[])?;
         let got = out.u.len();
+        if got == 0 {
+            return Err(MpcError::numerical(
+                "parafoil guidance",
+                "the controller returned no control",
+            ));
+        }
         for (k, uk) in u.iter_mut().enumerate() {
             // Near the ground m may be below N: hold the last control.
             *uk = out.u[k.min(got - 1)].clamp(-1.0, 1.0);
