@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 mod bench;
+mod drop;
 mod rt;
 mod run;
 
@@ -37,6 +38,18 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "out/report")]
         out: PathBuf,
+    },
+    /// Run a parafoil drop study (TOML, e.g. scenarios/parafoil-constant.toml):
+    /// writes drops.csv, summary.csv and SVG plots, prints the summary.
+    Drop {
+        /// The study file.
+        study: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "out/drop")]
+        out: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// List the experiment IDs.
     List,
@@ -196,6 +209,11 @@ fn main() -> Result<()> {
                 },
             },
         ),
+        Command::Drop {
+            study,
+            out,
+            threads,
+        } => drop::drop_study(&study, &out, threads),
         Command::List => {
             for e in recede_sim::experiments::registry() {
                 println!("{:14} {}", e.id, e.about);

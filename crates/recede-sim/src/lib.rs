@@ -14,6 +14,7 @@ pub mod experiments;
 pub mod helicopter;
 pub mod link;
 pub mod output;
+pub mod parafoil;
 pub mod plant;
 pub mod plot;
 pub mod qpseq;

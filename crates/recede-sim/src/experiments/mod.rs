@@ -12,6 +12,7 @@ pub mod constrained;
 pub mod helicopter_ch6;
 pub mod linear_ch3;
 pub mod nonlinear_ch7;
+pub mod parafoil_ch9;
 pub mod realtime;
 
 /// An experiment: its ID and the function that runs it.
@@ -156,6 +157,36 @@ pub fn registry() -> Vec<Entry> {
             id: "realtime",
             about: "real-time loop: longest 40 Hz horizon (with/without basis), 200 Hz, 1 kHz",
             run: realtime::realtime,
+        },
+        Entry {
+            id: "fig-9-4-6",
+            about: "parafoil prediction integrators: Euler, PC4, RK4 at Ts 1, 0.5, 0.1 s",
+            run: parafoil_ch9::fig_9_4_6,
+        },
+        Entry {
+            id: "fig-9-7-9",
+            about: "parafoil tail-wind drops (10, 20 ft/s), L = 200 ft, LIDAR",
+            run: parafoil_ch9::fig_9_7_9,
+        },
+        Entry {
+            id: "fig-9-11-14",
+            about: "parafoil constant-wind drop-point sweep (32 points x 6 winds x 3 L x LIDAR)",
+            run: parafoil_ch9::fig_9_11_14,
+        },
+        Entry {
+            id: "table-9.1",
+            about: "parafoil in realistic winds: mean miss for L = 100/200/300, with/without LIDAR",
+            run: parafoil_ch9::table_9_1,
+        },
+        Entry {
+            id: "lidar-errors",
+            about: "parafoil mean miss against LIDAR bias and noise (beyond the thesis, 10.1)",
+            run: parafoil_ch9::lidar_errors,
+        },
+        Entry {
+            id: "parafoil-basis",
+            about: "parafoil miss against look-ahead for pulses and Legendre bases of round(l/2), round(l/4)",
+            run: parafoil_ch9::parafoil_basis,
         },
     ]
 }
