@@ -1,10 +1,15 @@
-//! Plants for recede: the inverted pendulum on a cart (Appendix A), and (to
-//! come) the Quanser 3DOF helicopter, the guided parafoil, wind profiles and
-//! a LIDAR wind sensor.
+//! Plants for recede: the inverted pendulum on a cart (Appendix A), the
+//! Quanser 3DOF helicopter (Chapter 5), and the guided parafoil (Chapters 8,
+//! 9) with its wind profiles and LIDAR wind sensor.
 #![deny(missing_docs)]
 
 pub mod error;
+pub mod helicopter;
+pub mod lidar;
+pub mod parafoil;
 pub mod pendulum;
+mod random;
+pub mod wind;
 
 pub use error::{PlantError, Result};
 

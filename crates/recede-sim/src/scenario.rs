@@ -17,12 +17,18 @@
 //! ```
 
 use crate::error::{Result, SimError};
+use crate::helicopter::HelicopterPlant;
 use crate::plant::{Plant, SimulatedPlant};
 use crate::sim::{Constant, Reference};
+use recede::integrate::IntegratorKind;
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
 use recede::model::{linearize, LinearizeSettings};
+use recede::nonlinear::{
+    Iterations, NonlinearMpc, NonlinearMpcSettings, SecondOrderForm, Sensitivity,
+};
 use recede::qp::Backend;
 use recede::{Controller, Dynamics, LinearModel};
+use recede_plants::helicopter::{Helicopter, HelicopterParams, SensorParams};
 use recede_plants::pendulum::{Pendulum, PendulumParams};
 use serde::Deserialize;
 use std::path::Path;
@@ -60,6 +66,20 @@ pub enum PlantSpec {
         /// `[x, xdot, theta, thetadot]` in ft, ft/s, rad, rad/s.
         initial_state: Vec<f64>,
     },
+    /// The Quanser 3DOF helicopter (SPEC 8); inputs are thrust deviations
+    /// from hover (N), the controller sees the sensed signals.
+    Helicopter {
+        /// Physical parameters (SPEC 8 defaults).
+        #[serde(default)]
+        params: HelicopterParams,
+        /// Encoders and derivative filter.
+        #[serde(default)]
+        sensors: SensorParams,
+        /// `[theta, thetadot, psi, psidot, phi, phidot]` (rad, rad/s);
+        /// default: at rest on the table (theta = -25 deg).
+        #[serde(default)]
+        initial_state: Option<Vec<f64>>,
+    },
 }
 
 /// How the controller's linear model is obtained.
@@ -88,7 +108,8 @@ pub enum Discretization {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSpec {
-    /// `"linear"` (linear MPC).
+    /// `"linear"` (linear MPC of a linearisation) or `"nonlinear"` (nonlinear
+    /// MPC of the plant model, predicting with its second-order form).
     pub kind: String,
     /// Sample time Ts (s).
     pub dt: f64,
@@ -123,6 +144,48 @@ pub struct ControllerSpec {
     /// (absent: plain pulses). See [`recede::basis::BasisSpec`].
     #[serde(default)]
     pub basis: Option<recede::basis::BasisSpec>,
+    /// Nonlinear MPC: prediction integrator, "euler", "rk4" or "pc4" (default pc4).
+    #[serde(default)]
+    pub integrator: Option<String>,
+    /// Nonlinear MPC: perturbation size in control units (default 1).
+    #[serde(default)]
+    pub perturbation: Option<f64>,
+    /// Nonlinear MPC: "forward" (default) or "central" differences.
+    #[serde(default)]
+    pub sensitivity: Option<String>,
+    /// Nonlinear MPC: indices of angle outputs whose errors are wrapped
+    /// (default for the pendulum: `[2]`, theta).
+    #[serde(default)]
+    pub angle_outputs: Option<Vec<usize>>,
+    /// Nonlinear MPC: integrator steps per sample in the prediction (default 1).
+    #[serde(default)]
+    pub prediction_substeps: Option<usize>,
+    /// Nonlinear MPC: linearisations per control step (default 1).
+    #[serde(default)]
+    pub max_iterations: Option<usize>,
+}
+
+const NONLINEAR_KEYS: [&str; 6] = [
+    "integrator",
+    "perturbation",
+    "sensitivity",
+    "angle_outputs",
+    "prediction_substeps",
+    "max_iterations",
+];
+
+impl ControllerSpec {
+    fn nonlinear_keys_given(&self) -> Option<&'static str> {
+        let given = [
+            self.integrator.is_some(),
+            self.perturbation.is_some(),
+            self.sensitivity.is_some(),
+            self.angle_outputs.is_some(),
+            self.prediction_substeps.is_some(),
+            self.max_iterations.is_some(),
+        ];
+        given.iter().position(|&g| g).map(|i| NONLINEAR_KEYS[i])
+    }
 }
 
 /// Limits of a constrained controller; `inf`/`-inf` and absent mean none.
@@ -190,13 +253,47 @@ pub struct SimulationSpec {
     pub substeps: Option<usize>,
 }
 
-/// A constant output reference.
+/// The output reference: constant, or piecewise constant by a schedule.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReferenceSpec {
-    /// The reference (ny); default zero.
+    /// The reference (ny); default zero. Before the first schedule entry.
     #[serde(default)]
     pub value: Option<Vec<f64>>,
+    /// Steps: from time `t` on the reference is `value` (entries sorted by `t`).
+    #[serde(default)]
+    pub schedule: Option<Vec<ScheduleStep>>,
+}
+
+/// One step of a scheduled reference.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleStep {
+    /// Start time (s).
+    pub t: f64,
+    /// The reference from `t` on (ny).
+    pub value: Vec<f64>,
+}
+
+/// A piecewise-constant reference: `steps[i].1` from `steps[i].0` on, `initial` before.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Schedule {
+    /// Before the first step.
+    pub initial: Vec<f64>,
+    /// `(start time, value)`, sorted by time.
+    pub steps: Vec<(f64, Vec<f64>)>,
+}
+
+impl Reference for Schedule {
+    fn at(&self, t: f64, r: &mut [f64]) {
+        let v = self
+            .steps
+            .iter()
+            .rev()
+            .find(|(t0, _)| t >= *t0)
+            .map_or(&self.initial, |(_, v)| v);
+        r.copy_from_slice(v);
+    }
 }
 
 /// A scenario made runnable.
@@ -263,11 +360,22 @@ impl Scenario {
             reason,
         };
         let c = &self.controller;
-        if c.kind != "linear" {
+        if c.kind != "linear" && c.kind != "nonlinear" {
             return Err(err(
                 "controller.kind",
-                format!("unknown controller kind {:?} (expected \"linear\")", c.kind),
+                format!(
+                    "unknown controller kind {:?} (expected \"linear\" or \"nonlinear\")",
+                    c.kind
+                ),
             ));
+        }
+        if c.kind == "linear" {
+            if let Some(key) = c.nonlinear_keys_given() {
+                return Err(err(
+                    &format!("controller.{key}"),
+                    "only the nonlinear controller has this setting".into(),
+                ));
+            }
         }
         if !(c.dt.is_finite() && c.dt > 0.0) {
             return Err(err(
@@ -285,18 +393,38 @@ impl Scenario {
         if self.simulation.substeps == Some(0) {
             return Err(err("simulation.substeps", "must be at least 1".into()));
         }
-        let PlantSpec::Pendulum { initial_state, .. } = &self.plant;
-        if initial_state.len() != 4 {
-            return Err(err(
-                "plant.initial_state",
-                format!("the pendulum has 4 states, got {}", initial_state.len()),
-            ));
+        let (name, nx, initial_state) = match &self.plant {
+            PlantSpec::Pendulum { initial_state, .. } => ("pendulum", 4, Some(initial_state)),
+            PlantSpec::Helicopter { initial_state, .. } => {
+                ("helicopter", 6, initial_state.as_ref())
+            }
+        };
+        if let Some(x0) = initial_state {
+            if x0.len() != nx {
+                return Err(err(
+                    "plant.initial_state",
+                    format!("the {name} has {nx} states, got {}", x0.len()),
+                ));
+            }
+            if let Some(i) = x0.iter().position(|v| !v.is_finite()) {
+                return Err(err(
+                    "plant.initial_state",
+                    format!("entry {i} is not finite"),
+                ));
+            }
         }
-        if let Some(i) = initial_state.iter().position(|v| !v.is_finite()) {
-            return Err(err(
-                "plant.initial_state",
-                format!("entry {i} is not finite"),
-            ));
+        if let Some(steps) = &self.reference.schedule {
+            for (i, s) in steps.iter().enumerate() {
+                if !s.t.is_finite() || (i > 0 && s.t < steps[i - 1].t) {
+                    return Err(err(
+                        "reference.schedule",
+                        format!(
+                            "step {i}: times must be finite and non-decreasing, got {}",
+                            s.t
+                        ),
+                    ));
+                }
+            }
         }
         Ok(())
     }
@@ -313,11 +441,6 @@ impl Scenario {
             key: key.to_string(),
             reason: e.to_string(),
         };
-        let PlantSpec::Pendulum {
-            params,
-            initial_state,
-        } = &self.plant;
-        let pend = Pendulum::new(*params)?;
         let c = &self.controller;
         let substeps = self.simulation.substeps.unwrap_or(10);
         if substeps == 0 {
@@ -326,27 +449,106 @@ impl Scenario {
                 recede::MpcError::setting("substeps", "must be at least 1"),
             ));
         }
-        let plant =
-            SimulatedPlant::new(pend, initial_state, c.dt / substeps as f64).map_err(|e| {
+        let max_step = c.dt / substeps as f64;
+        if c.kind == "nonlinear" {
+            let PlantSpec::Pendulum {
+                params,
+                initial_state,
+            } = &self.plant
+            else {
+                return Err(wrap(
+                    "controller.kind",
+                    recede::MpcError::setting(
+                        "kind",
+                        "the nonlinear controller of a scenario is available for the pendulum plant",
+                    ),
+                ));
+            };
+            let pend = Pendulum::new(*params)?;
+            let plant = SimulatedPlant::new(pend, initial_state, max_step).map_err(|e| {
                 let key = match &e {
                     recede::MpcError::Setting { .. } => "controller.dt",
                     _ => "plant.initial_state",
                 };
                 wrap(key, e)
             })?;
-        let x_op = c.operating_state.clone().unwrap_or_else(|| vec![0.0; 4]);
-        let cont = match c.linearization {
-            Linearization::Analytic => pend.linear_upright(),
-            Linearization::Numerical => linearize(
-                &pend,
-                0.0,
-                &x_op,
-                &vec![0.0; pend.nu()],
-                &[],
-                LinearizeSettings::default(),
-            ),
+            let controller = self.build_nonlinear(pend, &wrap)?;
+            let reference = self.reference(4, &wrap)?;
+            return Ok(Built {
+                plant: Box::new(plant),
+                controller,
+                reference,
+                duration: self.simulation.duration,
+                state_names: ["x (ft)", "xdot (ft/s)", "theta (rad)", "thetadot (rad/s)"]
+                    .map(String::from)
+                    .to_vec(),
+                input_names: vec!["u (lbf)".to_string()],
+            });
         }
-        .map_err(|e| wrap("controller.operating_state", e))?;
+        let (plant, cont, state_names, input_names): (Box<dyn Plant>, _, &[&str], &[&str]) =
+            match &self.plant {
+                PlantSpec::Pendulum {
+                    params,
+                    initial_state,
+                } => {
+                    let pend = Pendulum::new(*params)?;
+                    let cont = match c.linearization {
+                        Linearization::Analytic => pend.linear_upright(),
+                        Linearization::Numerical => numerical(&pend, c, 4),
+                    };
+                    let plant =
+                        SimulatedPlant::new(pend, initial_state, max_step).map_err(|e| {
+                            let key = match &e {
+                                recede::MpcError::Setting { .. } => "controller.dt",
+                                _ => "plant.initial_state",
+                            };
+                            wrap(key, e)
+                        })?;
+                    (
+                        Box::new(plant),
+                        cont,
+                        &["x (ft)", "xdot (ft/s)", "theta (rad)", "thetadot (rad/s)"],
+                        &["u (lbf)"],
+                    )
+                }
+                PlantSpec::Helicopter {
+                    params,
+                    sensors,
+                    initial_state,
+                } => {
+                    let heli = Helicopter::new(*params)?;
+                    let x0 = initial_state
+                        .clone()
+                        .unwrap_or_else(|| heli.rest_state().to_vec());
+                    let plant = HelicopterPlant::new(*params, *sensors, &x0, max_step.min(1e-3))?;
+                    let cont = match c.linearization {
+                        Linearization::Analytic => {
+                            let (a, b) = heli.hover_jacobian();
+                            LinearModel::continuous(
+                                a,
+                                b,
+                                nalgebra::DMatrix::identity(6, 6),
+                                nalgebra::DMatrix::zeros(6, 2),
+                            )
+                        }
+                        Linearization::Numerical => numerical(&heli, c, 6),
+                    };
+                    (
+                        Box::new(plant),
+                        cont,
+                        &[
+                            "theta (rad)",
+                            "thetadot (rad/s)",
+                            "psi (rad)",
+                            "psidot (rad/s)",
+                            "phi (rad)",
+                            "phidot (rad/s)",
+                        ],
+                        &["u1 (N)", "u2 (N)"],
+                    )
+                }
+            };
+        let cont = cont.map_err(|e| wrap("controller.operating_state", e))?;
         let model =
             discretize(&cont, c.dt, c.discretization).map_err(|e| wrap("controller.dt", e))?;
         let ny = model.ny();
@@ -396,28 +598,147 @@ impl Scenario {
             };
             wrap(&key, e)
         })?;
-        let reference = Constant(
-            self.reference
-                .value
-                .clone()
-                .unwrap_or_else(|| vec![0.0; ny]),
-        );
-        if reference.0.len() != ny {
+        let reference = self.reference(ny, &wrap)?;
+        Ok(Built {
+            plant,
+            controller: Box::new(controller),
+            reference,
+            duration: self.simulation.duration,
+            state_names: state_names.iter().map(|s| s.to_string()).collect(),
+            input_names: input_names.iter().map(|s| s.to_string()).collect(),
+        })
+    }
+
+    /// The reference of the scenario (constant or a schedule of steps) for `ny` outputs.
+    fn reference(
+        &self,
+        ny: usize,
+        wrap: &dyn Fn(&str, recede::MpcError) -> SimError,
+    ) -> Result<Box<dyn Reference>> {
+        let initial = self
+            .reference
+            .value
+            .clone()
+            .unwrap_or_else(|| vec![0.0; ny]);
+        if initial.len() != ny {
             return Err(wrap(
                 "reference.value",
-                recede::MpcError::dim("reference", ny, reference.0.len()),
+                recede::MpcError::dim("reference", ny, initial.len()),
             ));
         }
-        Ok(Built {
-            plant: Box::new(plant),
-            controller: Box::new(controller),
-            reference: Box::new(reference),
-            duration: self.simulation.duration,
-            state_names: ["x (ft)", "xdot (ft/s)", "theta (rad)", "thetadot (rad/s)"]
-                .map(String::from)
-                .to_vec(),
-            input_names: vec!["u (lbf)".into()],
-        })
+        let reference: Box<dyn Reference> = match &self.reference.schedule {
+            None => Box::new(Constant(initial)),
+            Some(steps) => {
+                let mut out = Vec::with_capacity(steps.len());
+                for (i, s) in steps.iter().enumerate() {
+                    if s.value.len() != ny {
+                        return Err(wrap(
+                            "reference.schedule",
+                            recede::MpcError::dim(
+                                format!("reference schedule step {i}"),
+                                ny,
+                                s.value.len(),
+                            ),
+                        ));
+                    }
+                    out.push((s.t, s.value.clone()));
+                }
+                Box::new(Schedule {
+                    initial,
+                    steps: out,
+                })
+            }
+        };
+        Ok(reference)
+    }
+
+    /// Nonlinear MPC of the pendulum, predicting with its second-order form.
+    fn build_nonlinear(
+        &self,
+        pend: Pendulum,
+        wrap: &dyn Fn(&str, recede::MpcError) -> SimError,
+    ) -> Result<Box<dyn Controller>> {
+        let c = &self.controller;
+        let (ny, nu) = (4, 1);
+        if c.q.len() != ny {
+            return Err(wrap(
+                "controller.q",
+                recede::MpcError::dim("Q diagonal", ny, c.q.len()),
+            ));
+        }
+        if c.r.len() != nu {
+            return Err(wrap(
+                "controller.r",
+                recede::MpcError::dim("R diagonal", nu, c.r.len()),
+            ));
+        }
+        let mut weights = Weights::diagonal(&c.q, &c.r);
+        if let Some(s) = &c.s {
+            weights = weights.with_move_penalty(s);
+        }
+        let integrator = match &c.integrator {
+            Some(name) => name
+                .parse::<IntegratorKind>()
+                .map_err(|e| wrap("controller.integrator", e))?,
+            None => IntegratorKind::Pc4,
+        };
+        let sensitivity = match c.sensitivity.as_deref().map(str::trim) {
+            None | Some("forward") => Sensitivity::Forward,
+            Some("central") => Sensitivity::Central,
+            Some(other) => {
+                return Err(wrap(
+                    "controller.sensitivity",
+                    recede::MpcError::setting(
+                        "sensitivity",
+                        format!("unknown {other:?}; expected \"forward\" or \"central\""),
+                    ),
+                ))
+            }
+        };
+        let defaults = NonlinearMpcSettings::default();
+        let settings = NonlinearMpcSettings {
+            dt: c.dt,
+            horizon: c.horizon,
+            control_horizon: c.control_horizon.unwrap_or(c.horizon),
+            weights: Some(weights),
+            applied: c.applied.unwrap_or(1),
+            integrator,
+            substeps: c.prediction_substeps.unwrap_or(1),
+            perturbation: c.perturbation.unwrap_or(defaults.perturbation),
+            sensitivity,
+            constraints: match &c.constraints {
+                Some(spec) => Some(
+                    spec.build()
+                        .map_err(|e| wrap("controller.constraints", e))?,
+                ),
+                None => None,
+            },
+            angle_outputs: c.angle_outputs.clone().unwrap_or_else(|| vec![2]),
+            iterations: Iterations {
+                max_iterations: c.max_iterations.unwrap_or(1),
+                ..Iterations::default()
+            },
+            ..defaults
+        };
+        let mpc = NonlinearMpc::new(SecondOrderForm::interleaved(pend), settings).map_err(|e| {
+            let key = match &e {
+                recede::MpcError::Setting { name, .. } => match name.as_str() {
+                    "substeps" => "controller.prediction_substeps".to_string(),
+                    "iterations.max_iterations" => "controller.max_iterations".to_string(),
+                    n => format!("controller.{n}"),
+                },
+                recede::MpcError::Weight { what, .. } if what.starts_with('R') => {
+                    "controller.r".into()
+                }
+                recede::MpcError::Weight { what, .. } if what.starts_with('S') => {
+                    "controller.s".into()
+                }
+                recede::MpcError::Weight { .. } => "controller.q".into(),
+                _ => "controller".into(),
+            };
+            wrap(&key, e)
+        })?;
+        Ok(Box::new(mpc))
     }
 
     /// The path-less name of the scenario.
@@ -456,6 +777,19 @@ fn key_at(src: &str, offset: usize) -> String {
         start = end;
     }
     section
+}
+
+/// The numerical linearisation at the controller's operating state (default zero), zero input.
+fn numerical<D: Dynamics>(model: &D, c: &ControllerSpec, nx: usize) -> recede::Result<LinearModel> {
+    let x_op = c.operating_state.clone().unwrap_or_else(|| vec![0.0; nx]);
+    linearize(
+        model,
+        0.0,
+        &x_op,
+        &vec![0.0; model.nu()],
+        &[],
+        LinearizeSettings::default(),
+    )
 }
 
 /// Discretises a continuous model.

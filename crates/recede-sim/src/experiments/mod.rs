@@ -9,7 +9,11 @@ use crate::report::Experiment;
 pub mod basis_ch4;
 pub mod common;
 pub mod constrained;
+pub mod helicopter_ch6;
 pub mod linear_ch3;
+pub mod nonlinear_ch7;
+pub mod parafoil_ch9;
+pub mod realtime;
 
 /// An experiment: its ID and the function that runs it.
 pub struct Entry {
@@ -65,16 +69,6 @@ pub fn registry() -> Vec<Entry> {
             run: constrained::fig_3_13_15,
         },
         Entry {
-            id: "table-4.1",
-            about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 20 (500 and 100,000 draws)",
-            run: basis_ch4::table_4_1,
-        },
-        Entry {
-            id: "table-4.2",
-            about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 40 (500 and 100,000 draws)",
-            run: basis_ch4::table_4_2,
-        },
-        Entry {
             id: "table-4.3",
             about: "QP time per step against the size of U, every backend; cond(H) with/without pre-stabilisation",
             run: constrained::table_4_3,
@@ -85,9 +79,114 @@ pub fn registry() -> Vec<Entry> {
             run: constrained::fig_4_1,
         },
         Entry {
+            id: "fig-7-2-4",
+            about: "Euler, PC4, RK4 (second-order forms) against the reference, Ts = 0.25/0.1/0.05",
+            run: nonlinear_ch7::fig_7_2_4,
+        },
+        Entry {
+            id: "fig-7-6-8",
+            about: "nonlinear MPC swing-up, unconstrained and constrained with infinite bounds",
+            run: nonlinear_ch7::fig_7_6_8,
+        },
+        Entry {
+            id: "fig-7-9-11",
+            about: "constrained nonlinear MPC swing-up, |x| <= 4, 3, 2, 1 ft",
+            run: nonlinear_ch7::fig_7_9_11,
+        },
+        Entry {
+            id: "table-7-timing",
+            about: "nonlinear MPC time per control step: pulses against a Legendre basis",
+            run: nonlinear_ch7::table_7_timing,
+        },
+        Entry {
+            id: "table-4.1",
+            about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 20 (500 and 100,000 draws)",
+            run: basis_ch4::table_4_1,
+        },
+        Entry {
+            id: "table-4.2",
+            about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 40 (500 and 100,000 draws)",
+            run: basis_ch4::table_4_2,
+        },
+        Entry {
             id: "table-4.3-basis",
             about: "solve time of the constrained pendulum with a Legendre basis vs pulses, and the cost",
             run: basis_ch4::table_4_3_basis,
+        },
+        Entry {
+            id: "fig-6-3-5",
+            about: "helicopter Q1: pitch steps, |u| <= 1.25 N",
+            run: helicopter_ch6::fig_6_3_5,
+        },
+        Entry {
+            id: "fig-6-6-8",
+            about: "helicopter Q2: yaw steps, roll limit +-35 deg",
+            run: helicopter_ch6::fig_6_6_8,
+        },
+        Entry {
+            id: "fig-6-9-11",
+            about: "helicopter Q2: yaw steps, roll limit +-25 deg",
+            run: helicopter_ch6::fig_6_9_11,
+        },
+        Entry {
+            id: "fig-6-12-14",
+            about: "helicopter Q3: pitch sinusoid and yaw ramp",
+            run: helicopter_ch6::fig_6_12_14,
+        },
+        Entry {
+            id: "fig-6-15-17",
+            about: "helicopter Q2, roll limit +-35 deg, Legendre basis (l = m = 15)",
+            run: helicopter_ch6::fig_6_15_17,
+        },
+        Entry {
+            id: "fig-6-18-20",
+            about: "helicopter Q3 with the Legendre basis (l = m = 15)",
+            run: helicopter_ch6::fig_6_18_20,
+        },
+        Entry {
+            id: "table-6.1",
+            about: "helicopter RMS errors (Q3, Q1) beside the thesis",
+            run: helicopter_ch6::table_6_1,
+        },
+        Entry {
+            id: "table-6.2",
+            about: "helicopter prediction length and compute time per step",
+            run: helicopter_ch6::table_6_2,
+        },
+        Entry {
+            id: "realtime",
+            about: "real-time loop: longest 40 Hz horizon (with/without basis), 200 Hz, 1 kHz",
+            run: realtime::realtime,
+        },
+        Entry {
+            id: "fig-9-4-6",
+            about: "parafoil prediction integrators: Euler, PC4, RK4 at Ts 1, 0.5, 0.1 s",
+            run: parafoil_ch9::fig_9_4_6,
+        },
+        Entry {
+            id: "fig-9-7-9",
+            about: "parafoil tail-wind drops (10, 20 ft/s), L = 200 ft, LIDAR",
+            run: parafoil_ch9::fig_9_7_9,
+        },
+        Entry {
+            id: "fig-9-11-14",
+            about: "parafoil constant-wind drop-point sweep (32 points x 6 winds x 3 L x LIDAR)",
+            run: parafoil_ch9::fig_9_11_14,
+        },
+        Entry {
+            id: "table-9.1",
+            about: "parafoil in realistic winds: mean miss for L = 100/200/300, with/without LIDAR",
+            run: parafoil_ch9::table_9_1,
+        },
+        Entry {
+            id: "lidar-errors",
+            about: "parafoil mean miss against LIDAR bias and noise (beyond the thesis, 10.1)",
+            run: parafoil_ch9::lidar_errors,
+        },
+        Entry {
+            id: "parafoil-basis",
+            about: "parafoil miss against look-ahead for pulses and Legendre bases of round(l/2), round(l/4)",
+            run: parafoil_ch9::parafoil_basis,
         },
     ]
 }
