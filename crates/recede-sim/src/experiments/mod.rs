@@ -69,36 +69,6 @@ pub fn registry() -> Vec<Entry> {
             run: constrained::fig_3_13_15,
         },
         Entry {
-            id: "table-4.3",
-            about: "QP time per step against the size of U, every backend; cond(H) with/without pre-stabilisation",
-            run: constrained::table_4_3,
-        },
-        Entry {
-            id: "fig-4-1",
-            about: "Table 4.3 on log axes with an O(n^2) slope",
-            run: constrained::fig_4_1,
-        },
-        Entry {
-            id: "fig-7-2-4",
-            about: "Euler, PC4, RK4 (second-order forms) against the reference, Ts = 0.25/0.1/0.05",
-            run: nonlinear_ch7::fig_7_2_4,
-        },
-        Entry {
-            id: "fig-7-6-8",
-            about: "nonlinear MPC swing-up, unconstrained and constrained with infinite bounds",
-            run: nonlinear_ch7::fig_7_6_8,
-        },
-        Entry {
-            id: "fig-7-9-11",
-            about: "constrained nonlinear MPC swing-up, |x| <= 4, 3, 2, 1 ft",
-            run: nonlinear_ch7::fig_7_9_11,
-        },
-        Entry {
-            id: "table-7-timing",
-            about: "nonlinear MPC time per control step: pulses against a Legendre basis",
-            run: nonlinear_ch7::table_7_timing,
-        },
-        Entry {
             id: "table-4.1",
             about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 20 (500 and 100,000 draws)",
             run: basis_ch4::table_4_1,
@@ -107,6 +77,16 @@ pub fn registry() -> Vec<Entry> {
             id: "table-4.2",
             about: "cost ratio of each basis family at n/m = 75/50/25 %, m = 40 (500 and 100,000 draws)",
             run: basis_ch4::table_4_2,
+        },
+        Entry {
+            id: "table-4.3",
+            about: "QP time per step against the size of U, every backend; cond(H) with/without pre-stabilisation",
+            run: constrained::table_4_3,
+        },
+        Entry {
+            id: "fig-4-1",
+            about: "Table 4.3 on log axes with an O(n^2) slope",
+            run: constrained::fig_4_1,
         },
         Entry {
             id: "table-4.3-basis",
@@ -157,6 +137,26 @@ pub fn registry() -> Vec<Entry> {
             id: "realtime",
             about: "real-time loop: longest 40 Hz horizon (with/without basis), 200 Hz, 1 kHz",
             run: realtime::realtime,
+        },
+        Entry {
+            id: "fig-7-2-4",
+            about: "Euler, PC4, RK4 (second-order forms) against the reference, Ts = 0.25/0.1/0.05",
+            run: nonlinear_ch7::fig_7_2_4,
+        },
+        Entry {
+            id: "fig-7-6-8",
+            about: "nonlinear MPC swing-up, unconstrained and constrained with infinite bounds",
+            run: nonlinear_ch7::fig_7_6_8,
+        },
+        Entry {
+            id: "fig-7-9-11",
+            about: "constrained nonlinear MPC swing-up, |x| <= 4, 3, 2, 1 ft",
+            run: nonlinear_ch7::fig_7_9_11,
+        },
+        Entry {
+            id: "table-7-timing",
+            about: "nonlinear MPC time per control step: pulses against a Legendre basis",
+            run: nonlinear_ch7::table_7_timing,
         },
         Entry {
             id: "fig-9-4-6",
