@@ -171,6 +171,14 @@ pub fn fig_3_13_15() -> Result<Experiment> {
         .value("max_relaxation_ft", nums(&relax))
         .value("qp_failures", nums(&fails))
         .value("peak_abs_x_unconstrained_ft", num(peak_free))
+        .thesis(
+            "peak_abs_u_lbf",
+            Value::String(
+                "figures only; text: a large change in the control input at -6 <= x <= 6 ft, and the \
+                 controller still satisfies the constraints"
+                    .into(),
+            ),
+        )
         .figure(fig)
         .table(table)
         .note(

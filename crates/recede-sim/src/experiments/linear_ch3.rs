@@ -477,7 +477,14 @@ pub fn fig_3_10_12() -> Result<Experiment> {
                   unconstrained control to solver tolerance."
             .into(),
         values,
-        thesis: Map::new(),
+        thesis: Map::from_iter([(
+            "max_u_difference_infinite_bounds_lbf".to_string(),
+            Value::String(
+                "none visible: the constrained and unconstrained discrete responses lie on top of each other; \
+                 performance is reduced slightly without the zero-order hold (text, 3.5)"
+                    .into(),
+            ),
+        )]),
         figures: vec![fig],
         tables: vec![],
         notes: vec![],
