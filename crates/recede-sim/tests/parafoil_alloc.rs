@@ -2,57 +2,21 @@
 //! where the horizon is fixed) and a LIDAR measurement do not allocate: a
 //! counting global allocator around `Guidance::command` and `Lidar::measure`.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
-#![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition
+#![allow(unsafe_code)] // the counting GlobalAlloc impl is unsafe by definition
 
 use recede_plants::lidar::{Lidar, LidarSettings};
 use recede_plants::parafoil::Parafoil;
 use recede_plants::wind::WindProfile;
 use recede_sim::parafoil::{Guidance, NmpcGuidance, NmpcGuidanceSettings};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Counts only the allocations of the thread that sets it (the test
-    /// harness's own thread allocates now and then while it waits).
-    static COUNT_HERE: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    if COUNT_HERE.with(Cell::get) {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+#[path = "../../recede/tests/support/counting_alloc.rs"]
+mod counting_alloc;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: counting_alloc::Counting = counting_alloc::Counting;
 
 #[test]
 fn control_steps_and_measurements_do_not_allocate() {
-    COUNT_HERE.with(|c| c.set(true));
     let p = Parafoil::new(Default::default()).unwrap();
     let truth = WindProfile::new(
         vec![0.0, 500.0, 1000.0],
@@ -82,7 +46,7 @@ fn control_steps_and_measurements_do_not_allocate() {
         let preview = lidar.measure(&truth, 1000.0);
         g.command(0.0, &x, truth.at(1000.0), preview, &mut u)
             .unwrap();
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let before = counting_alloc::this_thread();
         for k in 1..20 {
             let altitude = 1000.0 - 10.04 * k as f64;
             x[2] = -altitude;
@@ -92,7 +56,7 @@ fn control_steps_and_measurements_do_not_allocate() {
                 .unwrap();
             assert!(u.iter().all(|v| v.is_finite() && v.abs() <= 1.0));
         }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        let after = counting_alloc::this_thread();
         assert_eq!(
             after - before,
             0,

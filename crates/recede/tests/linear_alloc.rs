@@ -4,54 +4,18 @@
 //! (alone and combined with the others). A counting global allocator around
 //! `Controller::control` after construction.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
-#![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition
+#![allow(unsafe_code)] // the counting GlobalAlloc impl is unsafe by definition
 
 use nalgebra::{dmatrix, DMatrix};
 use recede::basis::{BasisKind, BasisSpec};
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
 use recede::{Controller, LinearModel};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
-struct Counting;
-
-thread_local! {
-    /// Allocations made by this thread. Per thread, because the test
-    /// harness's main thread may allocate while the test runs (seen once
-    /// under load: 4 allocations that were not the controller's).
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    // try_with: the thread-local may already be gone while a thread exits.
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: counting_alloc::Counting = counting_alloc::Counting;
 
 /// An unstable two-state plant (discrete, Ts = 0.1) with both states measured.
 fn model() -> LinearModel {
@@ -99,7 +63,7 @@ fn allocations_in_loop(mpc: &mut LinearMpc, x0: [f64; 2]) -> usize {
     let m = model();
     let mut x = x0;
     let r = vec![0.0; 2 * 20];
-    let before = allocations();
+    let before = counting_alloc::this_thread();
     for k in 0..60 {
         let u = mpc.control(k as f64 * 0.1, &x, &r, &[]).unwrap().u[0];
         x = [
@@ -107,15 +71,15 @@ fn allocations_in_loop(mpc: &mut LinearMpc, x0: [f64; 2]) -> usize {
             m.a[(1, 0)] * x[0] + m.a[(1, 1)] * x[1] + m.b[1] * u,
         ];
     }
-    allocations() - before
+    counting_alloc::this_thread() - before
 }
 
 #[test]
 fn control_steps_do_not_allocate() {
     // The counter sees this thread's allocations.
-    let before = allocations();
+    let before = counting_alloc::this_thread();
     let probe = std::hint::black_box(vec![1u8; 16]);
-    assert!(allocations() > before && probe.len() == 16);
+    assert!(counting_alloc::this_thread() > before && probe.len() == 16);
     let cases: [(&str, Option<Constraints>, bool, [f64; 2]); 5] = [
         ("unconstrained", None, false, [0.8, 0.0]),
         ("unconstrained, pre-stabilised", None, true, [0.8, 0.0]),

@@ -2,40 +2,18 @@
 //! unconstrained or constrained: a counting global allocator around
 //! `control` (the controller and its QP allocate at construction only).
 #![allow(clippy::unwrap_used)] // helpers outside #[test] fns: a panic is a test failure
-#![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition
+#![allow(unsafe_code)] // the counting GlobalAlloc impl is unsafe by definition
 
 use nalgebra::DMatrix;
 use recede::basis::{BasisKind, BasisSpec};
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, Weights};
 use recede::{Controller, LinearModel};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: counting_alloc::Counting = counting_alloc::Counting;
 
 /// The pendulum of A.17 (Table A.1), ZOH at 0.1 s.
 fn pendulum() -> LinearModel {
@@ -90,7 +68,7 @@ fn control_steps_do_not_allocate() {
         let mut mpc = LinearMpc::new(model.clone(), s).unwrap();
         let mut x = [0.0, 0.0, 0.5, 0.0];
         let reference = [0.0; 4];
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let before = counting_alloc::global();
         for _ in 0..30 {
             let u = mpc.control(0.0, &x, &reference, &[]).unwrap().u[0];
             // x <- A x + B u on the linear model.
@@ -101,7 +79,7 @@ fn control_steps_do_not_allocate() {
             }
             x = next;
         }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        let after = counting_alloc::global();
         assert_eq!(
             after - before,
             0,

@@ -1,41 +1,19 @@
 //! A control step of `NonlinearMpc` (sequential lanes) does not allocate:
 //! unconstrained and constrained, pulses and basis, central differences and
 //! Gauss-Newton iterations, counted by a global allocator.
-#![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition
+#![allow(unsafe_code)] // the counting GlobalAlloc impl is unsafe by definition
 
 use recede::basis::{BasisKind, BasisSpec};
 use recede::integrate::IntegratorKind;
 use recede::linear::{Constraints, Weights};
 use recede::nonlinear::{Iterations, NonlinearMpc, NonlinearMpcSettings, Parallelism, Sensitivity};
 use recede::{Controller, Dynamics};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: counting_alloc::Counting = counting_alloc::Counting;
 
 /// A cart-pendulum-like model with a disturbance input.
 struct Swing;
@@ -105,7 +83,7 @@ fn control_steps_do_not_allocate() {
         let mut x = [3.0, 0.0];
         // The first step warms everything up that is lazily sized (none expected).
         c.control(0.0, &x, &[0.0, 0.0], &[]).expect("control");
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let before = counting_alloc::global();
         for k in 1..8 {
             let u = c
                 .control(0.2 * k as f64, &x, &[0.0, 0.0], &[])
@@ -113,7 +91,7 @@ fn control_steps_do_not_allocate() {
                 .u[0];
             x = [x[0] + 0.2 * x[1], x[1] + 0.2 * (-x[0].sin() + u)];
         }
-        let n = ALLOCATIONS.load(Ordering::SeqCst) - before;
+        let n = counting_alloc::global() - before;
         assert_eq!(n, 0, "variant {i}: {n} allocations in 7 control steps");
     }
 }

@@ -1,39 +1,17 @@
 //! A solve of the built-in QP solver does not allocate: a counting global
 //! allocator around `update_linear`, `update_bounds` and `solve`.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
-#![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition
+#![allow(unsafe_code)] // the counting GlobalAlloc impl is unsafe by definition
 
 mod common;
 
 use recede::qp::{DenseSettings, DenseSolver, QpSolver};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: counting_alloc::Counting = counting_alloc::Counting;
 
 #[test]
 fn update_and_solve_do_not_allocate() {
@@ -63,7 +41,7 @@ fn update_and_solve_do_not_allocate() {
         )
         .expect("valid");
         let mut inf = DenseSolver::new(&infeasible, DenseSettings::default()).expect("valid");
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let before = counting_alloc::global();
         total_iters += s.solve().iterations;
         s.update_linear(&f2).expect("ok");
         s.update_bounds(&lb, &ub, &bl, &bu).expect("ok");
@@ -71,7 +49,7 @@ fn update_and_solve_do_not_allocate() {
         total_iters += s.solve().iterations;
         total_iters += cold.solve().iterations;
         let st = inf.solve().status;
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        let after = counting_alloc::global();
         assert_eq!(
             after - before,
             0,
