@@ -260,6 +260,15 @@ impl Sender {
     }
 }
 
+/// Sequence-number arithmetic with wrap-around (RFC 1982 style): `Some(gap)`
+/// if `seq` is newer than `last` (gap = datagrams missed in between), `None`
+/// if it is the same or older (stale or duplicate). "Newer" means ahead by
+/// less than 2^31, so the u32 counter may wrap (after ~49 days at 1 kHz).
+pub(crate) fn newer(seq: u32, last: u32) -> Option<u32> {
+    let d = seq.wrapping_sub(last);
+    (d != 0 && d < 1 << 31).then(|| d - 1)
+}
+
 /// Monotonic nanoseconds since `start`, saturating.
 pub(crate) fn nanos_since(start: std::time::Instant) -> u64 {
     u64::try_from(start.elapsed().as_nanos()).unwrap_or(u64::MAX)
@@ -268,6 +277,18 @@ pub(crate) fn nanos_since(start: std::time::Instant) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sequence_numbers_wrap_around() {
+        assert_eq!(newer(5, 4), Some(0));
+        assert_eq!(newer(9, 4), Some(4));
+        assert_eq!(newer(4, 4), None);
+        assert_eq!(newer(3, 4), None);
+        // Across the wrap: 0 follows u32::MAX, 2 is two datagrams later.
+        assert_eq!(newer(0, u32::MAX), Some(0));
+        assert_eq!(newer(2, u32::MAX), Some(2));
+        assert_eq!(newer(u32::MAX, 1), None);
+    }
 
     #[test]
     fn round_trip() {

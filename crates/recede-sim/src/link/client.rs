@@ -159,11 +159,13 @@ impl UdpPlant {
                 }
             };
             if let Some(last) = self.last_meas_seq {
-                if p.seq <= last {
-                    self.stats.stale_or_duplicate += 1;
-                    continue;
+                match super::newer(p.seq, last) {
+                    Some(gap) => self.stats.lost += u64::from(gap),
+                    None => {
+                        self.stats.stale_or_duplicate += 1;
+                        continue;
+                    }
                 }
-                self.stats.lost += u64::from(p.seq - last - 1);
             }
             self.last_meas_seq = Some(p.seq);
             self.stats.received += 1;

@@ -191,11 +191,13 @@ pub fn serve_on(
                         continue;
                     };
                     if let Some(last) = s.last_cmd_seq {
-                        if p.seq <= last {
-                            rep.link.stale_or_duplicate += 1;
-                            continue;
+                        match super::newer(p.seq, last) {
+                            Some(gap) => rep.link.lost += u64::from(gap),
+                            None => {
+                                rep.link.stale_or_duplicate += 1;
+                                continue;
+                            }
                         }
-                        rep.link.lost += u64::from(p.seq - last - 1);
                     }
                     rep.link.received += 1;
                     s.last_cmd_seq = Some(p.seq);
