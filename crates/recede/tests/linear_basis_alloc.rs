@@ -68,7 +68,7 @@ fn control_steps_do_not_allocate() {
         let mut mpc = LinearMpc::new(model.clone(), s).unwrap();
         let mut x = [0.0, 0.0, 0.5, 0.0];
         let reference = [0.0; 4];
-        let before = counting_alloc::global();
+        let before = counting_alloc::this_thread();
         for _ in 0..30 {
             let u = mpc.control(0.0, &x, &reference, &[]).unwrap().u[0];
             // x <- A x + B u on the linear model.
@@ -79,7 +79,7 @@ fn control_steps_do_not_allocate() {
             }
             x = next;
         }
-        let after = counting_alloc::global();
+        let after = counting_alloc::this_thread();
         assert_eq!(
             after - before,
             0,

@@ -83,7 +83,7 @@ fn control_steps_do_not_allocate() {
         let mut x = [3.0, 0.0];
         // The first step warms everything up that is lazily sized (none expected).
         c.control(0.0, &x, &[0.0, 0.0], &[]).expect("control");
-        let before = counting_alloc::global();
+        let before = counting_alloc::this_thread();
         for k in 1..8 {
             let u = c
                 .control(0.2 * k as f64, &x, &[0.0, 0.0], &[])
@@ -91,7 +91,7 @@ fn control_steps_do_not_allocate() {
                 .u[0];
             x = [x[0] + 0.2 * x[1], x[1] + 0.2 * (-x[0].sin() + u)];
         }
-        let n = counting_alloc::global() - before;
+        let n = counting_alloc::this_thread() - before;
         assert_eq!(n, 0, "variant {i}: {n} allocations in 7 control steps");
     }
 }

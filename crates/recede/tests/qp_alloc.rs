@@ -41,7 +41,7 @@ fn update_and_solve_do_not_allocate() {
         )
         .expect("valid");
         let mut inf = DenseSolver::new(&infeasible, DenseSettings::default()).expect("valid");
-        let before = counting_alloc::global();
+        let before = counting_alloc::this_thread();
         total_iters += s.solve().iterations;
         s.update_linear(&f2).expect("ok");
         s.update_bounds(&lb, &ub, &bl, &bu).expect("ok");
@@ -49,7 +49,7 @@ fn update_and_solve_do_not_allocate() {
         total_iters += s.solve().iterations;
         total_iters += cold.solve().iterations;
         let st = inf.solve().status;
-        let after = counting_alloc::global();
+        let after = counting_alloc::this_thread();
         assert_eq!(
             after - before,
             0,

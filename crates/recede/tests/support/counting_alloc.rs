@@ -2,37 +2,27 @@
 //! test binaries (`#[path]`-included; each binary declares the
 //! `#[global_allocator]` itself, as only a binary can).
 //!
-//! [`global`] counts the allocations of every thread; [`this_thread`] only
-//! those of the calling thread (the test harness's own thread may allocate
-//! while a test runs, seen under load).
+//! [`this_thread`] counts the allocations of the calling thread only: the
+//! test harness's own thread may allocate while a test runs (seen under
+//! load, 4 allocations that were not the code under test). The code under
+//! test runs on the test's thread (sequential paths).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Forwards to the system allocator and counts `alloc` and `realloc` calls.
 pub struct Counting;
-
-static ALL: AtomicUsize = AtomicUsize::new(0);
 
 thread_local! {
     static MINE: Cell<usize> = const { Cell::new(0) };
 }
 
 fn count() {
-    ALL.fetch_add(1, Ordering::SeqCst);
     // try_with: the thread-local may already be gone while a thread exits.
     let _ = MINE.try_with(|c| c.set(c.get() + 1));
 }
 
-/// Allocations so far, all threads.
-#[allow(dead_code)] // not every test binary uses both counters
-pub fn global() -> usize {
-    ALL.load(Ordering::SeqCst)
-}
-
 /// Allocations so far by the calling thread.
-#[allow(dead_code)]
 pub fn this_thread() -> usize {
     MINE.with(Cell::get)
 }
