@@ -452,7 +452,11 @@ pub fn table_4_3() -> Result<Experiment> {
 pub fn fig_4_1() -> Result<Experiment> {
     let s = timing_study()?;
     let sizes: Vec<f64> = TABLE_4_3_SIZES.iter().map(|&n| n as f64).collect();
-    let mut p = Panel::new("Computation time per control step", "size of U", "time (s)")
+    // Two panels (mean, max) so that each carries one line per solver.
+    let mut mean = Panel::new("Mean time per control step", "size of U", "time (s)")
+        .log_x()
+        .log_y();
+    let mut max = Panel::new("Largest time per control step", "size of U", "time (s)")
         .log_x()
         .log_y();
     let mut keys = vec![];
@@ -472,50 +476,53 @@ pub fn fig_4_1() -> Result<Experiment> {
             .collect();
         let x: Vec<f64> = pts.iter().map(|p| p.0).collect();
         let name = label(b, pre);
-        p = p.line(
-            format!("mean {name}"),
-            x.clone(),
-            pts.iter().map(|p| p.1).collect(),
-        );
-        p = p.dashed(
-            format!("max {name}"),
-            x.clone(),
-            pts.iter().map(|p| p.2).collect(),
-        );
+        let (ym, yx): (Vec<f64>, Vec<f64>) = pts.iter().map(|p| (p.1, p.2)).unzip();
+        if pre {
+            mean = mean.dashed(name.clone(), x.clone(), ym.clone());
+            max = max.dashed(name, x, yx);
+        } else {
+            mean = mean.line(name.clone(), x.clone(), ym.clone());
+            max = max.line(name, x, yx);
+        }
         values.insert(
             format!(
                 "{}{}_mean_s",
                 b.name(),
                 if pre { "_prestabilized" } else { "" }
             ),
-            nums(&pts.iter().map(|p| p.1).collect::<Vec<_>>()),
+            nums(&ym),
         );
     }
     let tx = vec![10.0, 20.0, 40.0];
-    p = p.dotted(
-        "mean quadprog (thesis)",
-        tx.clone(),
-        QUADPROG.map(|q| q.0).to_vec(),
-    );
-    p = p.dotted(
-        "max quadprog (thesis)",
-        tx.clone(),
-        QUADPROG.map(|q| q.1).to_vec(),
-    );
-    p = p.dotted(
-        "mean SQOPT (thesis)",
-        tx.clone(),
-        SQOPT.map(|q| q.0).to_vec(),
-    );
-    p = p.dotted("max SQOPT (thesis)", tx, SQOPT.map(|q| q.1).to_vec());
+    mean = mean
+        .dotted(
+            "quadprog (thesis)",
+            tx.clone(),
+            QUADPROG.map(|q| q.0).to_vec(),
+        )
+        .dotted("SQOPT (thesis)", tx.clone(), SQOPT.map(|q| q.0).to_vec());
+    max = max
+        .dotted(
+            "quadprog (thesis)",
+            tx.clone(),
+            QUADPROG.map(|q| q.1).to_vec(),
+        )
+        .dotted("SQOPT (thesis)", tx, SQOPT.map(|q| q.1).to_vec());
     // O(n^2) slope through the built-in mean at n = 10.
     if let Some(Ok(o)) = s.rows.first().map(|r| &r.outcome) {
         let y: Vec<f64> = sizes.iter().map(|n| o.0 * (n / 10.0).powi(2)).collect();
-        p = p.dashed("O(n^2) slope", sizes.clone(), y);
+        mean = mean.points("O(n^2) slope", sizes.clone(), y);
     }
     let mut e = Experiment::new("fig-4-1", "Fig 4-1: computation time against the size of U (log axes)")
-        .summary("The Table 4.3 times on log axes beside the thesis quadprog and SQOPT times and an O(n^2) slope line.")
-        .figure(Figure::new("fig-4-1", "Fig 4-1: time per control step against the size of U").panel(p))
+        .summary(
+            "The Table 4.3 times on log axes beside the thesis quadprog and SQOPT times (550 MHz \
+             Pentium III) and an O(n^2) slope line. Solid: plain predictions; dashed: pre-stabilised.",
+        )
+        .figure(
+            Figure::new("fig-4-1", "Fig 4-1: time per control step against the size of U")
+                .panel(mean)
+                .panel(max),
+        )
         .value("size", json!(TABLE_4_3_SIZES));
     e.values.extend(values);
     Ok(e)
