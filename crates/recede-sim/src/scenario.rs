@@ -714,6 +714,7 @@ impl Scenario {
                 None => None,
             },
             angle_outputs: c.angle_outputs.clone().unwrap_or_else(|| vec![2]),
+            basis: c.basis.clone(),
             iterations: Iterations {
                 max_iterations: c.max_iterations.unwrap_or(1),
                 ..Iterations::default()

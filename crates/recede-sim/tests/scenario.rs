@@ -2,6 +2,7 @@
 //! that name the file, the line and the key.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
+use recede::Controller;
 use recede_sim::scenario::Scenario;
 use recede_sim::sim::simulate;
 use recede_sim::SimError;
@@ -48,7 +49,14 @@ fn line_containing(src: &str, needle: &str) -> usize {
 
 #[test]
 fn shipped_scenarios_build_and_run() {
-    for name in ["pendulum-linear", "pendulum-constrained"] {
+    for name in [
+        "pendulum-linear",
+        "pendulum-constrained",
+        "pendulum-linear-basis",
+        "pendulum-swingup",
+        "pendulum-swingup-constrained",
+        "heli-q1",
+    ] {
         let path =
             Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../scenarios/{name}.toml"));
         let (sc, src) = Scenario::load(&path).unwrap();
@@ -60,7 +68,8 @@ fn shipped_scenarios_build_and_run() {
             2.0,
         )
         .unwrap();
-        assert_eq!(r.t.len(), 21, "{name}");
+        let ts = b.controller.dt();
+        assert_eq!(r.t.len(), (2.0 / ts).round() as usize + 1, "{name}");
         assert_eq!(r.failures, 0, "{name}");
     }
 }
@@ -132,4 +141,35 @@ fn crossed_limits_are_an_error() {
     );
     let e = error_of(&src).to_string();
     assert!(e.contains("bad.toml:") && e.contains("controller"), "{e}");
+}
+
+#[test]
+fn the_nonlinear_controller_takes_the_basis_key() {
+    let src = include_str!("../../../scenarios/pendulum-swingup.toml").replace(
+        "angle_outputs = [2]",
+        "angle_outputs = [2]\nbasis = { kind = \"legendre\", counts = 8 }",
+    );
+    let path = Path::new("swingup-basis.toml");
+    let sc = Scenario::parse(&src, path).unwrap();
+    let mut b = sc.build(&src, path).unwrap();
+    let r = simulate(
+        b.plant.as_mut(),
+        b.controller.as_mut(),
+        b.reference.as_ref(),
+        1.0,
+    )
+    .unwrap();
+    // 8 coefficients instead of 20 pulses: the plan is their expansion, so it
+    // is smooth; the run itself must simply work (1 s, 11 samples).
+    assert_eq!(r.t.len(), 11);
+    assert!(r.u.iter().all(|u| u[0].is_finite()));
+    // A count above the control horizon is an error naming the key.
+    let bad = src.replace("counts = 8", "counts = 30");
+    let sc = Scenario::parse(&bad, path).unwrap();
+    let e = sc
+        .build(&bad, path)
+        .err()
+        .expect("30 > m = 20 must be rejected")
+        .to_string();
+    assert!(e.contains("controller"), "{e}");
 }
