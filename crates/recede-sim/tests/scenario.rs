@@ -2,7 +2,6 @@
 //! that name the file, the line and the key.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-use recede::Controller;
 use recede_sim::scenario::Scenario;
 use recede_sim::sim::simulate;
 use recede_sim::SimError;
