@@ -279,3 +279,30 @@ fn recorded_sequences_round_trip_and_replay_on_every_backend() {
     let kkt = recede::qp::kkt_residuals(&p, s.solution(), s.multipliers());
     assert!(kkt.max() < 1e-8, "{kkt:?}");
 }
+
+#[test]
+fn plain_long_horizon_is_solved_through_the_least_squares_factor() {
+    // l = m = 80, plain predictions: cond(H) ~ 3e15, so the formed H is not
+    // positive definite in floating point, but M (cond ~ 5e7) is fine.
+    let mut mpc = constrained_pendulum_mpc(
+        80,
+        80,
+        Some(position_limits(6.0, false, Backend::Builtin)),
+        false,
+    )
+    .unwrap();
+    let h = mpc.formulation().h.clone();
+    let p = recede::qp::QpProblem::unconstrained(h.clone(), nalgebra::DVector::zeros(h.nrows()));
+    assert!(
+        DenseSolver::new(&p, DenseSettings::default()).is_err(),
+        "Cholesky of the formed H should fail here; if it no longer does, this test proves nothing"
+    );
+    let (xs, stats) = run_on_model(&mut mpc, [0.0, 0.0, 30.0 / DEG, 0.0], 60);
+    assert!(stats.iter().all(|s| s.status.is_solved()), "{stats:?}");
+    let worst = xs.iter().map(|x| x[0].abs()).fold(0.0, f64::max);
+    // Prediction = plant: the limit holds to the solver's feasibility
+    // tolerance, here scaled by |G| ~ 1e9 of the long-horizon rows.
+    assert!(worst <= 6.0 + 1e-5, "peak |x| = {worst}");
+    let last = xs.last().unwrap();
+    assert!(last[2].abs() < 0.05, "{last:?}");
+}

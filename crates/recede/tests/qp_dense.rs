@@ -369,3 +369,50 @@ fn make_solver_builds_the_compiled_backends() {
         }
     }
 }
+
+#[test]
+fn least_squares_factor_gives_the_same_solution_and_checks_h() {
+    use rand::Rng;
+    for seed in 0..40u64 {
+        let mut r = rng(seed);
+        let n = 2 + (seed as usize % 9);
+        // A least-squares cost: H = M'M with M tall and full rank.
+        let m = DMatrix::from_fn(n + 3, n, |_, _| r.random_range(-1.0..1.0));
+        let mut p = feasible(&mut r, n, 2 * n, 10.0, Shape::Generic);
+        p.h = m.transpose() * &m;
+        let mut a = DenseSolver::new(&p, DenseSettings::default()).unwrap();
+        let mut b = DenseSolver::from_least_squares(&p, &m, DenseSettings::default()).unwrap();
+        let (ia, ib) = (a.solve(), b.solve());
+        assert_eq!(ia.status, ib.status, "seed {seed}");
+        if ia.status.is_solved() {
+            // Both solve the same strictly convex QP; the factors differ only
+            // by round-off (cond(M)^2 = cond(H) <~ 1e4 here), so 1e-8.
+            for (x, y) in a.solution().iter().zip(b.solution()) {
+                assert!(
+                    (x - y).abs() <= 1e-8 * (1.0 + x.abs()),
+                    "seed {seed}: {x} vs {y}"
+                );
+            }
+            let k = kkt_residuals(&p, b.solution(), b.multipliers());
+            assert!(k.max() < 1e-9, "seed {seed}: {k:?}");
+        }
+    }
+    // H that is not M'M, a short M and a rank-deficient M are errors.
+    let p = small();
+    let n = p.n();
+    let wrong = DMatrix::identity(n + 1, n) * 3.0;
+    assert!(matches!(
+        DenseSolver::from_least_squares(&p, &wrong, DenseSettings::default()),
+        Err(MpcError::Weight { .. })
+    ));
+    let short = DMatrix::zeros(n - 1, n);
+    assert!(matches!(
+        DenseSolver::from_least_squares(&p, &short, DenseSettings::default()),
+        Err(MpcError::Dimension { .. })
+    ));
+    let mut flat = DMatrix::zeros(n + 2, n);
+    flat[(0, 0)] = 1.0;
+    let mut q = p.clone();
+    q.h = flat.transpose() * &flat;
+    assert!(DenseSolver::from_least_squares(&q, &flat, DenseSettings::default()).is_err());
+}

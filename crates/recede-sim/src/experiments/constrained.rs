@@ -433,9 +433,12 @@ pub fn table_4_3() -> Result<Experiment> {
         .thesis("size", json!([10, 20, 40]))
         .note(
             "cond(H) is computed as cond(M)^2 from the least-squares matrix M (H = M'M), because H formed in \
-             floating point is numerically singular beyond l = 60. For the same reason the built-in solver \
-             cannot factor the plain H at l = 80 and 160 (it reports H not positive definite), and Clarabel \
-             fails on QPs of the plain formulation at l = 40 and on all of them at 160; with pre-stabilised predictions every backend solves every QP.",
+             floating point is numerically singular beyond l = 60. The built-in solver never factorises \
+             the formed H: it takes the factor from the QR factorisation of M (condition sqrt(cond H)), \
+             so it solves the plain problem at l = 80; at l = 160 M itself is rank-deficient in double \
+             precision and only the pre-stabilised problem is solvable. Clarabel fails on QPs of the plain \
+             formulation at l <= 40 and on all of them at 160; with pre-stabilised predictions every \
+             backend solves every QP.",
         )
         .note(
             "Pre-stabilisation turns the input limits into general rows (U = Ux x + c), so the built-in \

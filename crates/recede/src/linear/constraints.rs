@@ -6,8 +6,8 @@ use super::cost::Formulation;
 use crate::check;
 use crate::error::{MpcError, Result};
 use crate::qp::{
-    make_solver, Backend, ConstraintKind, ConstraintRef, QpProblem, QpSolver, QpStatus, SoftRow,
-    SoftenedProblem,
+    make_solver, Backend, ConstraintKind, ConstraintRef, DenseSettings, DenseSolver, QpProblem,
+    QpSolver, QpStatus, SoftRow, SoftenedProblem,
 };
 use nalgebra::{DMatrix, DVector};
 
@@ -105,6 +105,23 @@ fn expand(v: &[f64], n: usize, fill: f64) -> Vec<f64> {
 fn tile(v: &[f64], n: usize, times: usize, fill: f64) -> DVector<f64> {
     let e = expand(v, n, fill);
     DVector::from_fn(n * times, |i, _| e[i % n])
+}
+
+/// The stage's solver: the built-in one from the least-squares matrix `M`
+/// (`H = M'M`), any other backend from the problem.
+fn make_stage_solver(
+    backend: Backend,
+    problem: &QpProblem,
+    m: &DMatrix<f64>,
+) -> Result<Box<dyn QpSolver>> {
+    match backend {
+        Backend::Builtin => Ok(Box::new(DenseSolver::from_least_squares(
+            problem,
+            m,
+            DenseSettings::default(),
+        )?)),
+        other => make_solver(other, problem),
+    }
 }
 
 /// What the last constrained solve did.
@@ -255,7 +272,10 @@ impl QpStage {
             lb: lb.clone(),
             ub: ub.clone(),
         };
-        let solver = make_solver(c.backend, &problem)?;
+        // The built-in solver factors H = M'M through the QR of M (condition
+        // sqrt(cond H)): the plain condensed QP of an unstable plant stays
+        // solvable at horizons where the formed H is numerically indefinite.
+        let solver = make_stage_solver(c.backend, &problem, &form.m)?;
         let soft = match c.soft_outputs {
             Some(p) if !out_rows.is_empty() => {
                 let rows: Vec<SoftRow> = (0..out_rows.len())
@@ -266,7 +286,16 @@ impl QpStage {
                     })
                     .collect();
                 let sp = SoftenedProblem::new(&problem, &rows)?;
-                let s = make_solver(c.backend, sp.problem())?;
+                // H_aug = blockdiag(H, diag(quadratic)) = M_aug' M_aug.
+                let ns = rows.len();
+                let mut m_aug = DMatrix::zeros(form.m.nrows() + ns, nz + ns);
+                m_aug
+                    .view_mut((0, 0), (form.m.nrows(), nz))
+                    .copy_from(&form.m);
+                for (k, r) in rows.iter().enumerate() {
+                    m_aug[(form.m.nrows() + k, nz + k)] = r.quadratic.sqrt();
+                }
+                let s = make_stage_solver(c.backend, sp.problem(), &m_aug)?;
                 Some((sp, s))
             }
             _ => None,

@@ -135,7 +135,46 @@ impl Factor {
                 l[jc * n + i] = 0.0;
             }
         }
-        // jinit = L^{-T}: upper triangular, column c solves L' x = e_c.
+        self.set_jinit();
+        self.reset();
+        Ok(())
+    }
+
+    /// Takes a given lower-triangular factor `L` of `H = L L'` (n x n
+    /// column-major; its strict upper triangle is ignored), e.g. `R'` of the
+    /// QR factorisation of a least-squares matrix `M` with `H = M'M`. That
+    /// factor has the condition number sqrt(cond H), where a Cholesky
+    /// factorisation of a formed `H` fails first. A diagonal entry at or below
+    /// `1e-14 max_k |L_kk|` (or not finite, or negative) is rejected.
+    pub(super) fn set_lower(&mut self, lower: &[f64]) -> Result<(), NotPositiveDefinite> {
+        let n = self.n;
+        let dmax = (0..n)
+            .map(|i| lower[i * n + i].abs())
+            .fold(0.0f64, f64::max);
+        let tiny = 1e-14 * dmax.max(f64::MIN_POSITIVE);
+        for jc in 0..n {
+            let d = lower[jc * n + jc];
+            if d.is_nan() || d <= tiny || !d.is_finite() {
+                return Err(NotPositiveDefinite {
+                    index: jc,
+                    pivot: d * d,
+                });
+            }
+        }
+        for jc in 0..n {
+            for i in 0..n {
+                self.lfac[jc * n + i] = if i >= jc { lower[jc * n + i] } else { 0.0 };
+            }
+        }
+        self.set_jinit();
+        self.reset();
+        Ok(())
+    }
+
+    /// `jinit = L^{-T}`: upper triangular, column c solves `L' x = e_c`.
+    fn set_jinit(&mut self) {
+        let n = self.n;
+        let l = &self.lfac;
         let ji = &mut self.jinit;
         ji.iter_mut().for_each(|v| *v = 0.0);
         for c in 0..n {
@@ -149,8 +188,6 @@ impl Factor {
                 ji[c * n + i] = s / l[i * n + i];
             }
         }
-        self.reset();
-        Ok(())
     }
 
     /// Empties the active set: `J = L^{-T}`, `q = 0`.

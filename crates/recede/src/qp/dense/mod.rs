@@ -167,6 +167,64 @@ impl DenseSolver {
     /// Those of [`QpProblem::validate`] and [`DenseSettings::validate`];
     /// [`MpcError::Weight`] if `H` is not symmetric or not positive definite.
     pub fn new(problem: &QpProblem, settings: DenseSettings) -> Result<Self> {
+        Self::build(problem, settings, None)
+    }
+
+    /// As [`DenseSolver::new`] for a Hessian given as `H = M'M` (a
+    /// least-squares cost `|M x - b|^2 / 2`, as condensed MPC is): the factor
+    /// comes from the QR factorisation of `M` and `H` is never factorised.
+    /// The factor's condition number is sqrt(cond H), so problems whose formed
+    /// `H` is numerically indefinite (the unstable pendulum at l = 80,
+    /// cond H ~ 3e15) are still solved. `problem.h` is used for the
+    /// objective and must be `M'M`.
+    ///
+    /// # Errors
+    /// Those of [`DenseSolver::new`]; [`MpcError::Dimension`] if `M` does not
+    /// have n columns and at least n rows; [`MpcError::Weight`] if `M` is
+    /// numerically rank-deficient or `problem.h` is not `M'M`.
+    pub fn from_least_squares(
+        problem: &QpProblem,
+        m: &DMatrix<f64>,
+        settings: DenseSettings,
+    ) -> Result<Self> {
+        let n = problem.n();
+        if m.ncols() != n || m.nrows() < n {
+            return Err(MpcError::dim(
+                "least-squares matrix M (columns; rows >= columns)",
+                n,
+                m.ncols(),
+            ));
+        }
+        check::finite_matrix("least-squares matrix M", m)?;
+        // H must be M'M: compare the diagonals (the squared column norms).
+        let scale = problem.h.diagonal().amax().max(f64::MIN_POSITIVE);
+        for j in 0..n {
+            let c = m.column(j).norm_squared();
+            if (c - problem.h[(j, j)]).abs() > 1e-8 * scale {
+                return Err(MpcError::Weight {
+                    what: "QP Hessian H".into(),
+                    required: "H = M'M for the least-squares factorisation".into(),
+                    reason: format!(
+                        "H[{j}][{j}] = {:e} but |M column {j}|^2 = {c:e}",
+                        problem.h[(j, j)]
+                    ),
+                });
+            }
+        }
+        let r = m.clone().qr().r();
+        // L = R' with a positive diagonal (flip the sign of rows of R).
+        let mut lower = vec![0.0; n * n];
+        for i in 0..n {
+            let sign = if r[(i, i)] < 0.0 { -1.0 } else { 1.0 };
+            for jc in i..n {
+                // L[jc, i] = sign * R[i, jc], stored column-major (column i).
+                lower[i * n + jc] = sign * r[(i, jc)];
+            }
+        }
+        Self::build(problem, settings, Some(&lower))
+    }
+
+    fn build(problem: &QpProblem, settings: DenseSettings, lower: Option<&[f64]>) -> Result<Self> {
         problem.validate()?;
         settings.validate()?;
         let (n, m) = (problem.n(), problem.m());
@@ -197,7 +255,7 @@ impl DenseSolver {
             },
             infeasibility: None,
         };
-        s.set_matrices(&problem.h, &problem.a)?;
+        s.set_matrices(&problem.h, &problem.a, lower)?;
         s.set_bounds(
             problem.lb.as_slice(),
             problem.ub.as_slice(),
@@ -259,8 +317,14 @@ impl DenseSolver {
         }
     }
 
-    /// Checks and copies `H`, `A`; refactorises. Leaves the solver unchanged on error.
-    fn set_matrices(&mut self, h: &DMatrix<f64>, a: &DMatrix<f64>) -> Result<()> {
+    /// Checks and copies `H`, `A`; refactorises (or takes the given
+    /// lower-triangular factor of `H`). Leaves the solver unchanged on error.
+    fn set_matrices(
+        &mut self,
+        h: &DMatrix<f64>,
+        a: &DMatrix<f64>,
+        lower: Option<&[f64]>,
+    ) -> Result<()> {
         let (n, m) = (self.n, self.m);
         check::shape("QP Hessian H", h, n, n)?;
         check::finite_matrix("QP Hessian H", h)?;
@@ -279,10 +343,22 @@ impl DenseSolver {
                 }
             }
         }
-        self.fac.factorize(hs).map_err(|e| MpcError::Weight {
+        match lower {
+            Some(l) => self.fac.set_lower(l),
+            None => self.fac.factorize(hs),
+        }
+        .map_err(|e| MpcError::Weight {
             what: "QP Hessian H".into(),
             required: "positive definite (the built-in solver needs it)".into(),
-            reason: format!("Cholesky pivot {} is {:e}", e.index, e.pivot),
+            reason: if lower.is_some() {
+                format!(
+                    "diagonal entry {} of the QR factor of M is {:e}: M is numerically rank-deficient",
+                    e.index,
+                    e.pivot.sqrt()
+                )
+            } else {
+                format!("Cholesky pivot {} is {:e}", e.index, e.pivot)
+            },
         })?;
         self.h.copy_from_slice(hs);
         let asl = a.as_slice();
@@ -391,7 +467,7 @@ impl QpSolver for DenseSolver {
     }
 
     fn update_matrices(&mut self, h: &DMatrix<f64>, a: &DMatrix<f64>) -> Result<()> {
-        self.set_matrices(h, a)?;
+        self.set_matrices(h, a, None)?;
         // the factorisation was reset to the empty set; rebuild the active one
         self.fac_active_lost();
         Ok(())
