@@ -135,8 +135,33 @@ enum BenchCommand {
     },
 }
 
-fn main() -> Result<()> {
-    let cli = Cli::parse();
+fn main() -> std::process::ExitCode {
+    match run_command(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", error_chain(&e));
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// The error and its causes, one per line; a cause whose text the message
+/// above already contains (our error types print their source) is left out.
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = e.to_string();
+    let mut last = out.clone();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !last.contains(&c) {
+            out.push_str("\n  caused by: ");
+            out.push_str(&c);
+        }
+        last = c;
+    }
+    out
+}
+
+fn run_command(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run {
             scenario,
@@ -220,5 +245,26 @@ fn main() -> Result<()> {
             }
             Ok(())
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_chain;
+    use anyhow::Context;
+
+    #[test]
+    fn causes_already_in_the_message_are_not_repeated() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
+        let e = anyhow::Error::from(recede_sim::SimError::io("/tmp/x.toml", io));
+        assert_eq!(error_chain(&e), "/tmp/x.toml: gone");
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
+        let e = Err::<(), _>(recede_sim::SimError::io("/tmp/r", io))
+            .context("writing the report")
+            .unwrap_err();
+        assert_eq!(
+            error_chain(&e),
+            "writing the report\n  caused by: /tmp/r: gone"
+        );
     }
 }
