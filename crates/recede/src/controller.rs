@@ -1,7 +1,7 @@
 //! The [`Controller`] trait shared by linear and nonlinear MPC.
 
 use crate::error::Result;
-use crate::qp::QpStatus;
+use crate::qp::{QpStatus, QpView};
 
 /// Statistics of one control computation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -85,7 +85,7 @@ pub trait Controller: Send {
 
     /// The QP of the last step, for controllers that solve one with fixed
     /// `H` and `A` (used to record QP sequences); `None` by default.
-    fn last_qp(&self) -> Option<crate::linear::QpView<'_>> {
+    fn last_qp(&self) -> Option<QpView<'_>> {
         None
     }
 }

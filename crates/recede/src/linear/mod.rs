@@ -11,5 +11,7 @@ pub mod cost;
 
 pub use condense::Prediction;
 pub use constraints::{Constraints, SoftPenalty};
-pub use controller::{LinearMpc, LinearMpcSettings, QpView};
+pub use controller::{LinearMpc, LinearMpcSettings};
+/// Re-exported from [`crate::qp`], where it lives (kept for downstream code).
+pub use crate::qp::QpView;
 pub use cost::{Formulation, Weights};

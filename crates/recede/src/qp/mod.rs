@@ -22,6 +22,7 @@ mod kkt;
 #[cfg(feature = "osqp")]
 pub mod osqp;
 pub mod soft;
+mod view;
 
 pub use backend::{make_solver, Backend};
 #[cfg(feature = "clarabel")]
@@ -31,6 +32,7 @@ pub use kkt::{kkt_residuals, KktResiduals};
 #[cfg(feature = "osqp")]
 pub use osqp::{OsqpSettings, OsqpSolver};
 pub use soft::{SoftRow, SoftenedProblem};
+pub use view::QpView;
 
 /// A dense QP, as plain data. Solvers are built from it and own copies.
 #[derive(Debug, Clone, PartialEq)]
