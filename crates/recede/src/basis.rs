@@ -351,10 +351,9 @@ impl Basis {
         let pinv = if orthonormal {
             matrix.transpose()
         } else {
-            crate::linear::cost::pinv(&matrix)?
+            crate::linalg::pinv_of("pseudoinverse of the basis matrix", &matrix)?
         };
-        let identity =
-            matrix.is_square() && matrix == DMatrix::identity(matrix.nrows(), matrix.ncols());
+        let identity = crate::linalg::is_identity(&matrix);
         let unit = |v: &mut dyn Iterator<Item = f64>| {
             let mut ones = 0;
             for x in v {

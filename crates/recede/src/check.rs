@@ -128,7 +128,7 @@ pub fn weight(what: &str, w: &DMatrix<f64>, n: usize, strict: bool) -> Result<()
     if n == 0 {
         return Ok(());
     }
-    let eig = w.clone().symmetric_eigen();
+    let eig = crate::linalg::symmetric_eigen(what, w.clone())?;
     let (mut min, mut max) = (f64::INFINITY, 0.0f64);
     for &e in eig.eigenvalues.iter() {
         min = min.min(e);

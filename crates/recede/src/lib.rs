@@ -17,7 +17,8 @@
 //! Modules: [`model`] (LTI models, ZOH, linearisation), [`linear`] (linear
 //! MPC), [`qp`] (QP solvers), [`analysis`] (poles, LQR, margins),
 //! [`basis`] (control-history bases), [`integrate`] (Euler, RK4, PC4),
-//! [`nonlinear`] (nonlinear MPC).
+//! [`nonlinear`] (nonlinear MPC), [`linalg`] (pseudoinverse, condition
+//! numbers, iteration-capped SVD and eigendecompositions).
 #![deny(missing_docs)]
 
 pub mod analysis;
@@ -26,6 +27,7 @@ pub mod check;
 pub mod controller;
 pub mod error;
 pub mod integrate;
+pub mod linalg;
 pub mod linear;
 pub mod model;
 pub mod nonlinear;

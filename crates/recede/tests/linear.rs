@@ -172,3 +172,34 @@ fn prestabilised_predictions_give_the_same_control_when_m_equals_l() {
     assert!((u1 - u2).abs() < 1e-8 * (1.0 + u1.abs()), "{u1} vs {u2}");
     assert!((pre.state_feedback() - k).amax() < 1e-8);
 }
+
+/// Issue 11: at Ts = 10 s (far beyond the pendulum's time constant of about
+/// 0.4 s) the condensed prediction matrices overflow (|A^40| ~ 1e400); the
+/// SVD of the pseudoinverse used to loop forever on them. `LinearMpc::new`
+/// must return promptly: an error that names the cause here.
+#[test]
+fn pendulum_at_ts_10_returns_an_error_instead_of_hanging() {
+    for ts in [10.0, 20.0, 40.0, 100.0] {
+        let model = pendulum_continuous().zoh(ts).unwrap();
+        let settings = LinearMpcSettings::new(40, Weights::diagonal(&[1.0; 4], &[1.0]));
+        match LinearMpc::new(model, settings) {
+            Err(e) => {
+                let msg = e.to_string();
+                assert!(matches!(e, MpcError::Numerical { .. }), "Ts = {ts}: {msg}");
+                assert!(msg.contains("sample time"), "Ts = {ts}: {msg}");
+            }
+            Ok(_) => panic!("Ts = {ts}: expected an overflow error"),
+        }
+    }
+    // Below the overflow the matrices are finite but span hundreds of
+    // decades: the iteration-capped SVD returns (a gain or an error), it
+    // never loops.
+    for ts in [1.0, 2.0, 3.0, 5.0, 7.0] {
+        let model = pendulum_continuous().zoh(ts).unwrap();
+        let settings = LinearMpcSettings::new(40, Weights::diagonal(&[1.0; 4], &[1.0]));
+        match LinearMpc::new(model, settings) {
+            Ok(_) | Err(MpcError::Numerical { .. }) => {}
+            Err(e) => panic!("Ts = {ts}: unexpected error {e}"),
+        }
+    }
+}

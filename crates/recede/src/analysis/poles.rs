@@ -1,18 +1,14 @@
 //! Open- and closed-loop poles: eigenvalues of `A` (3.65) and `A - B K` (3.66).
 
 use crate::check;
-use crate::error::{MpcError, Result};
+use crate::error::Result;
 use crate::model::LinearModel;
-use nalgebra::{Complex, DMatrix, Schur};
-
-/// Iteration limit of the real Schur decomposition (per eigenvalue it
-/// typically needs a handful of QR sweeps).
-const SCHUR_MAX_ITER: usize = 10_000;
+use nalgebra::{Complex, DMatrix};
 
 /// Eigenvalues of a real square matrix, sorted by real part and then by
 /// imaginary part (so a conjugate pair appears as `re - i im`, `re + i im`).
 ///
-/// Computed from the real Schur form (nalgebra's [`Schur`]); real eigenvalues
+/// Computed from the real Schur form ([`crate::linalg::schur`]); real eigenvalues
 /// have an imaginary part of exactly zero.
 ///
 /// ```
@@ -23,8 +19,8 @@ const SCHUR_MAX_ITER: usize = 10_000;
 /// ```
 ///
 /// # Errors
-/// [`MpcError::Dimension`] if `a` is not square, [`MpcError::NonFinite`] for
-/// NaN or infinite entries, [`MpcError::Numerical`] if the Schur iteration
+/// [`crate::MpcError::Dimension`] if `a` is not square, [`crate::MpcError::NonFinite`] for
+/// NaN or infinite entries, [`crate::MpcError::Numerical`] if the Schur iteration
 /// does not converge.
 pub fn poles(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>> {
     let n = a.nrows();
@@ -33,8 +29,7 @@ pub fn poles(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>> {
     if n == 0 {
         return Ok(Vec::new());
     }
-    let schur = Schur::try_new(a.clone(), f64::EPSILON, SCHUR_MAX_ITER)
-        .ok_or_else(|| MpcError::numerical("poles", "the Schur decomposition did not converge"))?;
+    let schur = crate::linalg::schur("poles (eigenvalues of A)", a.clone())?;
     let mut p: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
     sort_complex(&mut p);
     Ok(p)
@@ -45,8 +40,8 @@ pub fn poles(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>> {
 /// in [`poles`]. For unconstrained MPC, `K = K0 Psi`.
 ///
 /// # Errors
-/// [`MpcError::Dimension`] if `k` is not `nu x nx`, [`MpcError::NonFinite`],
-/// or [`MpcError::Numerical`] as in [`poles`].
+/// [`crate::MpcError::Dimension`] if `k` is not `nu x nx`, [`crate::MpcError::NonFinite`],
+/// or [`crate::MpcError::Numerical`] as in [`poles`].
 pub fn closed_loop_poles(model: &LinearModel, k: &DMatrix<f64>) -> Result<Vec<Complex<f64>>> {
     check::shape("K (feedback gain)", k, model.nu(), model.nx())?;
     check::finite_matrix("K (feedback gain)", k)?;
@@ -70,6 +65,7 @@ pub(crate) fn sort_complex(p: &mut [Complex<f64>]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::MpcError;
     use nalgebra::dmatrix;
 
     #[test]

@@ -400,8 +400,7 @@ fn sign_care(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMa
         .copy_from(&(-(z.view((0, 0), (n, n)) + &eye)));
     rhs.view_mut((n, 0), (n, n))
         .copy_from(&(-z.view((n, 0), (n, n))));
-    let x = lhs
-        .svd(true, true)
+    let x = crate::linalg::svd("lqr (sign function)", lhs, true, true)?
         .solve(&rhs, f64::EPSILON * nn as f64)
         .map_err(|e| MpcError::numerical("lqr (sign function)", e))?;
     if !all_finite(&x) {

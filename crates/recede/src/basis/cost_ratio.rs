@@ -268,8 +268,12 @@ impl CostOperators {
         let mut reduced = DMatrix::zeros(2 * m, n);
         reduced.view_mut((0, 0), (m, n)).copy_from(&(&theta * phi));
         reduced.view_mut((m, 0), (m, n)).copy_from(phi);
-        let k_full = pinv_matlab(full)?.columns(0, m).into_owned();
-        let k_basis = phi * pinv_matlab(reduced)?.columns(0, m);
+        let k_full = crate::linalg::pinv_of("cost-ratio least-squares matrix (full)", &full)?
+            .columns(0, m)
+            .into_owned();
+        let k_basis = phi
+            * crate::linalg::pinv_of("cost-ratio least-squares matrix (basis)", &reduced)?
+                .columns(0, m);
         Ok(CostOperators { k_full, k_basis })
     }
 
@@ -335,29 +339,4 @@ fn cost(k: &DMatrix<f64>, e: &[f64], u: &mut [f64]) -> f64 {
         j += (running - ei).powi(2) + ui * ui;
     }
     j
-}
-
-/// Pseudoinverse by SVD with MATLAB's default tolerance
-/// `max(size(A))·eps·norm(A)`: singular values at or below it are dropped.
-pub(crate) fn pinv_matlab(a: DMatrix<f64>) -> Result<DMatrix<f64>> {
-    let (rows, cols) = a.shape();
-    let svd = a.svd(true, true);
-    let smax = svd.singular_values.iter().cloned().fold(0.0, f64::max);
-    let tol = rows.max(cols) as f64 * f64::EPSILON * smax;
-    let (u, v_t) = match (&svd.u, &svd.v_t) {
-        (Some(u), Some(v_t)) => (u, v_t),
-        _ => {
-            return Err(MpcError::numerical(
-                "pseudoinverse",
-                "SVD did not return U and V",
-            ))
-        }
-    };
-    let mut pinv = DMatrix::zeros(cols, rows);
-    for (k, &s) in svd.singular_values.iter().enumerate() {
-        if s > tol {
-            pinv += (v_t.row(k).transpose() / s) * u.column(k).transpose();
-        }
-    }
-    Ok(pinv)
 }

@@ -42,7 +42,9 @@ impl Prediction {
     /// ```
     ///
     /// # Errors
-    /// [`MpcError::Setting`] if the model is continuous, `l == 0`, `m == 0` or `m > l`.
+    /// [`MpcError::Setting`] if the model is continuous, `l == 0`, `m == 0` or `m > l`;
+    /// [`MpcError::Numerical`] if the prediction overflows (`A^l` beyond the
+    /// double range: a sample time far beyond the plant's time constants).
     pub fn new(model: &LinearModel, horizon: usize, control_horizon: usize) -> Result<Self> {
         if model.dt.is_none() {
             return Err(MpcError::setting(
@@ -53,6 +55,12 @@ impl Prediction {
         check_horizons(horizon, control_horizon)?;
         let (psi, theta) = stack(&model.a, &model.b, &model.c, &model.d, horizon);
         let (_, phi) = stack(&model.a, &model.bd, &model.c, &model.dd, horizon);
+        check_overflow(
+            &model.a,
+            model.dt,
+            horizon,
+            &[("Psi", &psi), ("Theta", &theta), ("Phi", &phi)],
+        )?;
         let lambda = hold_matrix(model.nu(), horizon, control_horizon);
         let theta_lambda = &theta * &lambda;
         Ok(Prediction {
@@ -65,6 +73,44 @@ impl Prediction {
             theta_lambda,
         })
     }
+}
+
+/// Checks that the condensed matrices of the model with state matrix `a`
+/// over `l` steps are finite. An unstable `A` with spectral radius `rho`
+/// grows like `rho^l`; at a sample time far beyond the plant's time constants
+/// (the pendulum at Ts = 10 s: rho ~ 2e12, l = 40) that overflows, and every
+/// later factorisation would work on infinities.
+///
+/// # Errors
+/// [`MpcError::Numerical`] naming the matrix, the model (`nx`, `Ts`), its
+/// spectral radius and the likely cause.
+pub(crate) fn check_overflow(
+    a: &DMatrix<f64>,
+    dt: Option<f64>,
+    l: usize,
+    matrices: &[(&str, &DMatrix<f64>)],
+) -> Result<()> {
+    for (name, m) in matrices {
+        if let Some(k) = m.iter().position(|v| !v.is_finite()) {
+            let (i, j) = (k % m.nrows(), k / m.nrows());
+            let ts = dt.map_or_else(|| "?".to_string(), |t| format!("{t}"));
+            let rho = crate::analysis::spectral_radius(a)
+                .map_or_else(|_| "unknown".to_string(), |r| format!("{r:e}"));
+            return Err(MpcError::numerical(
+                format!(
+                    "prediction matrix {name} of the discrete model (nx = {}, Ts = {ts} s)",
+                    a.nrows()
+                ),
+                format!(
+                    "entry ({i}, {j}) overflows over l = {l} steps (spectral radius of A is {rho}, \
+                     so A^l leaves the double range): the sample time is likely far beyond the \
+                     plant's time constants; shorten the sample time or the horizon, or \
+                     pre-stabilise the predictions"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Checks `1 <= m <= l`.

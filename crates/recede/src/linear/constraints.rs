@@ -213,8 +213,7 @@ impl QpStage {
         let nu = form.gu.nrows() / m;
         c.validate(nu, ny)?;
         let plain = form.is_plain();
-        let gu_identity =
-            form.gu.is_square() && form.gu == DMatrix::identity(form.gu.nrows(), form.gu.ncols());
+        let gu_identity = crate::linalg::is_identity(&form.gu);
         let y_lo = tile(&c.y_min, ny, l, f64::NEG_INFINITY);
         let y_hi = tile(&c.y_max, ny, l, f64::INFINITY);
         let u_lo = tile(&c.u_min, nu, m, f64::NEG_INFINITY);

@@ -3,13 +3,14 @@
 
 use super::condense::{stack, Prediction};
 use super::constraints::{Constraints, QpStage};
-use super::cost::{pinv, Formulation, Weights};
+use super::cost::{Formulation, Weights};
 use crate::basis::{Basis, BasisSpec};
 use crate::check;
 use crate::controller::{ControlOutput, Controller, SolveStats};
-use crate::qp::QpView;
 use crate::error::{MpcError, Result};
+use crate::linalg::{block_diag, pinv_of};
 use crate::model::LinearModel;
+use crate::qp::QpView;
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
 
@@ -516,7 +517,7 @@ fn basis_error(e: MpcError) -> MpcError {
 }
 
 fn unconstrained_gains(form: &Formulation) -> Result<Gains> {
-    let p = pinv(&form.m)?;
+    let p = pinv_of("least-squares matrix M of the unconstrained gain", &form.m)?;
     Ok(Gains {
         ke: &p * &form.be,
         kx: &p * &form.bx,
@@ -540,6 +541,15 @@ fn prestabilized(
     let acl = &model.a - &model.b * k;
     let ccl = &model.c - &model.d * k;
     let (psi, theta) = stack(&acl, &model.b, &ccl, &model.d, l);
+    super::condense::check_overflow(
+        &acl,
+        model.dt,
+        l,
+        &[
+            ("Psi (pre-stabilised)", &psi),
+            ("Theta (pre-stabilised)", &theta),
+        ],
+    )?;
     let lambda = super::condense::hold_matrix(nu, l, m);
     let g = &theta * &lambda;
     // State predictions over the first m steps.
@@ -550,7 +560,7 @@ fn prestabilized(
         &DMatrix::zeros(nx, nu),
         m,
     );
-    let kbar = super::cost::block_diag(k, m, None);
+    let kbar = block_diag(k, m, None);
     let lam_m = super::condense::hold_matrix(nu, m, m);
     let gu = &lam_m - &kbar * &theta_x * &lam_m;
     let ux = -(&kbar * &psi_x);

@@ -22,8 +22,11 @@
 //! (half of 3.26, same minimiser).
 
 use crate::check;
-use crate::error::{MpcError, Result};
+use crate::error::Result;
 use nalgebra::DMatrix;
+
+/// Re-exported from [`crate::linalg`], where they live (kept for downstream code).
+pub use crate::linalg::{block_diag, condition_number, pinv, sqrt_psd};
 
 /// Weights of the MPC cost, per stage.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,37 +86,6 @@ impl Weights {
     }
 }
 
-/// Symmetric square root of a symmetric positive semi-definite matrix
-/// (elementwise for diagonal matrices, as SPEC 2 notes).
-pub fn sqrt_psd(w: &DMatrix<f64>) -> DMatrix<f64> {
-    let n = w.nrows();
-    let diagonal = (0..n).all(|i| (0..n).all(|j| i == j || w[(i, j)] == 0.0));
-    if diagonal {
-        return DMatrix::from_fn(n, n, |i, j| {
-            if i == j {
-                w[(i, i)].max(0.0).sqrt()
-            } else {
-                0.0
-            }
-        });
-    }
-    let eig = w.clone().symmetric_eigen();
-    let d = eig.eigenvalues.map(|e| e.max(0.0).sqrt());
-    &eig.eigenvectors * DMatrix::from_diagonal(&d) * eig.eigenvectors.transpose()
-}
-
-/// Block-diagonal stack of `n` copies of `w` (the last replaced by `last`, of
-/// the same shape); `w` may be rectangular.
-pub fn block_diag(w: &DMatrix<f64>, n: usize, last: Option<&DMatrix<f64>>) -> DMatrix<f64> {
-    let (r, c) = w.shape();
-    let mut out = DMatrix::zeros(n * r, n * c);
-    for i in 0..n {
-        let b = if i + 1 == n { last.unwrap_or(w) } else { w };
-        out.view_mut((i * r, i * c), (r, c)).copy_from(b);
-    }
-    out
-}
-
 /// The least-squares form of the cost for a given parametrisation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Formulation {
@@ -158,12 +130,9 @@ impl Formulation {
         check::shape("Gu (control parametrisation)", &gu, m * nu, nz)?;
         check::shape("Ux (state-to-control map)", &ux, m * nu, nx)?;
         weights.validate(ny, nu)?;
-        let sq = block_diag(
-            &sqrt_psd(&weights.q),
-            l,
-            weights.q_terminal.as_ref().map(sqrt_psd).as_ref(),
-        );
-        let sr_stage = sqrt_psd(&weights.r);
+        let sq_last = weights.q_terminal.as_ref().map(sqrt_psd).transpose()?;
+        let sq = block_diag(&sqrt_psd(&weights.q)?, l, sq_last.as_ref());
+        let sr_stage = sqrt_psd(&weights.r)?;
         let mut sr = block_diag(&sr_stage, m, None);
         if weights.scale_held_control && l > m {
             let f = ((l - m + 1) as f64).sqrt();
@@ -184,7 +153,7 @@ impl Formulation {
         bx.view_mut((l * ny, 0), (m * nu, nx))
             .copy_from(&(-(&sr * &ux)));
         if let Some(s) = &weights.s {
-            let ss = block_diag(&sqrt_psd(s), m, None);
+            let ss = block_diag(&sqrt_psd(s)?, m, None);
             let gamma = super::condense::difference_matrix(nu, m);
             let r0 = l * ny + m * nu;
             mm.view_mut((r0, 0), (m * nu, nz))
@@ -215,64 +184,13 @@ impl Formulation {
 
     /// True when `U = z` (no basis, no pre-stabilisation).
     pub fn is_plain(&self) -> bool {
-        self.gu.is_square()
-            && self.ux.iter().all(|&v| v == 0.0)
-            && self.gu == DMatrix::identity(self.gu.nrows(), self.gu.ncols())
-    }
-}
-
-/// Moore-Penrose pseudoinverse by SVD with MATLAB's default tolerance
-/// `max(rows, cols) · eps · sigma_max` (the minimum-norm least-squares solver
-/// of SPEC 2; `H` is never inverted).
-///
-/// # Errors
-/// [`MpcError::Numerical`] if the SVD does not converge.
-pub fn pinv(m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
-    let (r, c) = m.shape();
-    if r == 0 || c == 0 {
-        return Ok(DMatrix::zeros(c, r));
-    }
-    let svd = m.clone().svd(true, true);
-    let smax = svd.singular_values.max();
-    let tol = r.max(c) as f64 * f64::EPSILON * smax;
-    svd.pseudo_inverse(tol)
-        .map_err(|e| MpcError::numerical("pseudoinverse (SVD)", e.to_string()))
-}
-
-/// 2-norm condition number `sigma_max / sigma_min` of a matrix (infinite when
-/// singular), e.g. of the QP Hessian.
-pub fn condition_number(m: &DMatrix<f64>) -> f64 {
-    if m.is_empty() {
-        return 1.0;
-    }
-    let s = m.clone().singular_values();
-    let (max, min) = (s.max(), s.min());
-    if min > 0.0 {
-        max / min
-    } else {
-        f64::INFINITY
+        self.ux.iter().all(|&v| v == 0.0) && crate::linalg::is_identity(&self.gu)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::dmatrix;
-
-    #[test]
-    fn sqrt_of_full_matrix_squares_back() {
-        let w = dmatrix![4.0, 1.0; 1.0, 3.0];
-        let s = sqrt_psd(&w);
-        assert!((&s * &s - &w).amax() < 1e-12);
-    }
-
-    #[test]
-    fn pinv_is_minimum_norm() {
-        // x1 + x2 = 2 has minimum-norm solution [1, 1].
-        let p = pinv(&dmatrix![1.0, 1.0]).unwrap();
-        let x = p * dmatrix![2.0];
-        assert!((x[0] - 1.0).abs() < 1e-14 && (x[1] - 1.0).abs() < 1e-14);
-    }
 
     #[test]
     fn negative_weight_is_an_error() {

@@ -9,9 +9,9 @@ pub mod constraints;
 pub mod controller;
 pub mod cost;
 
+/// Re-exported from [`crate::qp`], where it lives (kept for downstream code).
+pub use crate::qp::QpView;
 pub use condense::Prediction;
 pub use constraints::{Constraints, SoftPenalty};
 pub use controller::{LinearMpc, LinearMpcSettings};
-/// Re-exported from [`crate::qp`], where it lives (kept for downstream code).
-pub use crate::qp::QpView;
 pub use cost::{Formulation, Weights};

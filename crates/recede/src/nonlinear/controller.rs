@@ -9,8 +9,9 @@ use crate::basis::Basis;
 use crate::check;
 use crate::controller::{ControlOutput, Controller, SolveStats};
 use crate::error::{MpcError, Result};
+use crate::linalg::sqrt_psd;
 use crate::linear::constraints::{QpOutcome, QpStage};
-use crate::linear::cost::{sqrt_psd, Formulation, Weights};
+use crate::linear::cost::{Formulation, Weights};
 use crate::qp::QpStatus;
 use nalgebra::{DMatrix, DVector};
 use std::f64::consts::PI;
@@ -292,7 +293,7 @@ impl<S> Work<S> {
             Some(spec) => Basis::new(spec, m, nu)?.matrix().clone(),
             None => DMatrix::identity(m * nu, m * nu),
         };
-        let pulses = dirs.is_square() && dirs == DMatrix::identity(m * nu, m * nu);
+        let pulses = crate::linalg::is_identity(&dirs);
         let nz = dirs.ncols();
         // G is a placeholder of ones until the first linearisation, so that
         // the QP keeps every bounded output row (see QpStage::update_matrices).
@@ -308,11 +309,11 @@ impl<S> Work<S> {
             Some(c) => Some(QpStage::new(&form, c, l, m, settings.applied)?),
             None => None,
         };
-        let sq = sqrt_psd(&weights.q);
-        let sq_last = weights
-            .q_terminal
-            .as_ref()
-            .map_or_else(|| sq.clone(), sqrt_psd);
+        let sq = sqrt_psd(&weights.q)?;
+        let sq_last = match &weights.q_terminal {
+            Some(qt) => sqrt_psd(qt)?,
+            None => sq.clone(),
+        };
         let central = settings.sensitivity == Sensitivity::Central;
         let lanes = (0..nz)
             .map(|_| Lane::new(model, settings.integrator, l, central))

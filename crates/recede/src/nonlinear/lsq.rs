@@ -7,7 +7,7 @@
 //! the minimum-norm solution of SPEC 2 (that fallback allocates).
 
 use crate::error::Result;
-use crate::linear::cost::pinv;
+use crate::linalg::pinv_of;
 use nalgebra::{DMatrix, DVector};
 
 /// Workspace of [`LeastSquares::solve`] for a fixed shape.
@@ -76,7 +76,7 @@ impl LeastSquares {
         let dmax = self.diag.amax();
         let tol = rows.max(cols) as f64 * f64::EPSILON * dmax;
         if dmax == 0.0 || self.diag.iter().any(|d| d.abs() <= tol) {
-            let p = pinv(m)?;
+            let p = pinv_of("least-squares matrix M (rank-deficient fallback)", m)?;
             z.gemv(1.0, &p, b, 0.0);
             return Ok(());
         }
@@ -107,7 +107,7 @@ mod tests {
         let mut ls = LeastSquares::new(7, 3);
         let mut z = DVector::zeros(3);
         ls.solve(&m, &b, &mut z).unwrap();
-        let want = pinv(&m).unwrap() * &b;
+        let want = crate::linalg::pinv(&m).unwrap() * &b;
         assert!((&z - &want).amax() < 1e-12, "{z} vs {want}");
     }
 
