@@ -166,6 +166,38 @@ pub fn condition_number(m: &DMatrix<f64>) -> f64 {
     try_condition_number(m).unwrap_or(f64::NAN)
 }
 
+/// Householder QR in place: `a` (rows x cols, column-major, `rows >= cols`)
+/// is overwritten by the reflectors below the diagonal and the strict upper
+/// triangle of `R` above it; `diag` (cols) receives the diagonal of `R`.
+/// Column k is reflected onto `-sign(a_kk) |a_k:| e_k`; a zero column gives
+/// a zero diagonal entry (the caller decides what rank deficiency means).
+/// `Q` is not formed; nothing is allocated.
+pub(crate) fn householder_r(a: &mut [f64], rows: usize, cols: usize, diag: &mut [f64]) {
+    debug_assert!(rows >= cols && a.len() == rows * cols && diag.len() == cols);
+    for k in 0..cols {
+        let (head, tail) = a.split_at_mut((k + 1) * rows);
+        let v = &mut head[k * rows + k..];
+        let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if norm == 0.0 {
+            diag[k] = 0.0;
+            continue;
+        }
+        let alpha = if v[0] > 0.0 { -norm } else { norm };
+        // v = a_k: - alpha e_k in place; v'v = 2 norm (norm + |a_kk|).
+        v[0] -= alpha;
+        let vtv: f64 = v.iter().map(|x| x * x).sum();
+        for j in 0..cols - k - 1 {
+            let col = &mut tail[j * rows + k..(j + 1) * rows];
+            let s: f64 = v.iter().zip(col.iter()).map(|(p, q)| p * q).sum();
+            let f = 2.0 * s / vtv;
+            for (c, p) in col.iter_mut().zip(v.iter()) {
+                *c -= f * p;
+            }
+        }
+        diag[k] = alpha;
+    }
+}
+
 /// True if `m` is a square identity matrix.
 pub fn is_identity(m: &DMatrix<f64>) -> bool {
     m.is_square()
@@ -272,6 +304,30 @@ mod tests {
             assert!(symmetric_eigen("w", m.clone()).is_err());
             assert!(schur("a", m.clone()).is_err());
             assert!(condition_number(&m).is_nan());
+        }
+    }
+
+    #[test]
+    fn householder_r_gives_the_triangular_factor_of_m() {
+        // R'R = M'M (the Gram matrix), to round-off of O(1) entries.
+        let (rows, cols) = (7, 4);
+        let m = DMatrix::from_fn(rows, cols, |i, j| {
+            ((i * cols + j) as f64 * 0.61).cos() + (i == j) as u8 as f64
+        });
+        let mut a = m.as_slice().to_vec();
+        let mut d = vec![0.0; cols];
+        householder_r(&mut a, rows, cols, &mut d);
+        let r = DMatrix::from_fn(cols, cols, |i, j| match i.cmp(&j) {
+            std::cmp::Ordering::Equal => d[i],
+            std::cmp::Ordering::Less => a[j * rows + i],
+            std::cmp::Ordering::Greater => 0.0,
+        });
+        let gram = m.transpose() * &m;
+        assert!((r.transpose() * &r - gram).amax() < 1e-12);
+        // The same |diagonal| as nalgebra's QR (R is unique up to row signs).
+        let rn = m.qr().r();
+        for i in 0..cols {
+            assert!((rn[(i, i)].abs() - d[i].abs()).abs() < 1e-12);
         }
     }
 

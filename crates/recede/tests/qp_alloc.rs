@@ -1,5 +1,6 @@
 //! A solve of the built-in QP solver does not allocate: a counting global
-//! allocator around `update_linear`, `update_bounds` and `solve`.
+//! allocator around `update_linear`, `update_bounds`, `update_least_squares`
+//! and `solve`.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 #![allow(unsafe_code)] // the counting GlobalAlloc impl is unsafe by definition
 
@@ -41,7 +42,18 @@ fn update_and_solve_do_not_allocate() {
         )
         .expect("valid");
         let mut inf = DenseSolver::new(&infeasible, DenseSettings::default()).expect("valid");
+        // A least-squares solver (H = M'M with M = L' of the Cholesky factor)
+        // updated in place to q's matrices through update_least_squares.
+        let mp = p.h.clone().cholesky().expect("spd").l().transpose();
+        let mq = q.h.clone().cholesky().expect("spd").l().transpose();
+        let mut ls =
+            DenseSolver::from_least_squares(&p, &mp, DenseSettings::default()).expect("valid");
+        total_iters += ls.solve().iterations;
         let before = counting_alloc::this_thread();
+        ls.update_least_squares(&mq, &q.h, &q.a).expect("ok");
+        ls.update_linear(&f2).expect("ok");
+        ls.update_bounds(&lb, &ub, &bl, &bu).expect("ok");
+        total_iters += ls.solve().iterations;
         total_iters += s.solve().iterations;
         s.update_linear(&f2).expect("ok");
         s.update_bounds(&lb, &ub, &bl, &bu).expect("ok");

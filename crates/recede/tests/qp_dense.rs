@@ -416,3 +416,134 @@ fn least_squares_factor_gives_the_same_solution_and_checks_h() {
     q.h = flat.transpose() * &flat;
     assert!(DenseSolver::from_least_squares(&q, &flat, DenseSettings::default()).is_err());
 }
+
+/// `M = U diag(s) V'` with `s` log-spaced from 1 down to `1 / cond`.
+fn ill_conditioned_m(
+    r: &mut rand_chacha::ChaCha8Rng,
+    rows: usize,
+    n: usize,
+    cond: f64,
+) -> DMatrix<f64> {
+    use rand::Rng;
+    let u = DMatrix::from_fn(rows, n, |_, _| r.random_range(-1.0..1.0))
+        .qr()
+        .q();
+    let v = DMatrix::from_fn(n, n, |_, _| r.random_range(-1.0..1.0))
+        .qr()
+        .q();
+    let s = DVector::from_fn(n, |i, _| cond.powf(-(i as f64) / (n - 1) as f64));
+    u * DMatrix::from_diagonal(&s) * v.transpose()
+}
+
+#[test]
+fn update_least_squares_solves_where_cholesky_of_the_formed_h_fails() {
+    use rand::Rng;
+    let (n, rows) = (8, 14);
+    let cond_m = 2e8;
+    let (mut worst, mut cholesky_failed) = (0.0f64, 0);
+    for seed in 0..20u64 {
+        let mut r = rng(100 + seed);
+        // Built from a well-conditioned M0, then updated to M1 with
+        // cond(M1) = 2e8, cond(H1) = cond(M1)^2 = 4e16.
+        let m0 = DMatrix::from_fn(rows, n, |i, j| {
+            r.random_range(-1.0..1.0) + (i == j) as u8 as f64
+        });
+        let mut p0 = feasible(&mut r, n, 2 * n, 10.0, Shape::Generic);
+        p0.h = m0.transpose() * &m0;
+        let mut s = DenseSolver::from_least_squares(&p0, &m0, DenseSettings::default()).unwrap();
+        assert!(s.solve().status.is_solved());
+        let m1 = ill_conditioned_m(&mut r, rows, n, cond_m);
+        let h1 = m1.transpose() * &m1;
+        let h1 = (&h1 + h1.transpose()) * 0.5;
+        let mut p1 = feasible(&mut r, n, 2 * n, 10.0, Shape::Generic);
+        p1.h = h1.clone();
+        // A least-squares cost |M1 x - b|^2 / 2 (f = -M1'b, as in MPC): its
+        // minimiser M1^+ b is determined to cond(M1), not cond(H1).
+        let b = DVector::from_fn(rows, |_, _| 10.0 * r.random_range(-1.0..1.0));
+        p1.f = -(m1.transpose() * &b);
+        if DenseSolver::new(&p1, DenseSettings::default()).is_err() {
+            cholesky_failed += 1;
+        }
+        s.update_least_squares(&m1, &h1, &p1.a).unwrap();
+        s.update_linear(p1.f.as_slice()).unwrap();
+        s.update_bounds(
+            p1.lb.as_slice(),
+            p1.ub.as_slice(),
+            p1.bl.as_slice(),
+            p1.bu.as_slice(),
+        )
+        .unwrap();
+        let info = s.solve();
+        assert!(info.status.is_solved(), "seed {seed}: {info:?}");
+        // Primal and dual feasibility and complementarity from the residual
+        // function; stationarity in the least-squares form
+        // M'(M x) + f + A'y_r + y_b (a product with the formed H carries
+        // round-off eps·|H|·|x| that says more about H than about x). The
+        // factor has the condition of M, so the accuracy is ~cond(M)·eps =
+        // 4e-8 relative; 2e-7 leaves a factor of 5.
+        let k = kkt_residuals(&p1, s.solution(), s.multipliers());
+        assert!(
+            k.primal.max(k.dual).max(k.complementarity) < 1e-9,
+            "seed {seed}: {k:?}"
+        );
+        let x = DVector::from_column_slice(s.solution());
+        let y = s.multipliers();
+        let mtmx = m1.transpose() * (&m1 * &x);
+        let aty = p1.a.transpose() * DVector::from_column_slice(&y[n..]);
+        let yb = DVector::from_column_slice(&y[..n]);
+        let g = &mtmx + &p1.f + &aty + &yb;
+        let scale = 1f64
+            .max(mtmx.amax())
+            .max(p1.f.amax())
+            .max(aty.amax())
+            .max(yb.amax());
+        let stat = g.amax() / scale;
+        worst = worst.max(stat);
+        assert!(stat < 2e-7, "seed {seed}: stationarity {stat:e}");
+        // Clarabel (interior point, tolerance 1e-10) on the formed problem:
+        // the optimal objectives agree to the same cond(M)·eps accuracy.
+        let mut c = recede::qp::ClarabelSolver::new(
+            &p1,
+            recede::qp::ClarabelSettings {
+                tol: 1e-10,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let ci = c.solve();
+        assert!(ci.status.is_solved(), "seed {seed}: Clarabel {ci:?}");
+        let scale = 1.0 + info.objective.abs().max(ci.objective.abs());
+        assert!(
+            (info.objective - ci.objective).abs() < 2e-7 * scale,
+            "seed {seed}: {} vs {}",
+            info.objective,
+            ci.objective
+        );
+    }
+    eprintln!(
+        "update_least_squares: worst relative stationarity {worst:e}; Cholesky of the formed H failed in {cholesky_failed}/20"
+    );
+    assert!(
+        cholesky_failed >= 15,
+        "Cholesky of the formed H should fail on most seeds ({cholesky_failed}/20); otherwise this test proves little"
+    );
+    // Errors: wrong shape, H that is not M'M; the solver stays usable.
+    let mut r = rng(7);
+    let m0 = DMatrix::from_fn(rows, n, |i, j| {
+        r.random_range(-1.0..1.0) + (i == j) as u8 as f64
+    });
+    let mut p0 = feasible(&mut r, n, 2 * n, 10.0, Shape::Generic);
+    p0.h = m0.transpose() * &m0;
+    let mut s = DenseSolver::from_least_squares(&p0, &m0, DenseSettings::default()).unwrap();
+    let short = DMatrix::zeros(n - 1, n);
+    assert!(matches!(
+        s.update_least_squares(&short, &p0.h, &p0.a),
+        Err(MpcError::Dimension { .. })
+    ));
+    let wrong = &p0.h * 2.0;
+    assert!(matches!(
+        s.update_least_squares(&m0, &wrong, &p0.a),
+        Err(MpcError::Weight { .. })
+    ));
+    assert!(s.solve().status.is_solved());
+}

@@ -140,7 +140,9 @@ pub struct QpOutcome {
 /// The QP of a constrained controller, with its workspace.
 pub(crate) struct QpStage {
     solver: Box<dyn QpSolver>,
-    soft: Option<(SoftenedProblem, Box<dyn QpSolver>)>,
+    /// The softened problem, its solver and its least-squares matrix
+    /// `M_aug = [M 0; 0 diag(sqrt(quadratic))]` (`H_aug = M_aug' M_aug`).
+    soft: Option<(SoftenedProblem, Box<dyn QpSolver>, DMatrix<f64>)>,
     /// `f = fe E + fx x + fu u(k-1)`.
     fe: DMatrix<f64>,
     fx: DMatrix<f64>,
@@ -295,7 +297,7 @@ impl QpStage {
                     m_aug[(form.m.nrows() + k, nz + k)] = r.quadratic.sqrt();
                 }
                 let s = make_stage_solver(c.backend, sp.problem(), &m_aug)?;
-                Some((sp, s))
+                Some((sp, s, m_aug))
             }
             _ => None,
         };
@@ -311,7 +313,7 @@ impl QpStage {
         let rate_pos = position(&rate_rows, m * nu, out_rows.len() + in_rows.len());
         let n_out = out_rows.len();
         // The softened problem has the slacks after the n hard variables.
-        let z_len = soft.as_ref().map_or(0, |(sp, _)| sp.problem().n());
+        let z_len = soft.as_ref().map_or(0, |(sp, _, _)| sp.problem().n());
         Ok(QpStage {
             solver,
             soft,
@@ -358,6 +360,12 @@ impl QpStage {
         (&self.h, &self.a)
     }
 
+    /// The solver of the hard QP (tests read its solution and multipliers).
+    #[cfg(test)]
+    pub(crate) fn solver(&self) -> &dyn QpSolver {
+        self.solver.as_ref()
+    }
+
     /// The backend's name.
     pub(crate) fn backend(&self) -> &'static str {
         self.solver.name()
@@ -378,7 +386,8 @@ impl QpStage {
     /// Takes new `G` and `M` (and `H`) of `form` (same shapes and `Gu` as at
     /// construction; nonlinear MPC, whose sensitivities change every step):
     /// rebuilds `H`, the output rows of `A` and the maps to `f` in place and
-    /// refactorises the solvers. Output rows are those bounded at
+    /// refactorises the solvers (the built-in one from the QR of `M`, so the
+    /// formed `H` is never factorised). Output rows are those bounded at
     /// construction; a row of `G` that is zero in a step is left out of that
     /// step by [`QpStage::solve`]. Does not allocate.
     pub(crate) fn update_matrices(&mut self, form: &Formulation) -> Result<()> {
@@ -389,11 +398,16 @@ impl QpStage {
         self.fe.gemm_tr(-1.0, &form.m, &form.be, 0.0);
         self.fx.gemm_tr(-1.0, &form.m, &form.bx, 0.0);
         self.fu.gemm_tr(-1.0, &form.m, &form.bu, 0.0);
-        self.solver.update_matrices(&self.h, &self.a)?;
-        if let Some((sp, s)) = &mut self.soft {
+        // The built-in solver refactorises from the QR of M, not from H.
+        self.solver
+            .update_least_squares(&form.m, &self.h, &self.a)?;
+        if let Some((sp, s, m_aug)) = &mut self.soft {
             sp.update_matrices(&self.h, &self.a)?;
+            m_aug
+                .view_mut((0, 0), (form.m.nrows(), form.m.ncols()))
+                .copy_from(&form.m);
             let p = sp.problem();
-            s.update_matrices(&p.h, &p.a)?;
+            s.update_least_squares(m_aug, &p.h, &p.a)?;
         }
         Ok(())
     }
@@ -513,7 +527,7 @@ impl QpStage {
             return Ok(out);
         }
         if info.status == QpStatus::Infeasible {
-            if let Some((sp, s)) = &mut self.soft {
+            if let Some((sp, s, _)) = &mut self.soft {
                 sp.update_linear(self.f.as_slice())?;
                 sp.update_bounds(
                     self.lb.as_slice(),

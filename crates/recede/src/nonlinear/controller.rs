@@ -206,6 +206,18 @@ impl<M: PredictionModel, P: DisturbancePreview> NonlinearMpc<M, P> {
         self.w.last_cost
     }
 
+    /// The QP stage of the constrained controller (tests check its KKT conditions).
+    #[cfg(test)]
+    pub(crate) fn qp_stage(&self) -> Option<&QpStage> {
+        self.w.qp.as_ref()
+    }
+
+    /// The least-squares form of the last linearisation.
+    #[cfg(test)]
+    pub(crate) fn formulation(&self) -> &Formulation {
+        &self.w.form
+    }
+
     /// Sets the previous control `u(k-1)` used by the move penalty.
     ///
     /// # Errors

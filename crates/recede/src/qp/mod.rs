@@ -164,6 +164,26 @@ pub trait QpSolver: Send {
     /// [`crate::MpcError::Weight`] if the new `H` is not positive definite where required.
     fn update_matrices(&mut self, h: &DMatrix<f64>, a: &DMatrix<f64>) -> Result<()>;
 
+    /// Replaces `H = M'M` and `A` given the least-squares matrix `M` too (a
+    /// cost `|M x - b|^2 / 2`, as condensed MPC is). Solvers that factorise
+    /// `H` (the built-in one) refactorise from the QR of `M`, whose condition
+    /// number is sqrt(cond H), and use `h` only for the objective; the default
+    /// passes `h` and `a` to [`QpSolver::update_matrices`].
+    ///
+    /// # Errors
+    /// As [`QpSolver::update_matrices`]; the built-in solver also rejects an
+    /// `M` of the wrong shape, a numerically rank-deficient `M` or an `h` that
+    /// is not `M'M`.
+    fn update_least_squares(
+        &mut self,
+        m: &DMatrix<f64>,
+        h: &DMatrix<f64>,
+        a: &DMatrix<f64>,
+    ) -> Result<()> {
+        let _ = m;
+        self.update_matrices(h, a)
+    }
+
     /// Supplies a primal starting point for the next solve (e.g. the shifted
     /// previous solution). Solvers that cannot use it ignore it.
     fn warm_start(&mut self, x: &[f64]);
