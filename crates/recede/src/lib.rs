@@ -30,6 +30,7 @@ pub mod integrate;
 pub mod linalg;
 pub mod linear;
 pub mod model;
+mod mpc_common;
 pub mod nonlinear;
 pub mod qp;
 

@@ -113,22 +113,8 @@ pub(crate) fn check_overflow(
     Ok(())
 }
 
-/// Checks `1 <= m <= l`.
-///
-/// # Errors
-/// [`MpcError::Setting`] naming `horizon` or `control_horizon`.
-pub fn check_horizons(horizon: usize, control_horizon: usize) -> Result<()> {
-    if horizon == 0 {
-        return Err(MpcError::setting("horizon", "must be at least 1"));
-    }
-    if control_horizon == 0 || control_horizon > horizon {
-        return Err(MpcError::setting(
-            "control_horizon",
-            format!("must be in 1..={horizon} (the horizon), got {control_horizon}"),
-        ));
-    }
-    Ok(())
-}
+/// Re-exported from the controllers' shared part, where it lives.
+pub use crate::mpc_common::check_horizons;
 
 /// `Psi` and `Theta` for the system `(a, b, c, d)` over `l` steps: the
 /// free response `[c; ca; ...; c a^(l-1)]` and the block Toeplitz matrix of the

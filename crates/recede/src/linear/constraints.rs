@@ -137,6 +137,17 @@ pub struct QpOutcome {
     pub max_relaxation: f64,
 }
 
+impl QpOutcome {
+    /// Records the outcome in a step's statistics (iterations add up over
+    /// the linearisations of one nonlinear step).
+    pub(crate) fn record(&self, stats: &mut crate::controller::SolveStats) {
+        stats.iterations += self.iterations;
+        stats.status = self.status;
+        stats.relaxed = self.relaxed;
+        stats.max_relaxation = self.max_relaxation;
+    }
+}
+
 /// The QP of a constrained controller, with its workspace.
 pub(crate) struct QpStage {
     solver: Box<dyn QpSolver>,

@@ -6,13 +6,14 @@ use super::constraints::{Constraints, QpStage};
 use super::cost::{Formulation, Weights};
 use crate::basis::{Basis, BasisSpec};
 use crate::check;
-use crate::controller::{ControlOutput, Controller, SolveStats};
 use crate::error::{MpcError, Result};
 use crate::linalg::{block_diag, pinv_of};
 use crate::model::LinearModel;
+use crate::mpc_common::{check_applied, check_horizons, weights_or_default, StepBuffers};
 use crate::qp::QpView;
 use nalgebra::{DMatrix, DVector};
-use std::time::Instant;
+
+mod step;
 
 /// Settings of [`LinearMpc`] (plain data; the controller is built from them).
 #[derive(Debug, Clone, PartialEq)]
@@ -75,20 +76,11 @@ impl LinearMpcSettings {
     /// # Errors
     /// [`MpcError::Setting`].
     pub fn validate(&self) -> Result<()> {
-        super::condense::check_horizons(self.horizon, self.control_horizon)?;
+        check_horizons(self.horizon, self.control_horizon)?;
         if let Some(b) = &self.basis {
             b.validate().map_err(basis_error)?;
         }
-        if self.applied == 0 || self.applied > self.control_horizon {
-            return Err(MpcError::setting(
-                "applied",
-                format!(
-                    "controls applied per solve must be in 1..={} (the control horizon), got {}",
-                    self.control_horizon, self.applied
-                ),
-            ));
-        }
-        Ok(())
+        check_applied(self.applied, self.control_horizon)
     }
 }
 
@@ -130,14 +122,12 @@ pub struct LinearMpc {
     shifted: DVector<f64>,
     // Workspace (allocated once).
     x: DVector<f64>,
-    yref: DVector<f64>,
     v: DVector<f64>,
     free: DVector<f64>,
     e: DVector<f64>,
     z: DVector<f64>,
-    u_full: DVector<f64>,
-    y_pred: DVector<f64>,
-    u_prev: DVector<f64>,
+    /// Reference, plan, prediction and `u(k-1)`.
+    io: StepBuffers,
 }
 
 impl LinearMpc {
@@ -170,16 +160,7 @@ impl LinearMpc {
         settings.validate()?;
         let (nx, nu, ny, nv) = (model.nx(), model.nu(), model.ny(), model.nv());
         let (l, m) = (settings.horizon, settings.control_horizon);
-        if settings.weights.is_none() {
-            settings.weights = Some(Weights {
-                q: DMatrix::identity(ny, ny),
-                r: DMatrix::identity(nu, nu),
-                s: None,
-                q_terminal: None,
-                scale_held_control: false,
-            });
-        }
-        let weights = settings.weights.clone().unwrap_or_else(|| unreachable!());
+        let weights = weights_or_default(&mut settings.weights, ny, nu);
         let prediction = Prediction::new(&model, l, m)?;
         let Parametrisation {
             g,
@@ -217,7 +198,6 @@ impl LinearMpc {
         let mut prediction = prediction;
         prediction.psi = psi_pred;
         let gains = unconstrained_gains(&form)?;
-        let _ = nv;
         let qp = match &settings.constraints {
             Some(c) => {
                 let stage = QpStage::new(&form, c, l, m, settings.applied)?;
@@ -232,8 +212,8 @@ impl LinearMpc {
         };
         Ok(LinearMpc {
             x: DVector::zeros(nx),
-            yref: DVector::zeros(l * ny),
-            v: DVector::zeros(l * model.nv()),
+            io: StepBuffers::new((nx, nu, ny, nv), l, m, settings.applied),
+            v: DVector::zeros(l * nv),
             free: DVector::zeros(l * ny),
             e: DVector::zeros(l * ny),
             z: DVector::zeros(form.nz()),
@@ -242,9 +222,6 @@ impl LinearMpc {
             shifted: DVector::zeros(m * nu),
             basis,
             qp,
-            u_full: DVector::zeros(m * nu),
-            y_pred: DVector::zeros(l * ny),
-            u_prev: DVector::zeros(nu),
             model,
             settings,
             prediction,
@@ -325,175 +302,10 @@ impl LinearMpc {
     /// Sets the previous control `u(k-1)` used by the move penalty.
     ///
     /// # Errors
-    /// [`MpcError::Dimension`] if `u` does not have `nu` entries.
+    /// [`MpcError::Dimension`] if `u` does not have `nu` entries,
+    /// [`MpcError::NonFinite`] for NaN or infinite entries.
     pub fn set_previous_control(&mut self, u: &[f64]) -> Result<()> {
-        check::len("previous control u(k-1)", u, self.model.nu())?;
-        self.u_prev.copy_from_slice(u);
-        Ok(())
-    }
-
-    /// Loads `x`, the reference and the disturbance into the workspace and forms
-    /// the free response `Psi x + Phi V` and the tracking error `E` (3.20).
-    fn load(&mut self, x: &[f64], reference: &[f64], disturbance: &[f64]) -> Result<()> {
-        let (nx, ny, nv) = (self.model.nx(), self.model.ny(), self.model.nv());
-        let l = self.settings.horizon;
-        check::len("state x", x, nx)?;
-        check::finite("state x", x)?;
-        if reference.len() == ny {
-            for i in 0..l {
-                self.yref.rows_mut(i * ny, ny).copy_from_slice(reference);
-            }
-        } else if reference.len() == l * ny {
-            self.yref.copy_from_slice(reference);
-        } else {
-            return Err(MpcError::dim(
-                "reference",
-                format!("{ny} (held) or {} (l·ny)", l * ny),
-                reference.len(),
-            ));
-        }
-        check::finite("reference", reference)?;
-        self.x.copy_from_slice(x);
-        self.free.gemv(1.0, &self.prediction.psi, &self.x, 0.0);
-        if nv > 0 {
-            if disturbance.len() == l * nv {
-                check::finite("disturbance preview", disturbance)?;
-                self.v.copy_from_slice(disturbance);
-                self.free.gemv(1.0, &self.prediction.phi, &self.v, 1.0);
-            } else if !disturbance.is_empty() {
-                return Err(MpcError::dim(
-                    "disturbance preview",
-                    format!("0 or {} (l·nv)", l * nv),
-                    disturbance.len(),
-                ));
-            }
-        }
-        self.e.copy_from(&self.yref);
-        self.e -= &self.free;
-        Ok(())
-    }
-
-    /// The warm start of the QP: the previous plan shifted by the applied
-    /// controls, the last value held (3.43). The shift acts on the m·nu
-    /// history the decision variable parametrises (`U`, or the pre-stabilised
-    /// `c`); with a basis that history is `Phi_b z` and the shifted one is
-    /// projected back onto the basis (4.25). Does not allocate.
-    fn shift_warm_start(&mut self) {
-        let nu = self.model.nu();
-        match &self.basis {
-            Some(b) => self.inner.gemv(1.0, b.matrix(), &self.z, 0.0),
-            None => self.inner.copy_from(&self.z),
-        }
-        let n = self.inner.len();
-        let shift = self.settings.applied * nu;
-        for i in 0..n {
-            let j = if i + shift < n {
-                i + shift
-            } else {
-                n - nu + i % nu
-            };
-            self.shifted[i] = self.inner[j];
-        }
-        match &self.basis {
-            Some(b) => self.warm.gemv(1.0, b.pseudo_inverse(), &self.shifted, 0.0),
-            None => self.warm.copy_from(&self.shifted),
-        }
-    }
-
-    /// Expands `z` into `U` and the predicted outputs `Y = free + G z`.
-    fn expand(&mut self) {
-        if self.plain {
-            self.u_full.copy_from(&self.z);
-        } else {
-            self.u_full.gemv(1.0, &self.form.gu, &self.z, 0.0);
-            self.u_full.gemv(1.0, &self.form.ux, &self.x, 1.0);
-        }
-        self.y_pred.copy_from(&self.free);
-        self.y_pred.gemv(1.0, &self.form.g, &self.z, 1.0);
-    }
-}
-
-impl Controller for LinearMpc {
-    fn nx(&self) -> usize {
-        self.model.nx()
-    }
-    fn nu(&self) -> usize {
-        self.model.nu()
-    }
-    fn ny(&self) -> usize {
-        self.model.ny()
-    }
-    fn horizon(&self) -> usize {
-        self.settings.horizon
-    }
-    fn dt(&self) -> f64 {
-        self.model.dt.unwrap_or(f64::NAN)
-    }
-    fn applied(&self) -> usize {
-        self.settings.applied
-    }
-
-    fn control(
-        &mut self,
-        _t: f64,
-        x: &[f64],
-        reference: &[f64],
-        disturbance: &[f64],
-    ) -> Result<ControlOutput<'_>> {
-        let start = Instant::now();
-        self.load(x, reference, disturbance)?;
-        let nu = self.model.nu();
-        let mut stats = SolveStats::default();
-        if self.qp.is_some() {
-            self.shift_warm_start();
-        }
-        if let Some(qp) = &mut self.qp {
-            let out = qp.solve(
-                &self.e,
-                &self.x,
-                &self.u_prev,
-                &self.free,
-                &self.form,
-                self.warm.as_slice(),
-                &mut self.z,
-            )?;
-            stats.status = out.status;
-            stats.iterations = out.iterations;
-            stats.relaxed = out.relaxed;
-            stats.max_relaxation = out.max_relaxation;
-        } else {
-            self.z.gemv(1.0, &self.gains.ke, &self.e, 0.0);
-            if !self.plain {
-                self.z.gemv(1.0, &self.gains.kx, &self.x, 1.0);
-            }
-            if self
-                .settings
-                .weights
-                .as_ref()
-                .is_some_and(|w| w.s.is_some())
-            {
-                self.z.gemv(1.0, &self.gains.ku, &self.u_prev, 1.0);
-            }
-        }
-        self.expand();
-        let n_apply = self.settings.applied * nu;
-        self.u_prev.copy_from(&self.u_full.rows(n_apply - nu, nu));
-        stats.solve_time = start.elapsed().as_secs_f64();
-        Ok(ControlOutput {
-            u: &self.u_full.as_slice()[..n_apply],
-            plan: self.u_full.as_slice(),
-            predicted: self.y_pred.as_slice(),
-            stats,
-        })
-    }
-
-    fn reset(&mut self) {
-        self.u_prev.fill(0.0);
-        self.z.fill(0.0);
-    }
-
-    fn last_qp(&self) -> Option<QpView<'_>> {
-        LinearMpc::last_qp(self)
+        self.io.set_previous_control(u)
     }
 }
 
@@ -571,6 +383,7 @@ fn prestabilized(
 mod tests {
     use super::*;
     use crate::basis::{orthonormal_columns, BasisKind};
+    use crate::Controller;
     use crate::linear::Constraints;
 
     fn double_integrator() -> LinearModel {

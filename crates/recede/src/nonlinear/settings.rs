@@ -144,16 +144,8 @@ impl NonlinearMpcSettings {
                 format!("sample time must be positive and finite, got {}", self.dt),
             ));
         }
-        crate::linear::condense::check_horizons(self.horizon, self.control_horizon)?;
-        if self.applied == 0 || self.applied > self.control_horizon {
-            return Err(MpcError::setting(
-                "applied",
-                format!(
-                    "controls applied per solve must be in 1..={} (the control horizon), got {}",
-                    self.control_horizon, self.applied
-                ),
-            ));
-        }
+        crate::mpc_common::check_horizons(self.horizon, self.control_horizon)?;
+        crate::mpc_common::check_applied(self.applied, self.control_horizon)?;
         if self.substeps == 0 {
             return Err(MpcError::setting("substeps", "must be at least 1"));
         }
