@@ -1,4 +1,6 @@
-//! Validation helpers shared by constructors: shapes, finiteness, definiteness.
+//! Validation helpers shared by constructors and the per-step updates:
+//! shapes, finiteness, bounds, definiteness. Each builds its error message
+//! only when the check fails, so a successful check does not allocate.
 
 use crate::error::{MpcError, Result};
 use nalgebra::{DMatrix, DVector};
@@ -75,14 +77,31 @@ pub fn not_nan(what: &str, v: &[f64]) -> Result<()> {
     Ok(())
 }
 
-/// Checks that `lower[i] <= upper[i]` for every i and that neither has NaN.
+/// Checks that `lower[i] <= upper[i]` for every i and that neither has NaN
+/// (infinite entries are allowed and mean no bound). The message (naming
+/// `what (lower)`, `what (upper)` or `what`) is built only on failure: this
+/// runs on every control step.
 ///
 /// # Errors
-/// [`MpcError::Bounds`] or [`MpcError::NonFinite`].
+/// [`MpcError::NonFinite`] for a NaN, [`MpcError::Dimension`] if the
+/// lengths differ, [`MpcError::Bounds`] for a crossing pair.
 pub fn bounds(what: &str, lower: &[f64], upper: &[f64]) -> Result<()> {
-    not_nan(&format!("{what} (lower)"), lower)?;
-    not_nan(&format!("{what} (upper)"), upper)?;
-    len(&format!("{what} (upper)"), upper, lower.len())?;
+    let side = |s: &str| format!("{what} ({s})");
+    if let Some(i) = lower.iter().position(|x| x.is_nan()) {
+        return Err(MpcError::NonFinite {
+            what: side("lower"),
+            index: format!("[{i}] (NaN)"),
+        });
+    }
+    if let Some(i) = upper.iter().position(|x| x.is_nan()) {
+        return Err(MpcError::NonFinite {
+            what: side("upper"),
+            index: format!("[{i}] (NaN)"),
+        });
+    }
+    if upper.len() != lower.len() {
+        return Err(MpcError::dim(side("upper"), lower.len(), upper.len()));
+    }
     for (i, (&l, &u)) in lower.iter().zip(upper).enumerate() {
         if l > u {
             return Err(MpcError::Bounds {
@@ -94,6 +113,21 @@ pub fn bounds(what: &str, lower: &[f64], upper: &[f64]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// [`bounds`] for a pair that must have `len` entries each.
+///
+/// # Errors
+/// [`MpcError::Dimension`] naming `what (lower)` or `what (upper)`, then
+/// those of [`bounds`].
+pub fn bounds_of_len(what: &str, lower: &[f64], upper: &[f64], len: usize) -> Result<()> {
+    if lower.len() != len {
+        return Err(MpcError::dim(format!("{what} (lower)"), len, lower.len()));
+    }
+    if upper.len() != len {
+        return Err(MpcError::dim(format!("{what} (upper)"), len, upper.len()));
+    }
+    bounds(what, lower, upper)
 }
 
 /// Checks that a square matrix is symmetric positive semi-definite
@@ -149,4 +183,31 @@ pub fn weight(what: &str, w: &DMatrix<f64>, n: usize, strict: bool) -> Result<()
 /// Converts a slice into a column vector (convenience for constructors).
 pub fn col(v: &[f64]) -> DVector<f64> {
     DVector::from_column_slice(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bound_errors_name_the_side_and_the_index() {
+        let inf = f64::INFINITY;
+        assert!(bounds("x", &[-inf, 0.0], &[inf, 0.0]).is_ok());
+        let e = bounds("x", &[0.0, f64::NAN], &[1.0, 1.0]).unwrap_err();
+        assert!(
+            e.to_string().contains("x (lower)") && e.to_string().contains("[1]"),
+            "{e}"
+        );
+        let e = bounds("x", &[0.0], &[f64::NAN]).unwrap_err();
+        assert!(e.to_string().contains("x (upper)"), "{e}");
+        let e = bounds("x", &[0.0, 2.0], &[1.0, 1.0]).unwrap_err();
+        assert!(matches!(e, MpcError::Bounds { index: 1, .. }), "{e}");
+        let e = bounds_of_len("x", &[0.0], &[1.0], 2).unwrap_err();
+        assert!(
+            matches!(e, MpcError::Dimension { .. }) && e.to_string().contains("x (lower)"),
+            "{e}"
+        );
+        let e = bounds_of_len("x", &[0.0, 0.0], &[1.0], 2).unwrap_err();
+        assert!(e.to_string().contains("x (upper)"), "{e}");
+    }
 }

@@ -50,6 +50,11 @@ fn update_and_solve_do_not_allocate() {
             DenseSolver::from_least_squares(&p, &mp, DenseSettings::default()).expect("valid");
         total_iters += ls.solve().iterations;
         let before = counting_alloc::this_thread();
+        // The validators build their messages only on failure.
+        recede::check::bounds("lb/ub", &lb, &ub).expect("ok");
+        recede::check::bounds_of_len("bl/bu", &bl, &bu, bl.len()).expect("ok");
+        recede::check::len("f", &f2, f2.len()).expect("ok");
+        recede::check::finite("f", &f2).expect("ok");
         ls.update_least_squares(&mq, &q.h, &q.a).expect("ok");
         ls.update_linear(&f2).expect("ok");
         ls.update_bounds(&lb, &ub, &bl, &bu).expect("ok");

@@ -71,8 +71,8 @@ impl Constraints {
     pub fn validate(&self, nu: usize, ny: usize) -> Result<()> {
         let pair = |what: &str, lo: &[f64], hi: &[f64], n: usize| -> Result<()> {
             for (side, v) in [("min", lo), ("max", hi)] {
-                if !v.is_empty() {
-                    check::len(&format!("{what}_{side}"), v, n)?;
+                if !v.is_empty() && v.len() != n {
+                    return Err(MpcError::dim(format!("{what}_{side}"), n, v.len()));
                 }
             }
             let lo = expand(lo, n, f64::NEG_INFINITY);

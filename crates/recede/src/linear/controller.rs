@@ -383,8 +383,8 @@ fn prestabilized(
 mod tests {
     use super::*;
     use crate::basis::{orthonormal_columns, BasisKind};
-    use crate::Controller;
     use crate::linear::Constraints;
+    use crate::Controller;
 
     fn double_integrator() -> LinearModel {
         let a = nalgebra::dmatrix![1.0, 0.1; 0.0, 1.0];

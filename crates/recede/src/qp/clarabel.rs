@@ -285,10 +285,8 @@ impl QpSolver for ClarabelSolver {
 
     fn update_bounds(&mut self, lb: &[f64], ub: &[f64], bl: &[f64], bu: &[f64]) -> Result<()> {
         let (n, m) = (self.n(), self.m());
-        check::len("QP variable bounds (lower)", lb, n)?;
-        check::len("QP row bounds (lower)", bl, m)?;
-        check::bounds("QP variable bounds", lb, ub)?;
-        check::bounds("QP row bounds", bl, bu)?;
+        check::bounds_of_len("QP variable bounds", lb, ub, n)?;
+        check::bounds_of_len("QP row bounds", bl, bu, m)?;
         let p = &mut self.problem;
         p.lb.as_mut_slice().copy_from_slice(lb);
         p.ub.as_mut_slice().copy_from_slice(ub);

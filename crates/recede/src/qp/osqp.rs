@@ -227,10 +227,8 @@ impl QpSolver for OsqpSolver {
 
     fn update_bounds(&mut self, lb: &[f64], ub: &[f64], bl: &[f64], bu: &[f64]) -> Result<()> {
         let (n, m) = (self.n, self.m);
-        check::len("QP variable bounds (lower)", lb, n)?;
-        check::len("QP row bounds (lower)", bl, m)?;
-        check::bounds("QP variable bounds", lb, ub)?;
-        check::bounds("QP row bounds", bl, bu)?;
+        check::bounds_of_len("QP variable bounds", lb, ub, n)?;
+        check::bounds_of_len("QP row bounds", bl, bu, m)?;
         clamp_into(&mut self.l[..n], lb);
         clamp_into(&mut self.l[n..], bl);
         clamp_into(&mut self.u[..n], ub);

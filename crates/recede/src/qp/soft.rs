@@ -223,29 +223,8 @@ impl SoftenedProblem {
     /// # Errors
     /// [`MpcError::Dimension`], [`MpcError::NonFinite`], [`MpcError::Bounds`].
     pub fn update_bounds(&mut self, lb: &[f64], ub: &[f64], bl: &[f64], bu: &[f64]) -> Result<()> {
-        for (what, lo, hi, len) in [
-            ("QP variable bounds", lb, ub, self.n),
-            ("QP row bounds", bl, bu, self.m),
-        ] {
-            check::len(what, lo, len)?;
-            check::len(what, hi, len)?;
-            for (i, (&l, &u)) in lo.iter().zip(hi).enumerate() {
-                if l.is_nan() || u.is_nan() {
-                    return Err(MpcError::NonFinite {
-                        what: what.into(),
-                        index: format!("[{i}] (NaN)"),
-                    });
-                }
-                if l > u {
-                    return Err(MpcError::Bounds {
-                        what: what.into(),
-                        index: i,
-                        lower: l,
-                        upper: u,
-                    });
-                }
-            }
-        }
+        check::bounds_of_len("QP variable bounds", lb, ub, self.n)?;
+        check::bounds_of_len("QP row bounds", bl, bu, self.m)?;
         self.write_bounds(lb, ub, bl, bu);
         Ok(())
     }

@@ -502,29 +502,6 @@ fn check_gram_diagonal(h: &DMatrix<f64>, m: &DMatrix<f64>) -> Result<()> {
     Ok(())
 }
 
-/// Length and NaN/crossing checks of updated bounds, without allocating on success.
-fn check_bounds(what: &'static str, lo: &[f64], hi: &[f64], len: usize) -> Result<()> {
-    check::len(what, lo, len)?;
-    check::len(what, hi, len)?;
-    for (i, (&l, &u)) in lo.iter().zip(hi).enumerate() {
-        if l.is_nan() || u.is_nan() {
-            return Err(MpcError::NonFinite {
-                what: what.into(),
-                index: format!("[{i}] (NaN)"),
-            });
-        }
-        if l > u {
-            return Err(MpcError::Bounds {
-                what: what.into(),
-                index: i,
-                lower: l,
-                upper: u,
-            });
-        }
-    }
-    Ok(())
-}
-
 impl QpSolver for DenseSolver {
     fn name(&self) -> &'static str {
         "builtin"
@@ -546,8 +523,8 @@ impl QpSolver for DenseSolver {
     }
 
     fn update_bounds(&mut self, lb: &[f64], ub: &[f64], bl: &[f64], bu: &[f64]) -> Result<()> {
-        check_bounds("QP variable bounds", lb, ub, self.n)?;
-        check_bounds("QP row bounds", bl, bu, self.m)?;
+        check::bounds_of_len("QP variable bounds", lb, ub, self.n)?;
+        check::bounds_of_len("QP row bounds", bl, bu, self.m)?;
         self.set_bounds(lb, ub, bl, bu);
         Ok(())
     }
