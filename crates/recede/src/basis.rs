@@ -279,7 +279,7 @@ impl BasisSpec {
 /// Besides the matrix it keeps its pseudoinverse, so that a control history
 /// can be projected onto the basis ([`Basis::project`], the least-squares
 /// coefficients of 4.25) without allocating. Nonlinear MPC perturbs the
-/// nominal history along the columns ([`Basis::add_column`], SPEC 6).
+/// nominal history along the columns ([`Basis::add_column`], 7.29-7.31).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Basis {
     matrix: DMatrix<f64>,
@@ -430,7 +430,7 @@ impl Basis {
 
     /// Adds `scale` times column `h` to the control history `u` (length
     /// m·nu) without allocating: the perturbed history `Ubar + eps·Phi_b e_h`
-    /// of nonlinear MPC (7.29-7.31, SPEC 6).
+    /// of nonlinear MPC (7.29-7.31).
     ///
     /// ```
     /// use recede::basis::{Basis, BasisKind, BasisSpec};

@@ -118,7 +118,7 @@ pub fn schur(what: &str, m: DMatrix<f64>) -> Result<Schur<f64, Dyn>> {
 
 /// Moore-Penrose pseudoinverse by SVD with MATLAB's default tolerance
 /// `max(rows, cols) · eps · sigma_max`: singular values at or below it are
-/// dropped (the minimum-norm least-squares solver of (3.30); `H` is never
+/// dropped (the minimum-norm least-squares solver of (3.35-3.40); `H` is never
 /// inverted).
 ///
 /// # Errors

@@ -1,4 +1,4 @@
-//! Pendulum on a cart (SPEC 7, thesis 3.5.4): open-loop poles against
+//! Pendulum on a cart (Appendix A, thesis 3.5.4): open-loop poles against
 //! Table 3.1, the dlqr limit of the MPC gain and the margins of its loop.
 //!
 //! The thesis values are printed to 3 decimals, so poles are compared to

@@ -1,4 +1,4 @@
-//! Column generators of the basis families on the grids of SPEC 4 / D.3, raw
+//! Column generators of the basis families on the grids of Appendix D.3, raw
 //! (the recurrences C.1-C.21 and the Fourier columns) and orthonormalised.
 
 use super::BasisKind;
@@ -89,7 +89,7 @@ fn check_counts(kind: &BasisKind, m: usize, n: usize) -> Result<()> {
 }
 
 /// The raw `m x n` columns of a family, degree (or index) 0 .. n-1, by the
-/// recurrences of SPEC 4 on the [`grid`]:
+/// recurrences of Appendix C (C.1-C.21) on the [`grid`]:
 ///
 /// - Legendre (C.1-C.3): `P0 = 1, P1 = x, Pk = (2 - 1/k) x P(k-1) + (1/k - 1) P(k-2)`;
 /// - Chebyshev (C.7-C.9): `T0 = 1, T1 = x, Tk = 2x T(k-1) - T(k-2)`;
@@ -183,7 +183,7 @@ pub fn raw_columns(kind: &BasisKind, m: usize, n: usize) -> Result<DMatrix<f64>>
 /// and go through a Householder QR; move blocks are already orthogonal and are
 /// scaled to unit length.
 ///
-/// Consequence (SPEC 4): on a given `m`, Legendre, Chebyshev, Laguerre and
+/// Consequence (Chapter 4): on a given `m`, Legendre, Chebyshev, Laguerre and
 /// Hermite give the same `Q` up to column signs and round-off.
 ///
 /// ```

@@ -1,6 +1,6 @@
 //! Condensed predictions (3.6-3.14): `Y = Psi x(k) + Theta Lambda U + Phi V`.
 //!
-//! `Y(k) = [y(k); ...; y(k+l-1)]` starts at the current output (SPEC 2), so
+//! `Y(k) = [y(k); ...; y(k+l-1)]` starts at the current output (3.10), so
 //! the first block row of `Theta` is `D` and `Psi`'s first block is `C`.
 
 use crate::error::{MpcError, Result};

@@ -1,6 +1,7 @@
 //! Constrained linear MPC (3.41-3.43): input, rate and output limits as a QP
 //! in the decision variable of [`super::cost::Formulation`], with optional
-//! soft output limits (SPEC 2, infeasibility).
+//! soft output limits for the case the thesis notes after (3.43): a QP
+//! without a solution when the current output is outside its limits.
 
 use super::cost::Formulation;
 use crate::check;

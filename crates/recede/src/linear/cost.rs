@@ -40,7 +40,7 @@ pub struct Weights {
     /// Weight of the last prediction stage, replacing `q` there; `None` to use `q`.
     pub q_terminal: Option<DMatrix<f64>>,
     /// Scale the weight of the last (held) control by `l - m + 1`, the number
-    /// of steps it is applied for (SPEC 2, optional). Default false (thesis).
+    /// of steps it is applied for (an option beyond 3.15-3.25). Default false (thesis).
     pub scale_held_control: bool,
 }
 

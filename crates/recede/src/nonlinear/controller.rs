@@ -22,7 +22,7 @@ pub fn wrap_angle(a: f64) -> f64 {
     (a + PI).rem_euclid(2.0 * PI) - PI
 }
 
-/// Nonlinear MPC (Chapter 7, SPEC 6) of a [`PredictionModel`] with an
+/// Nonlinear MPC (Chapter 7, Appendix B.1.2 and B.2) of a [`PredictionModel`] with an
 /// optional state-dependent [`DisturbancePreview`].
 ///
 /// ```

@@ -4,7 +4,7 @@
 //! `M` changes every control step in nonlinear MPC, so the factorisation is
 //! redone each time; it never forms `M'M`. A numerically rank-deficient `M`
 //! (possible only with a singular `R`) falls back to the SVD pseudoinverse,
-//! the minimum-norm solution of SPEC 2 (that fallback allocates).
+//! the minimum-norm solution of (3.35-3.40) (that fallback allocates).
 
 use crate::error::Result;
 use crate::linalg::pinv_of;

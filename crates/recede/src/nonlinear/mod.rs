@@ -1,5 +1,5 @@
 //! Nonlinear MPC by numerical linearisation about a nominal trajectory
-//! (Chapter 7, Appendix B.1.2 and B.2, SPEC 6).
+//! (Chapter 7, Appendix B.1.2 and B.2).
 //!
 //! Each control step, from the present state `x(k)`:
 //!
@@ -64,7 +64,7 @@
 //! # Differences from the D.2 listing
 //!
 //! The listing stacks `y(k+1), ..., y(k+l)`; recede stacks
-//! `y(k), ..., y(k+l-1)` as in linear MPC (SPEC 2), so that on a linear
+//! `y(k), ..., y(k+l-1)` as in linear MPC (3.10), so that on a linear
 //! model `Theta` equals linear MPC's `Theta Lambda`. The listing wraps the
 //! predicted angle (and, by a typo, the cart position) before differencing;
 //! recede differences unwrapped predictions and wraps only the error.
