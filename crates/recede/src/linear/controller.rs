@@ -1,5 +1,5 @@
 //! [`LinearMpc`]: the linear MPC controller (unconstrained by least squares,
-//! or constrained by a QP) behind the [`Controller`] trait.
+//! or constrained by a QP) behind the [`Controller`](crate::Controller) trait.
 
 use super::condense::{stack, Prediction};
 use super::constraints::{Constraints, QpStage};

@@ -72,7 +72,7 @@ impl Weights {
     /// Checks shapes and semi-definiteness against `ny` outputs and `nu` inputs.
     ///
     /// # Errors
-    /// [`MpcError::Dimension`], [`MpcError::NonFinite`] or [`MpcError::Weight`].
+    /// [`MpcError::Dimension`](crate::MpcError::Dimension), [`MpcError::NonFinite`](crate::MpcError::NonFinite) or [`MpcError::Weight`](crate::MpcError::Weight).
     pub fn validate(&self, ny: usize, nu: usize) -> Result<()> {
         check::weight("Q (output weight)", &self.q, ny, false)?;
         check::weight("R (input weight)", &self.r, nu, false)?;
@@ -112,7 +112,7 @@ impl Formulation {
     /// horizon of `l` steps (`ny` outputs) and `m` controls (`nu` inputs).
     ///
     /// # Errors
-    /// [`MpcError::Dimension`] if the matrices disagree, or weight errors from
+    /// [`MpcError::Dimension`](crate::MpcError::Dimension) if the matrices disagree, or weight errors from
     /// [`Weights::validate`].
     pub fn new(
         g: DMatrix<f64>,

@@ -95,7 +95,7 @@ struct Work<S> {
 
 impl<M: PredictionModel> NonlinearMpc<M, NoPreview> {
     /// Builds the controller for `model` without a disturbance preview
-    /// (the disturbance is zero unless [`Controller::control`] is handed a
+    /// (the disturbance is zero unless [`Controller::control`](crate::Controller::control) is handed a
     /// time-indexed preview).
     ///
     /// # Errors
@@ -108,7 +108,7 @@ impl<M: PredictionModel> NonlinearMpc<M, NoPreview> {
 
 impl<M: PredictionModel, P: DisturbancePreview> NonlinearMpc<M, P> {
     /// Builds the controller for `model` with a state-dependent disturbance
-    /// `preview` (used whenever [`Controller::control`] gets no
+    /// `preview` (used whenever [`Controller::control`](crate::Controller::control) gets no
     /// time-indexed preview).
     ///
     /// # Errors
