@@ -179,8 +179,8 @@ fn run_command(cli: Cli) -> Result<()> {
                 },
         } => bench::qp(&problems, &backend, repeat, solutions.as_deref(), json),
         Command::Reproduce { only, out } => {
-            let exps = recede_sim::experiments::run(&only, |id| eprintln!("running {id} ..."))?;
-            recede_sim::report::write_report(&out, &exps)
+            let exps = recede_thesis::experiments::run(&only, |id| eprintln!("running {id} ..."))?;
+            recede_thesis::report::write_report(&out, &exps)
                 .with_context(|| format!("writing the report to {}", out.display()))?;
             println!(
                 "wrote {} experiment(s) to {}",
@@ -240,7 +240,7 @@ fn run_command(cli: Cli) -> Result<()> {
             threads,
         } => drop::drop_study(&study, &out, threads),
         Command::List => {
-            for e in recede_sim::experiments::registry() {
+            for e in recede_thesis::experiments::registry() {
                 println!("{:14} {}", e.id, e.about);
             }
             Ok(())

@@ -1,4 +1,4 @@
-//! The Quanser 3DOF helicopter (thesis Chapters 5, 6; SPEC 8).
+//! The Quanser 3DOF helicopter (thesis Chapters 5, 6; docs/models.md §2).
 //!
 //! State `[theta, thetadot, psi, psidot, phi, phidot]`: pitch (elevation),
 //! yaw (travel) and roll in rad and rad/s. Inputs: the thrust deviations
@@ -26,7 +26,7 @@ use recede::model::{linearize, LinearizeSettings};
 use recede::{Dynamics, LinearModel};
 use serde::{Deserialize, Serialize};
 
-/// Physical parameters (Table 5.1 as reconstructed in SPEC 8).
+/// Physical parameters (Table 5.1 as reconstructed in docs/models.md §2).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HelicopterParams {
@@ -182,7 +182,7 @@ impl Helicopter {
         [thdd, psdd, phdd]
     }
 
-    /// The analytic Jacobians `(A, B)` of SPEC 8 at hover (all angles and
+    /// The analytic Jacobians `(A, B)` of docs/models.md §2 at hover (all angles and
     /// rates zero, thrust deviations zero), continuous time.
     pub fn hover_jacobian(&self) -> (DMatrix<f64>, DMatrix<f64>) {
         let p = &self.p;

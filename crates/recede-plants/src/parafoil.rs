@@ -1,4 +1,4 @@
-//! The Para-Flite 10K guided parafoil in trim (thesis Chapters 8, 9; SPEC 9).
+//! The Para-Flite 10K guided parafoil in trim (thesis Chapters 8, 9; docs/models.md §3).
 //!
 //! NED frame: x north, y east, z down (altitude = `-z`), feet and seconds.
 //! State `[x, y, z, psi, s1, s2, s3]`, input `u = delta |delta|` (delta the
@@ -40,7 +40,7 @@ pub const PSI: usize = 3;
 /// Index of the yaw rate `s1 = psidot` (rad/s).
 pub const YAW_RATE: usize = 4;
 
-/// Parameters of the trimmed parafoil (SPEC 9 defaults).
+/// Parameters of the trimmed parafoil (docs/models.md §3 defaults).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ParafoilParams {

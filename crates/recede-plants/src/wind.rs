@@ -4,7 +4,7 @@
 //! A [`WindProfile`] holds samples at strictly increasing altitudes and
 //! interpolates linearly between them; below the lowest and above the
 //! highest sample the end values are held. Profiles come from
-//! [`WindProfile::constant`], from a file in the SPEC 10 format
+//! [`WindProfile::constant`], from a file in the docs/models.md §4 format
 //! ([`WindProfile::load`], [`WindProfile::parse`]; see [`mod@file`]), scaled to a
 //! target mean speed ([`WindProfile::scaled_to_mean`]), or from the seeded
 //! synthetic generator [`synthetic::SyntheticWind`] (log or power law,

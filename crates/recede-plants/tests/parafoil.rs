@@ -1,4 +1,4 @@
-//! The parafoil's yaw-rate model (SPEC 9) and the wind-profile files (SPEC 10).
+//! The parafoil's yaw-rate model (docs/models.md §3) and the wind-profile files (docs/models.md §4).
 #![allow(clippy::unwrap_used)] // helpers outside #[test] fns unwrap too
 
 use recede::integrate::{solve_reference, ReferenceSettings};

@@ -1,4 +1,4 @@
-//! Parafoil benchmarks: one control step of the SPEC 9 controller (micro)
+//! Parafoil benchmarks: one control step of the docs/models.md §3 controller (micro)
 //! and the whole Table 9.1 study (case study: 32 drop points x 3
 //! look-aheads x with/without LIDAR = 192 drops, measured profiles scaled to
 //! 7.1 ft/s, in parallel on all cores).

@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use thiserror::Error;
 
 /// Everything that can go wrong in `recede-sim`: file I/O, plotting,
-/// JSON, scenario parsing, CSV data and errors of the `recede` library.
+/// JSON, scenario parsing, CSV data, the plant link and errors of the
+/// `recede` library.
 #[derive(Debug, Error)]
 pub enum SimError {
     /// Reading or writing a file (or creating a directory) failed.
@@ -25,17 +26,8 @@ pub enum SimError {
         /// What went wrong.
         reason: String,
     },
-    /// An existing report file (e.g. `results.json`) does not have the
-    /// expected form.
-    #[error("{}: malformed report file: {reason}", path.display())]
-    Report {
-        /// The report file.
-        path: PathBuf,
-        /// What is wrong with it.
-        reason: String,
-    },
-    /// An experiment record is inconsistent with the others (a repeated
-    /// id, a figure name used twice).
+    /// A run failed or is inconsistent (a drop that never lands, a study
+    /// case that failed).
     #[error("experiment `{id}`: {reason}")]
     Experiment {
         /// The experiment's id.
@@ -69,14 +61,6 @@ pub enum SimError {
         /// The cause.
         #[source]
         source: recede::MpcError,
-    },
-    /// An unknown experiment ID was requested.
-    #[error("unknown experiment `{id}`; known: {known}")]
-    UnknownExperiment {
-        /// The requested ID.
-        id: String,
-        /// The known IDs, comma-separated.
-        known: String,
     },
     /// A plant rejected its parameters.
     #[error("plant: {0}")]

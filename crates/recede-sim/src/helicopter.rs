@@ -103,7 +103,7 @@ impl HelicopterPlant {
     }
 }
 
-/// The default (SPEC 8) helicopter model.
+/// The default (docs/models.md §2) helicopter model.
 pub fn default_helicopter() -> Helicopter {
     // Default parameters are valid by construction (tested in recede-plants).
     Helicopter::new(HelicopterParams::default()).unwrap_or_else(|_| unreachable!())
@@ -157,7 +157,7 @@ pub struct Ch6Settings {
     pub basis: Option<recede::basis::BasisSpec>,
     /// Output weights (diagonal of Q). Default (6.1).
     pub q: [f64; 6],
-    /// Plant and model parameters. Default SPEC 8.
+    /// Plant and model parameters. Default docs/models.md §2.
     pub params: HelicopterParams,
 }
 
@@ -200,7 +200,7 @@ pub fn ch6_mpc(s: &Ch6Settings) -> Result<LinearMpc> {
     Ok(LinearMpc::new(model, settings)?)
 }
 
-/// The reference runs of SPEC 8 (100 s each). Angles in rad.
+/// The reference runs of docs/models.md §2 (100 s each). Angles in rad.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Run {
     /// Pitch steps, yaw 0.
@@ -267,7 +267,7 @@ mod tests {
         )
         .unwrap();
         p.advance(0.0, 10.0, &[0.0, 0.0]).unwrap();
-        // Hover is an exact equilibrium of SPEC 8 (the rhs is 0 to rounding),
+        // Hover is an exact equilibrium of docs/models.md §2 (the rhs is 0 to rounding),
         // so RK4 stays within a few ulps; 1e-9 rad leaves room for rounding.
         assert!(p.state().iter().all(|v| v.abs() < 1e-9), "{:?}", p.state());
         // A 0.01 rad roll perturbation stays bounded: roll is damped by

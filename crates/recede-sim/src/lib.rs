@@ -1,16 +1,17 @@
-//! # recede-sim: simulation, experiments and reports for recede
+//! # recede-sim: closed-loop simulation for recede
 //!
-//! Data flows one way: a [`scenario`] (plain data) builds a [`plant`] and a
-//! controller; the simulator ([`sim`]) steps them and records a result;
-//! [`output`] writes it as CSV; [`experiments`] reproduce the thesis and
-//! [`report`] turns their results into `results.json`, SVG figures
-//! ([`plot`]) and a self-contained `index.html`. [`error`] holds the crate's
-//! one error type.
+//! What any user of the library needs around a controller: a [`scenario`]
+//! (plain data) builds a [`plant`] and a controller; the simulator ([`sim`])
+//! steps them and records a result; [`output`] writes it as CSV and [`plot`]
+//! draws SVG figures. [`realtime`] runs a controller at a fixed rate against a
+//! plant in-process or over the UDP plant [`link`]; [`parafoil`] flies drops
+//! and drop studies; [`qpseq`] and [`bench`](mod@bench) record and replay QP sequences.
+//! [`error`] holds the crate's one error type. The thesis reproduction lives
+//! in the separate `recede-thesis` crate, on top of this one.
 #![deny(missing_docs)]
 
 pub mod bench;
 pub mod error;
-pub mod experiments;
 pub mod helicopter;
 pub mod link;
 pub mod output;
@@ -19,10 +20,9 @@ pub mod plant;
 pub mod plot;
 pub mod qpseq;
 pub mod realtime;
-pub mod report;
 pub mod scenario;
 pub mod sim;
 
-mod numfmt;
+pub mod numfmt;
 
 pub use error::{Result, SimError};

@@ -2,7 +2,7 @@
 
 /// Formats `x` with at most `digits` significant digits, trailing zeros
 /// trimmed; scientific notation outside `[1e-4, 1e6)`.
-pub(crate) fn sig(x: f64, digits: usize) -> String {
+pub fn sig(x: f64, digits: usize) -> String {
     let digits = digits.max(1);
     if x.is_nan() {
         return "NaN".into();

@@ -66,10 +66,10 @@ pub enum PlantSpec {
         /// `[x, xdot, theta, thetadot]` in ft, ft/s, rad, rad/s.
         initial_state: Vec<f64>,
     },
-    /// The Quanser 3DOF helicopter (SPEC 8); inputs are thrust deviations
+    /// The Quanser 3DOF helicopter (docs/models.md §2); inputs are thrust deviations
     /// from hover (N), the controller sees the sensed signals.
     Helicopter {
-        /// Physical parameters (SPEC 8 defaults).
+        /// Physical parameters (docs/models.md §2 defaults).
         #[serde(default)]
         params: HelicopterParams,
         /// Encoders and derivative filter.

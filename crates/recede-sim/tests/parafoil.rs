@@ -1,4 +1,4 @@
-//! Parafoil drops under the SPEC 9 controller: landing without wind, the
+//! Parafoil drops under the docs/models.md §3 controller: landing without wind, the
 //! LIDAR finding of 9.4 on a small sweep, study files.
 #![allow(clippy::unwrap_used)] // helpers outside #[test] fns unwrap too
 
@@ -65,7 +65,7 @@ fn no_wind_target_ahead_lands_close() {
 /// mean miss does not grow with the look-ahead; without LIDAR (zero wind in
 /// the predictor) it does, and LIDAR beats no LIDAR at both look-aheads.
 ///
-/// Run with a Legendre basis of round(l/4) coefficients. With the SPEC
+/// Run with a Legendre basis of round(l/4) coefficients. With the
 /// default round(l/2) the no-LIDAR mean at L = 100 ft is dominated by one
 /// outlier drop (1230 ft; the median still grows with L): see the
 /// `parafoil-basis` experiment. The drops are deterministic; the margins

@@ -1,4 +1,4 @@
-//! A control step of the SPEC 9 parafoil controller (above the look-ahead,
+//! A control step of the docs/models.md §3 parafoil controller (above the look-ahead,
 //! where the horizon is fixed) and a LIDAR measurement do not allocate: a
 //! counting global allocator around `Guidance::command` and `Lidar::measure`.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test

@@ -1,4 +1,4 @@
-//! Wind-profile files (SPEC 10).
+//! Wind-profile files (docs/models.md §4).
 //!
 //! CSV: optional `#` comment lines at the top (blank lines are skipped too),
 //! a header row, then one row per sample. The columns `z_agl_ft`

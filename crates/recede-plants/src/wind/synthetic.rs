@@ -1,4 +1,4 @@
-//! Seeded synthetic wind profiles (SPEC 9).
+//! Seeded synthetic wind profiles (docs/models.md §3).
 //!
 //! Mean wind speed against height by the log law
 //! `U(h) = U20 ln(h / z0) / ln(20 / z0)` (z0 = 0.15 ft, MIL-F-8785C) or the

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum GuidanceSpec {
-    /// The SPEC 9 nonlinear MPC ([`NmpcGuidance`]).
+    /// The docs/models.md §3 nonlinear MPC ([`NmpcGuidance`]).
     Nmpc(NmpcGuidanceSettings),
     /// The proportional line-of-sight baseline ([`LineOfSight`]; not from the thesis).
     LineOfSight {

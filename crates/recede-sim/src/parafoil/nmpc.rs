@@ -1,4 +1,4 @@
-//! The SPEC 9 parafoil controller: nonlinear MPC on [`NonlinearMpc`].
+//! The docs/models.md §3 parafoil controller: nonlinear MPC on [`NonlinearMpc`].
 //!
 //! Each call (every `N·Ts`): prediction distance `d = min(L, -z)`, horizon
 //! `l = m = max(round(d / (v0 Ts)), 1)` (9.2, 9.3); weights
@@ -27,7 +27,7 @@ use recede_plants::parafoil::{Parafoil, ParafoilParams, X, Y, Z};
 use recede_plants::wind::WindProfile;
 use serde::{Deserialize, Serialize};
 
-/// Settings of [`NmpcGuidance`] (SPEC 9 defaults).
+/// Settings of [`NmpcGuidance`] (docs/models.md §3 defaults).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NmpcGuidanceSettings {
@@ -43,7 +43,7 @@ pub struct NmpcGuidanceSettings {
     pub q_terminal: [f64; 2],
     /// Legendre coefficients are `max(round(l / basis_divisor), 1)`; 0 for
     /// no basis (one unknown per control). Default 2 (the OCR shows
-    /// `round(l/?)`; SPEC 9 reads 2).
+    /// `round(l/?)`; docs/models.md §3 reads 2).
     pub basis_divisor: f64,
     /// Perturbation size of the sensitivities (control units, or basis
     /// coefficients). Default 1 (the thesis's unit pulse).
@@ -148,7 +148,7 @@ impl DisturbancePreview for PreviewWind {
     }
 }
 
-/// The SPEC 9 controller as a [`Guidance`].
+/// The docs/models.md §3 controller as a [`Guidance`].
 pub struct NmpcGuidance {
     mpc: NonlinearMpc<Parafoil, PreviewWind>,
     settings: NmpcGuidanceSettings,

@@ -1,4 +1,4 @@
-//! Drop studies: a grid of drops run in parallel (SPEC 9 "Runs").
+//! Drop studies: a grid of drops run in parallel (docs/models.md §3 "Runs").
 //!
 //! A [`StudySpec`] (plain data, TOML) names the drop points, the winds, the
 //! LIDAR settings, the seeds and the guidance. [`Study::new`] expands it into
@@ -176,7 +176,7 @@ pub struct StudySpec {
     /// One line saying what the study shows.
     #[serde(default)]
     pub description: Option<String>,
-    /// Parafoil parameters (SPEC 9 defaults).
+    /// Parafoil parameters (docs/models.md §3 defaults).
     #[serde(default)]
     pub parafoil: ParafoilParams,
     /// Drop points.
@@ -190,7 +190,7 @@ pub struct StudySpec {
     /// Seeds (LIDAR errors). Default `[0]`.
     #[serde(default = "default_seeds")]
     pub seeds: Vec<u64>,
-    /// The guidance law (default: the SPEC 9 nonlinear MPC).
+    /// The guidance law (default: the docs/models.md §3 nonlinear MPC).
     #[serde(default)]
     pub guidance: GuidanceSpec,
 }

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 use super::{Experiment, Table};
-use crate::error::{Result, SimError};
+use crate::error::{Result, ThesisError};
 
 /// The file with the machine-readable results.
 pub(super) const RESULTS: &str = "results.json";
@@ -65,8 +65,8 @@ impl From<&Experiment> for Page {
     }
 }
 
-fn malformed(path: &Path, reason: impl Into<String>) -> SimError {
-    SimError::Report {
+fn malformed(path: &Path, reason: impl Into<String>) -> ThesisError {
+    ThesisError::Report {
         path: path.to_path_buf(),
         reason: reason.into(),
     }
@@ -78,7 +78,7 @@ fn read_json(path: &Path) -> Result<Option<Value>> {
             .map(Some)
             .map_err(|e| malformed(path, e.to_string())),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(SimError::io(path, e)),
+        Err(e) => Err(ThesisError::io(path, e)),
     }
 }
 
@@ -153,7 +153,7 @@ pub(super) fn save(dir: &Path, pages: &[Page]) -> Result<()> {
 fn write_json(path: &Path, value: &Value) -> Result<()> {
     let mut text = serde_json::to_string_pretty(value)?;
     text.push('\n');
-    std::fs::write(path, text).map_err(|e| SimError::io(path, e))
+    std::fs::write(path, text).map_err(|e| ThesisError::io(path, e))
 }
 
 /// Two experiments must not write the same SVG file.
@@ -162,7 +162,7 @@ pub(super) fn check_figure_names(pages: &[Page]) -> Result<()> {
     for p in pages {
         for f in &p.figures {
             if let Some((_, other)) = seen.iter().find(|(name, _)| *name == f.name) {
-                return Err(SimError::Experiment {
+                return Err(ThesisError::Experiment {
                     id: p.id.clone(),
                     reason: format!("figure name {:?} is also used by `{other}`", f.name),
                 });

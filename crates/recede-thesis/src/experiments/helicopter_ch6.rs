@@ -3,11 +3,11 @@
 
 use super::common::DEG;
 use crate::error::Result;
-use crate::helicopter::{ch6_mpc, Ch6Settings, HelicopterPlant, Run};
-use crate::plot::{Figure, Panel};
 use crate::report::{num, nums, Experiment, Table};
-use crate::sim::{simulate, SimResult};
 use recede::basis::{BasisKind, BasisSpec};
+use recede_sim::helicopter::{ch6_mpc, Ch6Settings, HelicopterPlant, Run};
+use recede_sim::plot::{Figure, Panel};
+use recede_sim::sim::{simulate, SimResult};
 use serde_json::Value;
 
 /// Duration of every run (s).
@@ -141,7 +141,7 @@ fn flight_experiment(
     let fig = flight_figure(id, title, &f, settings.roll_limit_deg);
     Ok(e.figure(fig).note(
         "RMS errors of the sensed (encoder) angles against the reference over [10, 100] s, \
-         deg, in the order [pitch, yaw, roll]. The references are SPEC 8's fixed versions \
+         deg, in the order [pitch, yaw, roll]. The references are docs/models.md §2's fixed versions \
          of the thesis's hand-given steps; the controller previews them over its horizon. \
          Compute times are this machine's, measured inside the controller (not the 500 MHz PC).",
     ))
@@ -166,7 +166,7 @@ pub const BASIS_Q_PSIDOT: f64 = 5.0;
 /// weight `Q(psidot) = 5` is the smallest of 0.5, 1, 2, 5, 10 that makes
 /// l = 12..50 stable. The experiments report the spectral radii.
 pub fn basis_settings(roll: Option<f64>) -> Ch6Settings {
-    let mut q = crate::helicopter::CH6_Q;
+    let mut q = recede_sim::helicopter::CH6_Q;
     q[3] = BASIS_Q_PSIDOT;
     Ch6Settings {
         horizon: 15,
@@ -192,7 +192,7 @@ pub fn spectral_radius(s: &Ch6Settings) -> Result<f64> {
 /// Values and a note on the stability of the thesis weights against the tuned ones.
 fn stability_note(e: Experiment, tuned: &Ch6Settings) -> Result<Experiment> {
     let thesis_w = Ch6Settings {
-        q: crate::helicopter::CH6_Q,
+        q: recede_sim::helicopter::CH6_Q,
         ..tuned.clone()
     };
     let (r0, r1) = (spectral_radius(&thesis_w)?, spectral_radius(tuned)?);
@@ -372,7 +372,7 @@ pub fn table_6_1() -> Result<Experiment> {
              'basis-run weights' is l = 10 without basis under those same weights. \
              Q1's yaw and roll are 0 here: the model is symmetric and noise-free, so \
              pitch steps excite neither (the rig's 2.42 deg yaw error came from \
-             disturbances and asymmetries that SPEC 8 does not model).",
+             disturbances and asymmetries that docs/models.md §2 does not model).",
         ))
 }
 

@@ -6,10 +6,10 @@ use recede::linear::LinearMpc;
 use recede::qp::{make_solver, Backend, DenseSettings, DenseSolver, QpSolver};
 use recede::Controller;
 use recede_sim::bench::bench_qp;
-use recede_sim::experiments::common::{pendulum_model, pendulum_mpc, run_pendulum, DEG};
-use recede_sim::experiments::constrained::{constrained_pendulum_mpc, position_limits};
 use recede_sim::qpseq::{QpRecorder, QpSequence};
 use recede_sim::sim::{simulate_observed, Constant, SimResult};
+use recede_thesis::experiments::common::{pendulum_model, pendulum_mpc, run_pendulum, DEG};
+use recede_thesis::experiments::constrained::{constrained_pendulum_mpc, position_limits};
 
 /// Runs `mpc` on the linear ZOH model itself (prediction = plant), so limits
 /// the QP imposes must hold exactly at the samples.
@@ -151,7 +151,8 @@ fn recorded_sequence_u(
     c.u_max = vec![u_limit];
     let mut mpc = constrained_pendulum_mpc(l, l, Some(c), prestabilize).unwrap();
     let mut plant =
-        recede_sim::experiments::common::pendulum_plant(&[0.0, 0.0, 30.0 / DEG, 0.0], 0.1).unwrap();
+        recede_thesis::experiments::common::pendulum_plant(&[0.0, 0.0, 30.0 / DEG, 0.0], 0.1)
+            .unwrap();
     let mut rec = QpRecorder::default();
     let res = simulate_observed(
         &mut plant,

@@ -2,7 +2,7 @@
 //! that follow from the mathematics (not from stored numbers).
 #![allow(clippy::unwrap_used)] // helpers outside #[test] fns: a panic is a test failure
 
-use recede_sim::experiments::{self, basis_ch4};
+use recede_thesis::experiments::{self, basis_ch4, basis_timing};
 use serde_json::Value;
 
 fn list(v: &serde_json::Map<String, Value>, key: &str) -> Vec<f64> {
@@ -58,7 +58,7 @@ fn cost_ratio_tables_have_three_ratios_per_family() {
 
 #[test]
 fn basis_timing_compares_against_pulses() {
-    let e = basis_ch4::table_4_3_basis().unwrap();
+    let e = basis_timing::table_4_3_basis().unwrap();
     let n = list(&e.values, "n");
     assert_eq!(n[0], 40.0);
     let first = list(&e.values, "first_step_cost_ratio");

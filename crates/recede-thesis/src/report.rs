@@ -31,7 +31,7 @@
 //! entry as a pair, real ones too, e.g. `[[-0.5, 0.0], [-2.0, 1.0]]`.
 //!
 //! ```
-//! use recede_sim::report::{num, write_report, Experiment};
+//! use recede_thesis::report::{num, write_report, Experiment};
 //!
 //! let e = Experiment::new("table-3.1", "Closed-loop poles")
 //!     .summary("Poles of the unconstrained loop.")
@@ -47,8 +47,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
-use crate::error::{Result, SimError};
-use crate::plot::Figure;
+use crate::error::{Result, ThesisError};
+use recede_sim::plot::Figure;
 
 mod html;
 mod store;
@@ -89,7 +89,7 @@ impl Experiment {
     /// An experiment with an id and a title and nothing else yet.
     ///
     /// ```
-    /// let e = recede_sim::report::Experiment::new("figure-3.2", "Step response");
+    /// let e = recede_thesis::report::Experiment::new("figure-3.2", "Step response");
     /// assert!(e.values.is_empty());
     /// ```
     pub fn new(id: impl Into<String>, title: impl Into<String>) -> Self {
@@ -140,7 +140,7 @@ impl Experiment {
 /// A JSON number, or `null` when `x` is NaN or infinite.
 ///
 /// ```
-/// use recede_sim::report::num;
+/// use recede_thesis::report::num;
 /// assert_eq!(num(1.5), serde_json::json!(1.5));
 /// assert!(num(f64::NAN).is_null());
 /// ```
@@ -151,7 +151,7 @@ pub fn num(x: f64) -> Value {
 /// A JSON array of numbers (non-finite entries become `null`).
 ///
 /// ```
-/// assert_eq!(recede_sim::report::nums(&[1.0, 2.0]), serde_json::json!([1.0, 2.0]));
+/// assert_eq!(recede_thesis::report::nums(&[1.0, 2.0]), serde_json::json!([1.0, 2.0]));
 /// ```
 pub fn nums(xs: &[f64]) -> Value {
     Value::Array(xs.iter().map(|x| num(*x)).collect())
@@ -160,7 +160,7 @@ pub fn nums(xs: &[f64]) -> Value {
 /// A complex number as the JSON pair `[re, im]`.
 ///
 /// ```
-/// assert_eq!(recede_sim::report::complex_json(-0.5, 0.25), serde_json::json!([-0.5, 0.25]));
+/// assert_eq!(recede_thesis::report::complex_json(-0.5, 0.25), serde_json::json!([-0.5, 0.25]));
 /// ```
 pub fn complex_json(re: f64, im: f64) -> Value {
     Value::Array(vec![num(re), num(im)])
@@ -169,7 +169,7 @@ pub fn complex_json(re: f64, im: f64) -> Value {
 /// A list of complex numbers as `[[re, im], ...]`.
 ///
 /// ```
-/// let v = recede_sim::report::complexes(&[(-1.0, 0.0), (-0.5, 2.0)]);
+/// let v = recede_thesis::report::complexes(&[(-1.0, 0.0), (-0.5, 2.0)]);
 /// assert_eq!(v, serde_json::json!([[-1.0, 0.0], [-0.5, 2.0]]));
 /// ```
 pub fn complexes(zs: &[(f64, f64)]) -> Value {
@@ -181,17 +181,17 @@ pub fn complexes(zs: &[(f64, f64)]) -> Value {
 /// passed again (see the [module docs](self)).
 ///
 /// # Errors
-/// [`SimError::Experiment`] for two experiments with the same id or two
-/// figures with the same name; [`SimError::Report`] when an existing
-/// `results.json` or `report.json` is malformed; [`SimError::Plot`] when
-/// a figure cannot be drawn; [`SimError::Io`] when a file cannot be
+/// [`ThesisError::Experiment`] for two experiments with the same id or two
+/// figures with the same name; [`ThesisError::Report`] when an existing
+/// `results.json` or `report.json` is malformed; a simulator error ([`ThesisError::Sim`]) when
+/// a figure cannot be drawn; [`ThesisError::Io`] when a file cannot be
 /// written.
 pub fn write_report(dir: &Path, experiments: &[Experiment]) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| SimError::io(dir, e))?;
+    std::fs::create_dir_all(dir).map_err(|e| ThesisError::io(dir, e))?;
     let mut pages = store::load(dir)?;
     for (i, e) in experiments.iter().enumerate() {
         if experiments[..i].iter().any(|o| o.id == e.id) {
-            return Err(SimError::Experiment {
+            return Err(ThesisError::Experiment {
                 id: e.id.clone(),
                 reason: "passed twice to write_report".into(),
             });
@@ -210,5 +210,5 @@ pub fn write_report(dir: &Path, experiments: &[Experiment]) -> Result<()> {
     }
     store::save(dir, &pages)?;
     let index = dir.join("index.html");
-    std::fs::write(&index, html::render(&pages)).map_err(|e| SimError::io(&index, e))
+    std::fs::write(&index, html::render(&pages)).map_err(|e| ThesisError::io(&index, e))
 }

@@ -3,11 +3,11 @@
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use recede::LinearModel;
-use recede_sim::experiments::helicopter_ch6::fly;
 use recede_sim::helicopter::{ch6_mpc, Ch6Settings, Run};
 use recede_sim::plant::Plant;
 use recede_sim::scenario::Scenario;
 use recede_sim::sim::simulate;
+use recede_thesis::experiments::helicopter_ch6::fly;
 use std::path::Path;
 
 /// The controller's own discrete model as the plant (no mismatch).

@@ -3,16 +3,18 @@
 //! Every experiment has the ID the issues and the report use (`table-3.1`,
 //! `fig-3-3`, ...). [`run`] runs a selection; [`ids`] lists them.
 
-use crate::error::{Result, SimError};
+use crate::error::{Result, ThesisError};
 use crate::report::Experiment;
 
 pub mod basis_ch4;
+pub mod basis_timing;
 pub mod common;
 pub mod constrained;
 pub mod helicopter_ch6;
 pub mod linear_ch3;
 pub mod nonlinear_ch7;
 pub mod parafoil_ch9;
+pub mod parafoil_studies;
 pub mod realtime;
 
 /// An experiment: its ID and the function that runs it.
@@ -91,7 +93,7 @@ pub fn registry() -> Vec<Entry> {
         Entry {
             id: "table-4.3-basis",
             about: "solve time of the constrained pendulum with a Legendre basis vs pulses, and the cost",
-            run: basis_ch4::table_4_3_basis,
+            run: basis_timing::table_4_3_basis,
         },
         Entry {
             id: "fig-6-3-5",
@@ -176,17 +178,17 @@ pub fn registry() -> Vec<Entry> {
         Entry {
             id: "table-9.1",
             about: "parafoil in realistic winds: mean miss for L = 100/200/300, with/without LIDAR",
-            run: parafoil_ch9::table_9_1,
+            run: parafoil_studies::table_9_1,
         },
         Entry {
             id: "lidar-errors",
             about: "parafoil mean miss against LIDAR bias and noise (beyond the thesis, 10.1)",
-            run: parafoil_ch9::lidar_errors,
+            run: parafoil_studies::lidar_errors,
         },
         Entry {
             id: "parafoil-basis",
             about: "parafoil miss against look-ahead for pulses and Legendre bases of round(l/2), round(l/4)",
-            run: parafoil_ch9::parafoil_basis,
+            run: parafoil_studies::parafoil_basis,
         },
     ]
 }
@@ -200,13 +202,13 @@ pub fn ids() -> Vec<&'static str> {
 /// registry order, calling `progress(id)` before each.
 ///
 /// # Errors
-/// [`SimError::UnknownExperiment`] for an unknown ID (listing the known ones),
+/// [`ThesisError::UnknownExperiment`] for an unknown ID (listing the known ones),
 /// or the first error an experiment returns.
 pub fn run(only: &[String], mut progress: impl FnMut(&str)) -> Result<Vec<Experiment>> {
     let reg = registry();
     for id in only {
         if !reg.iter().any(|e| e.id == id) {
-            return Err(SimError::UnknownExperiment {
+            return Err(ThesisError::UnknownExperiment {
                 id: id.clone(),
                 known: ids().join(", "),
             });

@@ -11,10 +11,10 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use recede::linear::{LinearMpc, LinearMpcSettings, Weights};
 use recede::qp::{make_solver, Backend, QpSolver};
 use recede::Controller;
-use recede_sim::experiments::common::{pendulum_model, pendulum_plant, DEG};
-use recede_sim::experiments::constrained::{constrained_pendulum_mpc, position_limits};
 use recede_sim::qpseq::{QpRecorder, QpSequence};
 use recede_sim::sim::{simulate_observed, Constant};
+use recede_thesis::experiments::common::{pendulum_model, pendulum_plant, DEG};
+use recede_thesis::experiments::constrained::{constrained_pendulum_mpc, position_limits};
 use std::hint::black_box;
 use std::time::Duration;
 

@@ -9,7 +9,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use recede::basis::{BasisKind, BasisSpec};
 use recede::nonlinear::{NonlinearMpcSettings, Parallelism};
 use recede::Controller;
-use recede_sim::experiments::nonlinear_ch7::{cart_limits, swingup_mpc, swingup_settings};
+use recede_thesis::experiments::nonlinear_ch7::{cart_limits, swingup_mpc, swingup_settings};
 use std::hint::black_box;
 use std::time::Duration;
 

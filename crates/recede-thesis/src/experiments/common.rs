@@ -1,12 +1,12 @@
 //! Shared set-up of the experiments: the pendulum plant and its controllers.
 
 use crate::error::Result;
-use crate::plant::{Plant, SimulatedPlant};
-use crate::plot::Panel;
-use crate::sim::{simulate, Constant, SimResult};
 use recede::linear::{LinearMpc, LinearMpcSettings, Weights};
 use recede::LinearModel;
 use recede_plants::pendulum::Pendulum;
+use recede_sim::plant::{Plant, SimulatedPlant};
+use recede_sim::plot::Panel;
+use recede_sim::sim::{simulate, Constant, SimResult};
 
 /// Degrees per radian.
 pub const DEG: f64 = 180.0 / std::f64::consts::PI;
@@ -54,7 +54,12 @@ pub fn run_pendulum(
 ) -> Result<SimResult> {
     let mut plant = pendulum_plant(&[0.0, 0.0, theta0, 0.0], mpc.dt())?;
     let reference = Constant(vec![0.0; 4]);
-    simulate(&mut plant as &mut dyn Plant, mpc, &reference, duration)
+    Ok(simulate(
+        &mut plant as &mut dyn Plant,
+        mpc,
+        &reference,
+        duration,
+    )?)
 }
 
 /// Peak absolute value of a signal.

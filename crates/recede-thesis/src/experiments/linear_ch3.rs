@@ -2,11 +2,11 @@
 
 use super::common::*;
 use crate::error::Result;
-use crate::plant::Plant;
-use crate::plot::{Figure, Panel};
 use crate::report::{complex_json, num, nums, Experiment, Table};
-use crate::sim::SimResult;
 use recede::analysis::{self, FreqGrid, SisoDiscrete};
+use recede_sim::plant::Plant;
+use recede_sim::plot::{Figure, Panel};
+use recede_sim::sim::SimResult;
 use serde_json::{json, Map, Value};
 
 const THESIS_OPEN: [f64; 4] = [0.742, 0.937, 1.000, 1.316];

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use serde_json::Value;
 
 use super::store::Page;
-use crate::numfmt::sig;
+use recede_sim::numfmt::sig;
 
 /// Significant digits of numbers in the page.
 const DIGITS: usize = 4;

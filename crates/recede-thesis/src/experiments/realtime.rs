@@ -7,12 +7,12 @@
 use super::common::DEG;
 use super::helicopter_ch6::{metrics, BASIS_Q_PSIDOT};
 use crate::error::Result;
-use crate::helicopter::{ch6_mpc, Ch6Settings, HelicopterPlant, Run, CH6_Q};
-use crate::plot::{Figure, Panel};
-use crate::realtime::{run_realtime, LocalPlant, RtReport, RtSettings, Stats};
 use crate::report::{num, Experiment, Table};
-use crate::sim::simulate;
 use recede::basis::{BasisKind, BasisSpec};
+use recede_sim::helicopter::{ch6_mpc, Ch6Settings, HelicopterPlant, Run, CH6_Q};
+use recede_sim::plot::{Figure, Panel};
+use recede_sim::realtime::{run_realtime, LocalPlant, RtReport, RtSettings, Stats};
+use recede_sim::sim::simulate;
 use serde_json::{json, Value};
 
 /// The 40 Hz period (s): the compute budget of the horizon search.
@@ -62,7 +62,12 @@ fn rt_run(s: &Ch6Settings) -> Result<RtReport> {
         record_trajectory: true,
         ..Default::default()
     };
-    run_realtime(&mut plant, Box::new(mpc), &reference, &settings)
+    Ok(run_realtime(
+        &mut plant,
+        Box::new(mpc),
+        &reference,
+        &settings,
+    )?)
 }
 
 struct Search {

@@ -5,8 +5,8 @@
 use std::path::PathBuf;
 
 use recede_sim::plot::{Figure, Panel};
-use recede_sim::report::{complex_json, complexes, num, nums, write_report, Experiment, Table};
-use recede_sim::SimError;
+use recede_thesis::report::{complex_json, complexes, num, nums, write_report, Experiment, Table};
+use recede_thesis::ThesisError;
 use serde_json::Value;
 
 fn fresh_dir(name: &str) -> PathBuf {
@@ -148,15 +148,15 @@ fn bad_input_is_an_error() {
     let e = Experiment::new("x", "X");
     assert!(matches!(
         write_report(&dir, &[e.clone(), e]),
-        Err(SimError::Experiment { .. })
+        Err(ThesisError::Experiment { .. })
     ));
     let clash = Experiment::new("y", "Y").figure(step_experiment().figures[0].clone());
     assert!(matches!(
         write_report(&dir, &[step_experiment(), clash]),
-        Err(SimError::Experiment { .. })
+        Err(ThesisError::Experiment { .. })
     ));
     std::fs::write(dir.join("results.json"), "{\"experiments\": 3}").expect("write");
     let err = write_report(&dir, &[]).expect_err("malformed results accepted");
-    assert!(matches!(err, SimError::Report { .. }));
+    assert!(matches!(err, ThesisError::Report { .. }));
     assert!(err.to_string().contains("results.json"));
 }

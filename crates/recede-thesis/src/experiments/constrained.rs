@@ -3,13 +3,13 @@
 
 use super::common::*;
 use crate::error::Result;
-use crate::plot::{Figure, Panel};
 use crate::report::{num, nums, Experiment, Table};
-use crate::sim::SimResult;
 use recede::analysis::dlqr;
 use recede::linear::cost::condition_number;
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
 use recede::qp::Backend;
+use recede_sim::plot::{Figure, Panel};
+use recede_sim::sim::SimResult;
 use serde_json::{json, Value};
 use std::sync::OnceLock;
 

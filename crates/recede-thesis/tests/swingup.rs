@@ -3,11 +3,11 @@
 //! tested, not trajectories (the direction of the swing is sensitive).
 
 use recede::nonlinear::{wrap_angle, NonlinearMpcSettings};
-use recede_sim::experiments::nonlinear_ch7::{
-    cart_limits, run_swingup, swingup_settings, swingup_settle,
-};
 use recede_sim::scenario::Scenario;
 use recede_sim::sim::{simulate, SimResult};
+use recede_thesis::experiments::nonlinear_ch7::{
+    cart_limits, run_swingup, swingup_settings, swingup_settle,
+};
 use std::path::Path;
 
 #[test]

@@ -3,9 +3,7 @@
 
 use super::common::*;
 use crate::error::Result;
-use crate::plot::{Figure, Panel};
 use crate::report::{num, nums, Experiment, Table};
-use crate::sim::{simulate, Constant, SimResult};
 use recede::basis::{BasisKind, BasisSpec};
 use recede::integrate::{
     solve_reference, IntegratorKind, ReferenceSettings, SecondOrderIntegrator,
@@ -16,6 +14,8 @@ use recede::nonlinear::{
     Sensitivity, AUTO_PARALLEL_WORK,
 };
 use recede_plants::pendulum::Pendulum;
+use recede_sim::plot::{Figure, Panel};
+use recede_sim::sim::{simulate, Constant, SimResult};
 use serde_json::{json, Map};
 use std::f64::consts::PI;
 
@@ -159,7 +159,7 @@ fn label(kind: IntegratorKind) -> &'static str {
     }
 }
 
-/// The thesis swing-up controller (7.4.3, SPEC 7): Ts = 0.1 s, l = m = 20,
+/// The thesis swing-up controller (7.4.3, docs/models.md §1): Ts = 0.1 s, l = m = 20,
 /// Q = diag(1, 1, 100, 1), R = 1, Yref = 0, theta error wrapped, PC4
 /// predictor (second-order form, RK4 start), unit pulse perturbations.
 pub fn swingup_settings() -> NonlinearMpcSettings {
@@ -208,7 +208,12 @@ pub fn swingup_mpc(
 pub fn run_swingup(settings: NonlinearMpcSettings, duration: f64) -> Result<SimResult> {
     let mut mpc = swingup_mpc(settings)?;
     let mut plant = pendulum_plant(&[0.0, 0.0, PI, 0.0], 0.1)?;
-    simulate(&mut plant, &mut mpc, &Constant(vec![0.0; 4]), duration)
+    Ok(simulate(
+        &mut plant,
+        &mut mpc,
+        &Constant(vec![0.0; 4]),
+        duration,
+    )?)
 }
 
 /// Wrapped theta (deg) of a run.
@@ -281,7 +286,7 @@ pub fn fig_7_6_8() -> Result<Experiment> {
     Ok(Experiment {
         id: "fig-7-6-8".into(),
         title: "Figs 7-6..7-8: nonlinear MPC swing-up of the pendulum".into(),
-        summary: "Nonlinear MPC (SPEC 7: Ts = 0.1 s, l = m = 20, Q = diag(1, 1, 100, 1), R = 1, \
+        summary: "Nonlinear MPC (docs/models.md §1: Ts = 0.1 s, l = m = 20, Q = diag(1, 1, 100, 1), R = 1, \
                   wrapped theta error, PC4 second-order predictor with RK4 start, unit pulses) \
                   from hanging (theta = 180 deg) on the nonlinear plant (RK4 at Ts/20), \
                   unconstrained (least squares, 7.51) and as a QP (7.55) with infinite bounds. \
