@@ -5,16 +5,22 @@ Usage: compare_results.py OLD/results.json NEW/results.json [--rtol 1e-12]
 
 Every number of every experiment's `values` must agree to `rtol` relative
 (absolute for values below 1). Keys that hold measured wall-clock times
-(their name contains `time`, `wall`, `_ms`, `_us`, `speedup`, `per_step`,
-`deadline`, `miss` counts of the real-time loop) are reported but not compared:
-they change from run to run. Exit status 1 on any difference.
+(solve-time means and maxima in seconds, `*_time*`, `wall`, jitter and
+overrun counts) and the `realtime` experiment (a wall-clock loop) are reported
+but not compared: they change from run to run. Exit status 1 on any difference.
 """
 import json
 import math
 import re
 import sys
 
-TIMED = re.compile(r"(time|wall|_ms\b|_us\b|_ms_|_us_|speedup|per_step|deadline|missed|late|longest_horizon|realtime|_s_per|solve_s|step_s)")
+TIMED = re.compile(
+    r"(wall_time|speedup|jitter|overruns|_mean_ms$|_max_ms$|solve_s$|^compute_|"
+    r"^(builtin|clarabel|osqp)[a-z_]*_mean_s$|^(mean|max|p99|p999)_s$|"
+    r"^(basis|no_basis)_(mean|max)_s$)"
+)
+# Experiments whose values are measurements of a wall-clock loop as a whole.
+WALL_CLOCK = {"realtime"}
 
 
 def walk(a, b, path, rtol, diffs, skipped):
@@ -60,6 +66,9 @@ def main():
     for eid in sorted(set(old) | set(new)):
         if eid not in old or eid not in new:
             diffs.append(f"{eid}: present in only one file")
+            continue
+        if eid in WALL_CLOCK:
+            skipped.append(f"{eid} (wall-clock loop)")
             continue
         walk(old[eid].get("values"), new[eid].get("values"), eid, rtol, diffs, skipped)
     print(f"{len(old)} / {len(new)} experiments; {len(skipped)} timed keys not compared")
