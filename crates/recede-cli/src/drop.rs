@@ -8,9 +8,9 @@ use std::path::Path;
 use std::time::Instant;
 
 pub fn drop_study(path: &Path, out: &Path, threads: Option<usize>) -> Result<()> {
-    let (spec, _src) = StudySpec::load(path)?;
+    let (spec, limits) = StudySpec::load_with_limits(path)?;
     let base = path.parent().unwrap_or_else(|| Path::new("."));
-    let study = Study::new(spec, base)?;
+    let study = Study::with_limits(spec, base, limits)?;
     let n = study.cases.len();
     eprintln!(
         "{}: {} drops ({} winds), writing to {}",

@@ -30,6 +30,13 @@ enum Command {
         #[arg(long, value_name = "FILE.json")]
         record_qp: Option<PathBuf>,
     },
+    /// Check a scenario or drop study file without running it: every key,
+    /// size and limit is validated, the plant and controller are built, and
+    /// what would run is printed.
+    Check {
+        /// The scenario or study (TOML).
+        file: PathBuf,
+    },
     /// Reproduce the thesis experiments: writes DIR/index.html, DIR/results.json and the figures.
     Reproduce {
         /// Run only these experiment IDs (see `recede list`).
@@ -168,6 +175,7 @@ fn run_command(cli: Cli) -> Result<()> {
             out,
             record_qp,
         } => run::run(&scenario, &out, record_qp.as_deref()),
+        Command::Check { file } => run::check(&file),
         Command::Bench {
             what:
                 BenchCommand::Qp {

@@ -1,10 +1,12 @@
 //! `recede run`: one scenario, CSV and plots.
 
 use anyhow::{Context, Result};
-use recede_sim::output::write_csv;
+use recede_sim::output::write_run_csv;
+use recede_sim::parafoil::study::{Study, StudySpec};
 use recede_sim::plot::time_series_figure;
 use recede_sim::qpseq::QpRecorder;
 use recede_sim::scenario::Scenario;
+use recede_sim::scenario::{detect, doc::Doc, read_file, FileKind};
 use recede_sim::sim::{simulate_observed, SimResult};
 use std::path::Path;
 
@@ -40,7 +42,7 @@ pub fn run(path: &Path, out: &Path, record_qp: Option<&Path>) -> Result<()> {
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let csv = out.join(format!("{}.csv", sc.name()));
-    write_csv(&csv, &res, &b.state_names, &b.input_names)?;
+    write_run_csv(&csv, &res, &b.columns)?;
     let states = b
         .state_names
         .iter()
@@ -91,5 +93,29 @@ pub fn run(path: &Path, out: &Path, record_qp: Option<&Path>) -> Result<()> {
         res.failures,
         out.display()
     );
+    Ok(())
+}
+
+/// `recede check FILE`: validates a scenario or a drop study (building
+/// everything but running nothing) and prints what it would run.
+pub fn check(path: &Path) -> Result<()> {
+    let src = read_file(path)?;
+    let doc = Doc::parse(&src, path)?;
+    let lines = match detect(&doc)? {
+        FileKind::Scenario => {
+            let sc = Scenario::parse(&src, path)?;
+            sc.build(&src, path)?.summary
+        }
+        FileKind::Study => {
+            let (spec, limits) = StudySpec::load_with_limits(path)?;
+            let base = path.parent().unwrap_or_else(|| Path::new("."));
+            let study = Study::with_limits(spec.clone(), base, limits)?;
+            spec.summary(&study)
+        }
+    };
+    println!("{}: ok", path.display());
+    for (what, value) in lines {
+        println!("  {what:18} {value}");
+    }
     Ok(())
 }

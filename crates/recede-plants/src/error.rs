@@ -45,6 +45,24 @@ pub enum PlantError {
         /// What is wrong.
         reason: String,
     },
+    /// An expression of a text model (`kind = "ode"`) does not compile.
+    #[error("{item}: column {column}: {reason}")]
+    Expression {
+        /// Which expression, e.g. `rhs[1]` or `outputs[0]`.
+        item: String,
+        /// 1-based column in the expression text.
+        column: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A matrix of a state-space model is malformed.
+    #[error("matrix {name}: {reason}")]
+    Matrix {
+        /// The matrix (`a`, `b`, `c`, `d`).
+        name: String,
+        /// What is wrong (with the row and column).
+        reason: String,
+    },
     /// An error from the core library.
     #[error(transparent)]
     Mpc(#[from] recede::MpcError),

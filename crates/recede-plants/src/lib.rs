@@ -4,11 +4,14 @@
 #![deny(missing_docs)]
 
 pub mod error;
+pub mod expr;
 pub mod helicopter;
 pub mod lidar;
+pub mod ode;
 pub mod parafoil;
 pub mod pendulum;
 mod random;
+pub mod state_space;
 pub mod wind;
 
 pub use error::{PlantError, Result};

@@ -4,44 +4,63 @@ use crate::error::{Result, SimError};
 use crate::sim::SimResult;
 use std::path::Path;
 
-/// Writes a run as CSV: `t`, the states, the measurements, the inputs, the
-/// references and the solve time, one row per sample.
+/// The column names of the signals of a run: the states, outputs and
+/// inputs (the first word of each name, e.g. `x` of `x (ft)`; `x0..`, `y0..`,
+/// `u0..` where no name is given). References are `ref_<output>`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Columns {
+    /// State names.
+    pub states: Vec<String>,
+    /// Output names.
+    pub outputs: Vec<String>,
+    /// Input names.
+    pub inputs: Vec<String>,
+}
+
+/// The CSV header of a run with `nx` states, `ny` outputs, `nu` inputs and
+/// `nr` references: `t`, states, outputs, inputs, references,
+/// `solve_time_s`, `qp_iterations`.
+pub fn header(cols: &Columns, nx: usize, ny: usize, nu: usize, nr: usize) -> Vec<String> {
+    let name = |names: &[String], i: usize, p: &str| {
+        names
+            .get(i)
+            .and_then(|s| s.split(' ').next())
+            .filter(|s| !s.is_empty())
+            .map(str::to_string)
+            .unwrap_or_else(|| format!("{p}{i}"))
+    };
+    let mut h = vec!["t".to_string()];
+    h.extend((0..nx).map(|i| name(&cols.states, i, "x")));
+    h.extend((0..ny).map(|i| name(&cols.outputs, i, "y")));
+    h.extend((0..nu).map(|i| name(&cols.inputs, i, "u")));
+    h.extend((0..nr).map(|i| format!("ref_{}", name(&cols.outputs, i, "y"))));
+    h.push("solve_time_s".into());
+    h.push("qp_iterations".into());
+    h
+}
+
+/// Writes a run as CSV, one row per sample, with the columns of [`header`].
 ///
 /// # Errors
 /// [`SimError::Io`] if the file cannot be written.
-pub fn write_csv(
-    path: &Path,
-    res: &SimResult,
-    state_names: &[String],
-    input_names: &[String],
-) -> Result<()> {
+pub fn write_run_csv(path: &Path, res: &SimResult, cols: &Columns) -> Result<()> {
     let io = |e: std::io::Error| SimError::Io {
         path: path.to_path_buf(),
         source: e,
     };
     let mut w = csv::Writer::from_path(path).map_err(|e| io(e.into()))?;
     let nx = res.x.first().map_or(0, Vec::len);
-    let ny = res.y.first().map_or(0, Vec::len);
+    let ny = res.outputs.first().map_or(0, Vec::len);
     let nu = res.u.first().map_or(0, Vec::len);
     let nr = res.reference.first().map_or(0, Vec::len);
-    let name = |names: &[String], i: usize, p: &str| {
-        names
-            .get(i)
-            .map(|s| s.split(' ').next().unwrap_or(s).to_string())
-            .unwrap_or_else(|| format!("{p}{i}"))
-    };
-    let mut header = vec!["t".to_string()];
-    header.extend((0..nx).map(|i| name(state_names, i, "x")));
-    header.extend((0..ny).map(|i| format!("y_{}", name(state_names, i, "y"))));
-    header.extend((0..nu).map(|i| name(input_names, i, "u")));
-    header.extend((0..nr).map(|i| format!("ref_{i}")));
-    header.push("solve_time_s".into());
-    header.push("qp_iterations".into());
-    w.write_record(&header).map_err(|e| io(e.into()))?;
+    w.write_record(header(cols, nx, ny, nu, nr))
+        .map_err(|e| io(e.into()))?;
     for k in 0..res.t.len() {
         let mut row = vec![format!("{}", res.t[k])];
         row.extend(res.x[k].iter().map(|v| format!("{v}")));
-        row.extend(res.y[k].iter().map(|v| format!("{v}")));
+        if let Some(o) = res.outputs.get(k) {
+            row.extend(o.iter().map(|v| format!("{v}")));
+        }
         row.extend(res.u[k].iter().map(|v| format!("{v}")));
         row.extend(res.reference[k].iter().map(|v| format!("{v}")));
         let st = res.solve_time[k];
@@ -55,4 +74,23 @@ pub fn write_csv(
     }
     w.flush().map_err(io)?;
     Ok(())
+}
+
+/// Writes a run as CSV with states named by `state_names`, outputs unnamed
+/// (`y0..`) and inputs by `input_names` (see [`write_run_csv`]).
+///
+/// # Errors
+/// [`SimError::Io`] if the file cannot be written.
+pub fn write_csv(
+    path: &Path,
+    res: &SimResult,
+    state_names: &[String],
+    input_names: &[String],
+) -> Result<()> {
+    let cols = Columns {
+        states: state_names.to_vec(),
+        outputs: Vec::new(),
+        inputs: input_names.to_vec(),
+    };
+    write_run_csv(path, res, &cols)
 }

@@ -35,8 +35,10 @@ pub struct SimResult {
     pub t: Vec<f64>,
     /// True plant states at the samples.
     pub x: Vec<Vec<f64>>,
-    /// Measured outputs the controller saw.
+    /// Measured signals the controller saw.
     pub y: Vec<Vec<f64>>,
+    /// True plant outputs `y = g(x, u)` at the samples ([`Plant::outputs`]).
+    pub outputs: Vec<Vec<f64>>,
     /// Controls applied from each sample on.
     pub u: Vec<Vec<f64>>,
     /// Output reference at the samples.
@@ -66,6 +68,10 @@ impl SimResult {
             .collect()
     }
 }
+
+/// Most samples [`simulate`] runs (scenario files have their own, lower,
+/// documented limit, `limits.max_steps`).
+pub const MAX_SAMPLES: f64 = 1e9;
 
 /// Runs `controller` against `plant` for `duration` seconds from the plant's
 /// current state. The controller's horizon and `Ts` come from the controller.
@@ -112,9 +118,20 @@ pub fn simulate_observed(
     }
     let l = controller.horizon();
     let nr = controller.ny();
-    let steps = (duration / ts).round() as usize;
+    let steps = (duration / ts).round();
+    if !(steps >= 0.0 && steps <= MAX_SAMPLES) {
+        return Err(MpcError::setting(
+            "duration",
+            format!(
+                "{duration} s at Ts = {ts} s is {steps:e} samples (the simulator runs at most {MAX_SAMPLES:e})"
+            ),
+        )
+        .into());
+    }
+    let steps = steps as usize;
     let mut res = SimResult::default();
     let mut y = vec![0.0; ny];
+    let mut y_out = vec![0.0; plant.n_outputs()];
     let mut preview = vec![0.0; l * nr];
     let mut r_now = vec![0.0; nr];
     let mut pending: Vec<f64> = Vec::new();
@@ -149,6 +166,8 @@ pub fn simulate_observed(
             res.iterations.push(0);
         }
         let u = &pending[next * nu..(next + 1) * nu];
+        plant.outputs(u, &mut y_out);
+        res.outputs.push(y_out.clone());
         res.u.push(u.to_vec());
         next += 1;
         if k < steps {

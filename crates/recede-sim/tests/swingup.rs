@@ -86,11 +86,13 @@ fn nonlinear_keys_on_a_linear_controller_are_an_error_with_the_line() {
     let src = src
         .replace("kind = \"linear\"", "kind = \"nonlinear\"")
         .replace("\"rk4\"", "\"rk5\"");
-    let sc = Scenario::parse(&src, Path::new("bad.toml")).unwrap();
-    let err = sc
-        .build(&src, Path::new("bad.toml"))
+    // The integrator is the library's typed enum: an unknown name is a parse error.
+    let err = Scenario::parse(&src, Path::new("bad.toml"))
         .err()
         .expect("unknown integrator")
         .to_string();
-    assert!(err.contains("rk5"), "{err}");
+    assert!(
+        err.contains("rk5") && err.contains("controller.integrator"),
+        "{err}"
+    );
 }

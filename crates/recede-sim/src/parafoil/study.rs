@@ -7,7 +7,14 @@
 //! through the winds); [`Study::run`] flies them with rayon; [`write_outputs`]
 //! writes `drops.csv`, `summary.csv` and three SVG figures.
 //!
+//! A study file says what it is with `kind = "study"` at the top (or by
+//! its `[guidance]`, `[points]`, `[winds]`, `[lidar]` tables); it is parsed
+//! by the same spanned loader as run scenarios ([`crate::scenario::doc`]),
+//! and every count is checked against [`StudyLimits`] before a wind is
+//! loaded or a case listed.
+//!
 //! ```toml
+//! kind = "study"
 //! name = "parafoil-constant"
 //! [points]
 //! radii = [1.0, 0.75, 0.5, 0.25]   # fractions of r0 = 0.75 (h0/v0) altitude
@@ -25,8 +32,10 @@
 
 use super::drop::{fly, DropResult, DropSettings, DropStart, Guidance};
 use super::guidance::GuidanceSpec;
+use super::nmpc::NmpcGuidanceSettings;
 use crate::error::{Result, SimError};
-use crate::scenario::line_of;
+use crate::scenario::doc::Doc;
+use crate::scenario::{check_stem, detect, limits::product, load_typed_without, FileKind};
 use rayon::prelude::*;
 use recede_plants::lidar::LidarSettings;
 use recede_plants::parafoil::{Parafoil, ParafoilParams};
@@ -166,11 +175,69 @@ impl Default for LidarSpec {
     }
 }
 
-/// A study file.
+/// The top-level `kind` of a study file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StudyTag {
+    /// `kind = "study"`.
+    Study,
+}
+
+/// Work limits of a study (`[limits]`): checked before anything is loaded
+/// or run; raise them in the file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StudyLimits {
+    /// Most drops (cases). Default 100 000.
+    pub max_drops: u64,
+    /// Most guidance samples per drop (the 1000 s cap of a drop over the
+    /// guidance sample time). Default 100 000.
+    pub max_steps: u64,
+    /// Largest prediction horizon of the guidance, `L / (v0 Ts)`. Default 5000.
+    pub max_horizon: u64,
+    /// Most heights one LIDAR measurement (`L / spacing`) or one synthetic
+    /// profile (`top / spacing`) has. Default 100 000.
+    pub max_samples: u64,
+    /// Most synthetic winds. Default 10 000.
+    pub max_winds: u64,
+}
+
+impl StudyLimits {
+    /// The `[limits]` of a study text (defaults where absent).
+    ///
+    /// # Errors
+    /// [`SimError::Scenario`] for a malformed table.
+    pub fn parse(src: &str, path: &Path) -> Result<Self> {
+        Self::from_doc(&Doc::parse(src, path)?)
+    }
+
+    fn from_doc(doc: &Doc<'_>) -> Result<Self> {
+        match doc.deserialize_at::<StudyLimits>("limits", &[]) {
+            None => Ok(StudyLimits::default()),
+            Some(r) => r.map_err(|e| doc.error_from(&e, "limits")),
+        }
+    }
+}
+
+impl Default for StudyLimits {
+    fn default() -> Self {
+        StudyLimits {
+            max_drops: 100_000,
+            max_steps: 100_000,
+            max_horizon: 5_000,
+            max_samples: 100_000,
+            max_winds: 10_000,
+        }
+    }
+}
+
+/// A study file. Besides these keys a file may have `kind = "study"` at the
+/// top and a `[limits]` table ([`StudyLimits`], read by
+/// [`StudySpec::load_with_limits`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StudySpec {
-    /// Short name (defaults to the file stem).
+    /// Short name: a file stem (defaults to the file's).
     #[serde(default)]
     pub name: Option<String>,
     /// One line saying what the study shows.
@@ -253,36 +320,13 @@ pub struct Study {
     pub cases: Vec<Case>,
 }
 
-fn toml_error(src: &str, path: &Path, e: &toml::de::Error) -> SimError {
-    let span = e.span();
-    let line = span.clone().map_or(0, |s| {
-        src[..s.start.min(src.len())].matches('\n').count() + 1
-    });
-    let key = span
-        .map(|s| {
-            src[s.start.min(src.len())..s.end.min(src.len())]
-                .split('=')
-                .next()
-                .unwrap_or("")
-                .trim()
-                .to_string()
-        })
-        .unwrap_or_default();
-    SimError::Scenario {
-        path: path.to_path_buf(),
-        line,
-        key,
-        reason: e.message().to_string(),
-    }
-}
-
 impl StudySpec {
     /// Reads a study file.
     ///
     /// # Errors
     /// [`SimError::Io`], or [`SimError::Scenario`] with line and key.
     pub fn load(path: &Path) -> Result<(StudySpec, String)> {
-        let src = std::fs::read_to_string(path).map_err(|e| SimError::io(path, e))?;
+        let src = crate::scenario::read_file(path)?;
         let spec = Self::parse(&src, path)?;
         Ok((spec, src))
     }
@@ -292,7 +336,19 @@ impl StudySpec {
     /// # Errors
     /// [`SimError::Scenario`] with line and key.
     pub fn parse(src: &str, path: &Path) -> Result<StudySpec> {
-        let mut spec: StudySpec = toml::from_str(src).map_err(|e| toml_error(src, path, &e))?;
+        let doc = Doc::parse(src, path)?;
+        if detect(&doc)? == FileKind::Scenario {
+            let key = if doc.has("plant") { "plant" } else { "" };
+            return Err(doc.error(
+                key,
+                format!(
+                    "this is a run scenario, not a drop study: use `recede run {}`",
+                    path.display()
+                ),
+            ));
+        }
+        let mut spec: StudySpec =
+            load_typed_without(&doc, &["kind", "limits"], &[("guidance", refine_guidance)])?;
         if spec.name.is_none() {
             spec.name = path.file_stem().map(|s| s.to_string_lossy().into_owned());
         }
@@ -300,17 +356,57 @@ impl StudySpec {
         Ok(spec)
     }
 
+    /// Reads a study file and its `[limits]`.
+    ///
+    /// # Errors
+    /// As [`StudySpec::load`].
+    pub fn load_with_limits(path: &Path) -> Result<(StudySpec, StudyLimits)> {
+        let (spec, src) = Self::load(path)?;
+        let limits = StudyLimits::parse(&src, path)?;
+        Ok((spec, limits))
+    }
+
+    /// The number of drops the study expands to, given `winds` winds
+    /// (`None` if it overflows).
+    pub fn drop_count(&self, winds: u64) -> Option<u128> {
+        let l = &self.lidar;
+        let on = l.enabled.iter().filter(|e| **e).count() as u64;
+        let off = l.enabled.len() as u64 - on;
+        let levels = product(&[on, l.bias_std.len() as u64, l.noise_std.len() as u64])?
+            .checked_add(u128::from(off))?;
+        let points = product(&[
+            self.points.radii.len() as u64,
+            self.points.per_circle as u64,
+        ])?;
+        let pairs = match self.winds.pairing {
+            Pairing::Cross => points.checked_mul(u128::from(winds))?,
+            Pairing::PerPoint => points,
+        };
+        pairs
+            .checked_mul(l.look_ahead.len() as u128)?
+            .checked_mul(levels)?
+            .checked_mul(self.seeds.len() as u128)
+    }
+
     /// Checks the values; errors name the line of the key in `src`.
     ///
     /// # Errors
     /// [`SimError::Scenario`].
     pub fn validate(&self, src: &str, path: &Path) -> Result<()> {
-        let bad = |key: &str, reason: String| SimError::Scenario {
-            path: path.to_path_buf(),
-            line: line_of(src, key),
-            key: key.into(),
-            reason,
-        };
+        let doc = Doc::parse(src, path)?;
+        let bad = |key: &str, reason: String| doc.error(key, reason);
+        if let Some(name) = &self.name {
+            check_stem(name).map_err(|r| bad("name", r))?;
+        }
+        let lim = &StudyLimits::from_doc(&doc)?;
+        if let Some(kind) = doc.str_at("kind") {
+            if kind != "study" {
+                return Err(bad(
+                    "kind",
+                    format!("a study has kind = \"study\", got {kind:?}"),
+                ));
+            }
+        }
         let p = &self.points;
         if p.radii.is_empty() || p.radii.iter().any(|r| !(r.is_finite() && *r >= 0.0)) {
             return Err(bad(
@@ -318,11 +414,17 @@ impl StudySpec {
                 "need at least one finite radius >= 0".into(),
             ));
         }
-        if p.per_circle == 0 {
-            return Err(bad("points.per_circle", "must be at least 1".into()));
+        if p.per_circle == 0 || p.per_circle as u64 > lim.max_drops {
+            return Err(bad(
+                "points.per_circle",
+                format!("must be in 1..={} (limits.max_drops)", lim.max_drops),
+            ));
         }
-        if !(p.altitude.is_finite() && p.altitude > 0.0) {
-            return Err(bad("points.altitude", "must be positive".into()));
+        if !(p.altitude.is_finite() && p.altitude > 0.0 && p.altitude <= 1e6) {
+            return Err(bad(
+                "points.altitude",
+                format!("must be in (0, 1e6] ft, got {}", p.altitude),
+            ));
         }
         let w = &self.winds;
         if w.constant_speeds
@@ -348,9 +450,28 @@ impl StudySpec {
                 return Err(bad("winds.scale_to_mean", "must be finite and >= 0".into()));
             }
         }
+        if w.synthetic as u64 > lim.max_winds {
+            return Err(bad(
+                "winds.synthetic",
+                format!(
+                    "{} profiles, more than limits.max_winds = {}",
+                    w.synthetic, lim.max_winds
+                ),
+            ));
+        }
         w.synthetic_settings
             .validate()
             .map_err(|e| bad("winds.synthetic_settings", e.to_string()))?;
+        let ss = &w.synthetic_settings;
+        if w.synthetic > 0 && !(ss.top / ss.spacing <= lim.max_samples as f64) {
+            return Err(bad(
+                "winds.synthetic_settings.spacing",
+                format!(
+                    "top / spacing = {} / {} samples per profile, more than limits.max_samples = {}",
+                    ss.top, ss.spacing, lim.max_samples
+                ),
+            ));
+        }
         let l = &self.lidar;
         if l.look_ahead.is_empty()
             || l.enabled.is_empty()
@@ -361,6 +482,19 @@ impl StudySpec {
                 "lidar",
                 "look_ahead, enabled, bias_std and noise_std need at least one value".into(),
             ));
+        }
+        for (i, &la) in l.look_ahead.iter().enumerate() {
+            // Signs and NaN are LidarSettings::validate's (below); here the count.
+            let sane = la.is_finite() && la >= 0.0 && l.spacing.is_finite() && l.spacing > 0.0;
+            if sane && la / l.spacing > lim.max_samples as f64 {
+                return Err(bad(
+                    &format!("lidar.look_ahead[{i}]"),
+                    format!(
+                        "{la} ft at a spacing of {} ft is more than limits.max_samples = {} heights",
+                        l.spacing, lim.max_samples
+                    ),
+                ));
+            }
         }
         for &la in &l.look_ahead {
             for &b in &l.bias_std {
@@ -382,10 +516,93 @@ impl StudySpec {
         self.parafoil
             .validate()
             .map_err(|e| bad("parafoil", e.to_string()))?;
-        self.guidance
-            .validate()
-            .map_err(|e| bad("guidance", e.to_string()))?;
-        Ok(())
+        self.guidance.validate().map_err(|e| {
+            let key = match &e {
+                SimError::Mpc(recede::MpcError::Setting { name, .. }) => format!("guidance.{name}"),
+                _ => "guidance".into(),
+            };
+            bad(&key, e.to_string())
+        })?;
+        let dt = match self.guidance {
+            GuidanceSpec::Nmpc(s) => s.dt,
+            GuidanceSpec::LineOfSight { dt, .. } => dt,
+        };
+        let steps = super::drop::DropSettings::default().max_time / dt;
+        if !(dt.is_finite() && dt > 0.0 && steps <= lim.max_steps as f64) {
+            return Err(bad(
+                "guidance.dt",
+                format!(
+                    "Ts = {dt} s gives {steps:e} guidance samples in a drop's {} s, more than \
+                     limits.max_steps = {}",
+                    super::drop::DropSettings::default().max_time,
+                    lim.max_steps
+                ),
+            ));
+        }
+        if let GuidanceSpec::Nmpc(_) = self.guidance {
+            let v0 = self.parafoil.horizontal_speed;
+            let l_max = l.look_ahead.iter().fold(0.0f64, |a, b| a.max(*b));
+            let horizon = (l_max.min(p.altitude) / (v0 * dt)).round();
+            if !(horizon <= lim.max_horizon as f64) {
+                return Err(bad(
+                    "lidar.look_ahead",
+                    format!(
+                        "the guidance horizon L / (v0 Ts) = {horizon:e} steps exceeds \
+                         limits.max_horizon = {}",
+                        lim.max_horizon
+                    ),
+                ));
+            }
+        }
+        // Winds from files are counted when they are loaded (Study::new);
+        // here every file entry counts as one.
+        let winds = (w.constant_speeds.len() + w.files.len() + w.synthetic) as u64;
+        match self.drop_count(winds.max(1)) {
+            Some(n) if n <= u128::from(lim.max_drops) => Ok(()),
+            n => Err(bad(
+                "points",
+                format!(
+                    "the study expands to {} drops, more than limits.max_drops = {}",
+                    n.map_or("more than 2^128".into(), |n| n.to_string()),
+                    lim.max_drops
+                ),
+            )),
+        }
+    }
+}
+
+/// [`crate::scenario::Refiner`] of the `[guidance]` table.
+fn refine_guidance(doc: &Doc<'_>, key: &str) -> Option<toml::de::Error> {
+    match doc.str_at(&format!("{key}.kind"))? {
+        "nmpc" => doc
+            .deserialize_at::<NmpcGuidanceSettings>(key, &["kind"])?
+            .err(),
+        _ => None,
+    }
+}
+
+impl StudySpec {
+    /// What the study would run, one `(what, value)` per line (`recede check`).
+    pub fn summary(&self, study: &Study) -> Vec<(String, String)> {
+        vec![
+            ("name".into(), study.name.clone()),
+            ("kind".into(), "parafoil drop study (`recede drop`)".into()),
+            (
+                "drops".into(),
+                format!("{} ({} winds)", study.cases.len(), study.winds.len()),
+            ),
+            (
+                "guidance".into(),
+                match self.guidance {
+                    GuidanceSpec::Nmpc(s) => format!("nonlinear MPC, Ts = {} s", s.dt),
+                    GuidanceSpec::LineOfSight { dt, .. } => format!("line of sight, Ts = {dt} s"),
+                },
+            ),
+            (
+                "look-ahead (ft)".into(),
+                format!("{:?}", self.lidar.look_ahead),
+            ),
+        ]
     }
 }
 
@@ -471,6 +688,15 @@ impl Study {
     /// [`SimError::Plant`] for a bad wind file (naming file, line, column) or
     /// bad parameters; [`SimError::Io`] for an unreadable directory.
     pub fn new(spec: StudySpec, base: &Path) -> Result<Study> {
+        Self::with_limits(spec, base, StudyLimits::default())
+    }
+
+    /// As [`Study::new`], with the drop count checked against `limits`
+    /// after the wind files are listed and before any case is made.
+    ///
+    /// # Errors
+    /// As [`Study::new`]; [`SimError::Experiment`] for too many drops.
+    pub fn with_limits(spec: StudySpec, base: &Path, limits: StudyLimits) -> Result<Study> {
         let parafoil = Parafoil::new(spec.parafoil)?;
         let top = spec.points.altitude;
         let w = &spec.winds;
@@ -511,6 +737,18 @@ impl Study {
                 id: spec.name.clone().unwrap_or_default(),
                 reason: "the wind files matched no profile".into(),
             });
+        }
+        match spec.drop_count(winds.len() as u64) {
+            Some(n) if n <= u128::from(limits.max_drops) => {}
+            n => return Err(SimError::Experiment {
+                id: spec.name.clone().unwrap_or_default(),
+                reason: format!(
+                    "with {} winds the study expands to {} drops, more than limits.max_drops = {}",
+                    winds.len(),
+                    n.map_or("more than 2^128".into(), |n| n.to_string()),
+                    limits.max_drops
+                ),
+            }),
         }
         let n_points = spec.points.radii.len() * spec.points.per_circle;
         let pairs: Vec<(usize, usize)> = match w.pairing {
