@@ -15,8 +15,3 @@ pub mod state_space;
 pub mod wind;
 
 pub use error::{PlantError, Result};
-
-/// The README's library example, compiled and run as a doctest.
-#[doc = include_str!("../../../README.md")]
-#[cfg(doctest)]
-pub struct ReadmeExample;

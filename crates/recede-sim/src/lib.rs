@@ -26,3 +26,9 @@ pub mod sim;
 mod numfmt;
 
 pub use error::{Result, SimError};
+
+/// The README's library examples (recede, recede-plants, recede-sim),
+/// compiled and run as doctests.
+#[doc = include_str!("../../../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeExample;

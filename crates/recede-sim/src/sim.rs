@@ -119,7 +119,7 @@ pub fn simulate_observed(
     let l = controller.horizon();
     let nr = controller.ny();
     let steps = (duration / ts).round();
-    if !(steps >= 0.0 && steps <= MAX_SAMPLES) {
+    if !(0.0..=MAX_SAMPLES).contains(&steps) {
         return Err(MpcError::setting(
             "duration",
             format!(

@@ -88,8 +88,7 @@ fn nonlinear_keys_on_a_linear_controller_are_an_error_with_the_line() {
         .replace("\"rk4\"", "\"rk5\"");
     // The integrator is the library's typed enum: an unknown name is a parse error.
     let err = Scenario::parse(&src, Path::new("bad.toml"))
-        .err()
-        .expect("unknown integrator")
+        .expect_err("unknown integrator")
         .to_string();
     assert!(
         err.contains("rk5") && err.contains("controller.integrator"),

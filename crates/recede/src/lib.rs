@@ -34,3 +34,6 @@ pub mod qp;
 pub use controller::{ControlOutput, Controller, SolveStats};
 pub use error::{MpcError, Result};
 pub use model::{Dynamics, LinearModel};
+/// The linear-algebra crate of the API (`DMatrix`, `dmatrix!`), re-exported so
+/// users need not match its version.
+pub use nalgebra;

@@ -463,7 +463,10 @@ impl StudySpec {
             .validate()
             .map_err(|e| bad("winds.synthetic_settings", e.to_string()))?;
         let ss = &w.synthetic_settings;
-        if w.synthetic > 0 && !(ss.top / ss.spacing <= lim.max_samples as f64) {
+        if w.synthetic > 0 && {
+            let n = ss.top / ss.spacing;
+            n.is_nan() || n > lim.max_samples as f64
+        } {
             return Err(bad(
                 "winds.synthetic_settings.spacing",
                 format!(
@@ -543,7 +546,7 @@ impl StudySpec {
             let v0 = self.parafoil.horizontal_speed;
             let l_max = l.look_ahead.iter().fold(0.0f64, |a, b| a.max(*b));
             let horizon = (l_max.min(p.altitude) / (v0 * dt)).round();
-            if !(horizon <= lim.max_horizon as f64) {
+            if horizon.is_nan() || horizon > lim.max_horizon as f64 {
                 return Err(bad(
                     "lidar.look_ahead",
                     format!(
@@ -740,15 +743,17 @@ impl Study {
         }
         match spec.drop_count(winds.len() as u64) {
             Some(n) if n <= u128::from(limits.max_drops) => {}
-            n => return Err(SimError::Experiment {
-                id: spec.name.clone().unwrap_or_default(),
-                reason: format!(
+            n => {
+                return Err(SimError::Experiment {
+                    id: spec.name.clone().unwrap_or_default(),
+                    reason: format!(
                     "with {} winds the study expands to {} drops, more than limits.max_drops = {}",
                     winds.len(),
                     n.map_or("more than 2^128".into(), |n| n.to_string()),
                     limits.max_drops
                 ),
-            }),
+                })
+            }
         }
         let n_points = spec.points.radii.len() * spec.points.per_circle;
         let pairs: Vec<(usize, usize)> = match w.pairing {

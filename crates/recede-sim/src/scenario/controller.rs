@@ -160,6 +160,11 @@ pub struct NonlinearSpec {
     /// Linearisations per control step (default 1).
     #[serde(default = "one")]
     pub max_iterations: usize,
+    /// The control before the run (nu): the previous control of the move
+    /// penalty and rate limits, and the first nominal control history
+    /// (default zero).
+    #[serde(default)]
+    pub initial_input: Option<Vec<f64>>,
 }
 
 /// Limits of a constrained controller; `inf`/`-inf` and absent mean none.
@@ -385,7 +390,7 @@ pub fn check_sizes(
             s.prediction_substeps as u64,
             s.max_iterations as u64,
         ]);
-        if work.is_none_or(|w| w > u128::from(limits.max_prediction_steps)) {
+        if work.map_or(true, |w| w > u128::from(limits.max_prediction_steps)) {
             return Err(doc.error(
                 &key("prediction_substeps"),
                 format!(
@@ -596,24 +601,72 @@ pub fn build(
                 ..defaults
             };
             let wrap = |e: MpcError| doc.error(&mpc_key(&e), e.to_string());
-            fn boxed<M>(m: M, s: NonlinearMpcSettings) -> recede::Result<Box<dyn Controller>>
+            let u0 = match &s.initial_input {
+                None => vec![0.0; nu],
+                Some(u0) if u0.len() == nu && u0.iter().all(|v| v.is_finite()) => u0.clone(),
+                Some(u0) => {
+                    return Err(doc.error(
+                        "controller.initial_input",
+                        format!("expected {nu} finite values, got {u0:?}"),
+                    ))
+                }
+            };
+            let boxed = |c: Box<dyn InitialInput>| -> Result<Box<dyn Controller>> {
+                let mut c = c;
+                let m = c.control_horizon();
+                c.set_initial(&u0, m)
+                    .map_err(|e| doc.error("controller.initial_input", e.to_string()))?;
+                Ok(c.into_controller())
+            };
+            fn make<M>(m: M, s: NonlinearMpcSettings) -> recede::Result<Box<dyn InitialInput>>
             where
                 M: PredictionModel + Send + 'static,
                 M::Stepper: Send,
             {
                 Ok(Box::new(NonlinearMpc::new(m, s)?))
             }
-            match &model.kind {
-                ModelKind::Pendulum(p) => boxed(SecondOrderForm::interleaved(*p), settings).map_err(wrap),
-                ModelKind::Helicopter(h, ..) => boxed(h.clone(), settings).map_err(wrap),
-                ModelKind::Ode(m) => boxed(m.clone(), settings).map_err(wrap),
-                ModelKind::Linear(m) if m.is_discrete() => Err(doc.error(
-                    "controller.kind",
-                    "nonlinear MPC predicts by integrating a continuous model; this state_space model is discrete (has dt)",
-                )),
-                ModelKind::Linear(m) => boxed(StateSpace::new(m.clone()), settings).map_err(wrap),
-            }
+            let c = match &model.kind {
+                ModelKind::Pendulum(p) => make(SecondOrderForm::interleaved(*p), settings).map_err(wrap)?,
+                ModelKind::Helicopter(h, ..) => make(*h, settings).map_err(wrap)?,
+                ModelKind::Ode(m) => make(m.clone(), settings).map_err(wrap)?,
+                ModelKind::Linear(m) if m.is_discrete() => {
+                    return Err(doc.error(
+                        "controller.kind",
+                        "nonlinear MPC predicts by integrating a continuous model; this state_space model is discrete (has dt)",
+                    ))
+                }
+                ModelKind::Linear(m) => make(StateSpace::new(m.clone()), settings).map_err(wrap)?,
+            };
+            boxed(c)
         }
+    }
+}
+
+/// A nonlinear controller whose previous control and first plan can be set.
+trait InitialInput {
+    fn control_horizon(&self) -> usize;
+    fn set_initial(&mut self, u0: &[f64], m: usize) -> recede::Result<()>;
+    fn into_controller(self: Box<Self>) -> Box<dyn Controller>;
+}
+
+impl<M> InitialInput for NonlinearMpc<M>
+where
+    M: PredictionModel + Send + 'static,
+    M::Stepper: Send,
+{
+    fn control_horizon(&self) -> usize {
+        self.settings().control_horizon
+    }
+    fn set_initial(&mut self, u0: &[f64], m: usize) -> recede::Result<()> {
+        self.set_previous_control(u0)?;
+        if u0.iter().any(|v| *v != 0.0) {
+            let plan: Vec<f64> = (0..m).flat_map(|_| u0.iter().copied()).collect();
+            self.set_plan(&plan)?;
+        }
+        Ok(())
+    }
+    fn into_controller(self: Box<Self>) -> Box<dyn Controller> {
+        self
     }
 }
 

@@ -293,7 +293,7 @@ fn descend_value(v: &DeValue<'_>, offset: usize, path: &mut String) {
                 let inside = contains(&el.span(), offset)
                     || (matches!(el.get_ref(), DeValue::Table(_))
                         && el.span().start <= offset
-                        && a.get(i + 1).is_none_or(|n| n.span().start > offset));
+                        && a.get(i + 1).map_or(true, |n| n.span().start > offset));
                 if inside {
                     path.push_str(&format!("[{i}]"));
                     descend_value(el.get_ref(), offset, path);

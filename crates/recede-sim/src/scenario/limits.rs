@@ -18,7 +18,7 @@ pub struct Limits {
     /// Largest prediction horizon (steps). Default 5000.
     pub max_horizon: u64,
     /// Most memory the controller's condensed matrices may take (MiB),
-    /// estimated from the horizon and the model sizes. Default 2048.
+    /// estimated from the horizon and the model sizes. Default 512.
     pub max_memory_mib: u64,
     /// Nonlinear MPC: most integrator steps per control step (trajectories
     /// times horizon times substeps times iterations). Default 1e8.
@@ -35,7 +35,7 @@ impl Default for Limits {
             max_steps: 1_000_000,
             max_plant_steps: 100_000_000,
             max_horizon: 5_000,
-            max_memory_mib: 2048,
+            max_memory_mib: 512,
             max_prediction_steps: 100_000_000,
             max_dimension: 1000,
             max_reference_rows: 1_000_000,
@@ -70,7 +70,7 @@ pub fn sample_count(duration: f64, dt: f64, max: u64) -> Result<u64, String> {
     }
     let n = (duration / dt).round();
     // `n` is finite (both operands are) but may exceed u64: compare as f64.
-    if !(n <= max as f64) {
+    if n > max as f64 {
         return Err(format!(
             "{duration} s at a sample time of {dt} s is {n:e} samples, more than the limit \
              of {max} (raise limits.max_steps if you mean it)"

@@ -335,7 +335,7 @@ impl Scenario {
             ));
         }
         let fine = limits::product(&[samples, substeps as u64]);
-        if fine.is_none_or(|f| f > u128::from(lim.max_plant_steps)) {
+        if fine.map_or(true, |f| f > u128::from(lim.max_plant_steps)) {
             return Err(doc.error(
                 "simulation.substeps",
                 format!(
