@@ -27,7 +27,7 @@ pub const MAX_FILE_BYTES: u64 = 64 << 20;
 pub enum PlantSpec {
     /// The inverted pendulum on a cart (Appendix A).
     Pendulum(PendulumSpec),
-    /// The Quanser 3DOF helicopter (Chapter 5); inputs are thrust deviations
+    /// The Quanser 3DOF helicopter (docs/models.md §2); inputs are thrust deviations
     /// from hover (N), the controller sees the sensed signals.
     Helicopter(HelicopterSpec),
     /// A linear plant from its matrices.
@@ -52,7 +52,7 @@ pub struct PendulumSpec {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HelicopterSpec {
-    /// Physical parameters (SPEC 8 defaults).
+    /// Physical parameters (docs/models.md §2 defaults).
     #[serde(default)]
     pub params: HelicopterParams,
     /// Encoders and derivative filter.
