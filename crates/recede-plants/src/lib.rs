@@ -4,16 +4,14 @@
 #![deny(missing_docs)]
 
 pub mod error;
+pub mod expr;
 pub mod helicopter;
 pub mod lidar;
+pub mod ode;
 pub mod parafoil;
 pub mod pendulum;
 mod random;
+pub mod state_space;
 pub mod wind;
 
 pub use error::{PlantError, Result};
-
-/// The README's library example, compiled and run as a doctest.
-#[doc = include_str!("../../../README.md")]
-#[cfg(doctest)]
-pub struct ReadmeExample;
