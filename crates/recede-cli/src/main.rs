@@ -69,12 +69,27 @@ enum Command {
         /// Duration (s); default: the scenario's.
         #[arg(long)]
         duration: Option<f64>,
-        /// Loop rate (Hz); default 1 / Ts.
+        /// Loop rate (Hz), in (0, 10000]; default 1 / Ts.
         #[arg(long)]
         rate: Option<f64>,
+        /// Fraction of the period the controller may compute, in (0, 1].
+        #[arg(long, default_value_t = 0.9)]
+        budget: f64,
+        /// Stop with a fault after this many seconds without a measurement, in [0.001, 60].
+        #[arg(long, default_value_t = 0.25)]
+        link_timeout: f64,
+        /// Give up connecting to the plant after this many seconds, in [0.001, 60].
+        #[arg(long, default_value_t = 2.0)]
+        connect_timeout: f64,
+        /// Most cycles (duration x rate) a run may have; raise for longer runs.
+        #[arg(long, default_value_t = recede_sim::realtime::DEFAULT_MAX_CYCLES)]
+        max_cycles: u64,
         /// Write DIR/<name>-rt.json with the per-cycle records.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Shared key file of a keyed plant link (HMAC-SHA256; docs/plant-link.md).
+        #[arg(long, value_name = "FILE")]
+        key: Option<PathBuf>,
         /// Drop every n-th command datagram (fault injection; 0 = never).
         #[arg(long, default_value_t = 0)]
         drop_every: u32,
@@ -95,18 +110,21 @@ enum PlantCommand {
         /// Local address to bind, e.g. 127.0.0.1:47001.
         #[arg(long, default_value = "127.0.0.1:47001")]
         bind: String,
-        /// Physics and publishing rate (Hz).
+        /// Physics and publishing rate (Hz), in (0, 20000].
         #[arg(long, default_value_t = 1000.0)]
         physics_hz: f64,
-        /// Seconds without a command before the motors ramp to zero.
+        /// Seconds without a command before the motors ramp to zero, in [0.001, 60].
         #[arg(long, default_value_t = 0.2)]
         link_timeout: f64,
         /// Exit after the first session ends and the motors are at zero.
         #[arg(long)]
         once: bool,
-        /// Exit after this many seconds without any datagram.
+        /// Exit after this many seconds without any datagram, in (0, 1e6].
         #[arg(long)]
         idle_exit: Option<f64>,
+        /// Shared key file: every datagram is authenticated (HMAC-SHA256; docs/plant-link.md).
+        #[arg(long, value_name = "FILE")]
+        key: Option<PathBuf>,
         /// Drop every n-th measurement datagram (fault injection; 0 = never).
         #[arg(long, default_value_t = 0)]
         drop_every: u32,
@@ -198,6 +216,7 @@ fn run_command(cli: Cli) -> Result<()> {
                     link_timeout,
                     once,
                     idle_exit,
+                    key,
                     drop_every,
                 },
         } => {
@@ -212,14 +231,19 @@ fn run_command(cli: Cli) -> Result<()> {
                 },
                 ..Default::default()
             };
-            rt::serve_plant(&kind, &bind, &settings)
+            rt::serve_plant(&kind, &bind, &settings, key.as_deref())
         }
         Command::Rt {
             scenario,
             plant,
             duration,
             rate,
+            budget,
+            link_timeout,
+            connect_timeout,
+            max_cycles,
             out,
+            key,
             drop_every,
         } => rt::rt(
             &scenario,
@@ -227,7 +251,12 @@ fn run_command(cli: Cli) -> Result<()> {
                 plant: plant.as_deref(),
                 duration,
                 rate,
+                budget,
+                link_timeout,
+                connect_timeout,
+                max_cycles,
                 out: out.as_deref(),
+                key: key.as_deref(),
                 faults: recede_sim::link::FaultPlan {
                     drop_every,
                     ..Default::default()

@@ -2,32 +2,77 @@
 //! process over the UDP plant link (docs/plant-link.md), or in-process.
 
 use anyhow::{bail, Context, Result};
+use recede_sim::atomic::{out_path, write_atomic};
 use recede_sim::link::client::{ClientSettings, UdpPlant};
 use recede_sim::link::server::{serve, ServeSettings};
-use recede_sim::link::FaultPlan;
+use recede_sim::link::{FaultPlan, LinkKey};
 use recede_sim::realtime::{run_realtime, LocalPlant, PlantIo, RtSettings};
 use recede_sim::scenario::Scenario;
+use recede_sim::SimError;
 use std::path::Path;
-use std::sync::atomic::AtomicBool;
+
+/// Library setting names and the flags that set them.
+const FLAGS: &[(&str, &str)] = &[
+    ("duration", "--duration"),
+    ("rate_hz", "--rate"),
+    ("budget_fraction", "--budget"),
+    ("link_timeout", "--link-timeout"),
+    ("connect_timeout", "--connect-timeout"),
+    ("max_cycles", "--max-cycles"),
+    ("physics_hz", "--physics-hz"),
+    ("idle_exit", "--idle-exit"),
+    ("ramp_rate", "--ramp-rate"),
+];
+
+/// A setting error names the flag that set it.
+pub fn flag_error(e: SimError) -> anyhow::Error {
+    match e {
+        SimError::Setting { name, reason } => match FLAGS.iter().find(|(n, _)| *n == name) {
+            Some((_, flag)) => anyhow::anyhow!("{flag}: {reason}"),
+            None => anyhow::anyhow!("invalid setting `{name}`: {reason}"),
+        },
+        other => other.into(),
+    }
+}
+
+fn load_key(path: Option<&Path>) -> Result<Option<LinkKey>> {
+    path.map(|p| LinkKey::load(p).context("--key")).transpose()
+}
 
 /// `recede plant serve helicopter --bind ADDR`.
-pub fn serve_plant(kind: &str, bind: &str, settings: &ServeSettings) -> Result<()> {
+pub fn serve_plant(
+    kind: &str,
+    bind: &str,
+    settings: &ServeSettings,
+    key: Option<&Path>,
+) -> Result<()> {
     if kind != "helicopter" {
         bail!("unknown plant kind {kind:?} for `plant serve` (expected \"helicopter\")");
     }
+    let settings = ServeSettings {
+        key: load_key(key)?,
+        ..settings.clone()
+    };
+    settings.validate().map_err(flag_error)?;
+    recede_sim::interrupt::install()?;
     eprintln!(
-        "serving the helicopter on {bind} (physics {} Hz, link timeout {} s); Ctrl-C to stop",
-        settings.physics_hz, settings.link_timeout
+        "serving the helicopter on {bind} (physics {} Hz, link timeout {} s, {}); Ctrl-C to stop",
+        settings.physics_hz,
+        settings.link_timeout,
+        match &settings.key {
+            Some(k) => format!("keyed link, key {}", k.fingerprint_hex()),
+            None => "unkeyed link: use on loopback only".to_string(),
+        }
     );
-    let stop = AtomicBool::new(false);
-    let rep = serve(bind, settings, &stop)?;
+    let rep = serve(bind, &settings, recede_sim::interrupt::flag()).map_err(flag_error)?;
     let l = rep.link;
     println!(
-        "plant server stopped ({}): {} session(s), {} link fault(s), {} bye(s), {} command(s) applied; \
-         link: {} received, {} lost, {} stale/duplicate, {} malformed, {} foreign, {} sent; \
-         final voltages {:?}",
-        rep.exit, rep.sessions, rep.link_faults, rep.byes, rep.commands_applied, l.received, l.lost,
-        l.stale_or_duplicate, l.malformed, l.foreign, l.sent, rep.final_voltages
+        "plant server stopped ({}): {} session(s), {} rejected HELLO(s), {} link fault(s), {} bye(s), \
+         {} command(s) applied; link: {} received, {} lost, {} stale/duplicate, {} malformed, \
+         {} foreign, {} unauthenticated, {} sent; final voltages {:?}",
+        rep.exit, rep.sessions, rep.rejected_hellos, rep.link_faults, rep.byes, rep.commands_applied,
+        l.received, l.lost, l.stale_or_duplicate, l.malformed, l.foreign, l.unauthenticated, l.sent,
+        rep.final_voltages
     );
     Ok(())
 }
@@ -37,27 +82,48 @@ pub struct RtOptions<'a> {
     pub plant: Option<&'a str>,
     pub duration: Option<f64>,
     pub rate: Option<f64>,
+    pub budget: f64,
+    pub link_timeout: f64,
+    pub connect_timeout: f64,
+    pub max_cycles: u64,
     pub out: Option<&'a Path>,
+    pub key: Option<&'a Path>,
     pub faults: FaultPlan,
 }
 
 /// `recede rt SCENARIO [--plant ADDR]`.
 pub fn rt(path: &Path, o: &RtOptions<'_>) -> Result<()> {
     let (sc, src) = Scenario::load(path)?;
+    // The output file is checked before anything runs.
+    let file = o
+        .out
+        .map(|out| out_path(out, &format!("{}-rt.json", sc.name())))
+        .transpose()
+        .context("--out: the scenario's `name` gives the file name")?;
     let b = sc.build(&src, path)?;
     let settings = RtSettings {
         rate_hz: o.rate,
         duration: o.duration.unwrap_or(b.duration),
+        budget_fraction: o.budget,
+        link_timeout: o.link_timeout,
+        max_cycles: o.max_cycles,
         ..Default::default()
     };
+    let own_rate = 1.0 / (b.controller.dt() * b.controller.applied() as f64);
+    settings.validate(own_rate).map_err(flag_error)?;
+    let cs = ClientSettings {
+        faults: o.faults,
+        connect_timeout: o.connect_timeout,
+        key: load_key(o.key)?,
+        ..Default::default()
+    };
+    cs.validate().map_err(flag_error)?;
+    if let Some(out) = o.out {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    }
+    recede_sim::interrupt::install()?;
     let mut io: Box<dyn PlantIo> = match o.plant {
-        Some(addr) => {
-            let cs = ClientSettings {
-                faults: o.faults,
-                ..Default::default()
-            };
-            Box::new(UdpPlant::connect(addr, cs)?)
-        }
+        Some(addr) => Box::new(UdpPlant::connect(addr, cs)?),
         None => Box::new(LocalPlant::new(b.plant)),
     };
     let where_ = o.plant.unwrap_or("in-process plant");
@@ -66,17 +132,26 @@ pub fn rt(path: &Path, o: &RtOptions<'_>) -> Result<()> {
         sc.name(),
         settings.duration
     );
-    let rep = run_realtime(io.as_mut(), b.controller, b.reference.as_ref(), &settings)?;
+    let rep = run_realtime(io.as_mut(), b.controller, b.reference.as_ref(), &settings)
+        .map_err(flag_error)?;
     println!("{}", rep.summary());
-    if let Some(out) = o.out {
-        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-        let file = out.join(format!("{}-rt.json", sc.name()));
+    if let Some(file) = &file {
         let json = serde_json::to_string(&rep)?;
-        std::fs::write(&file, json).with_context(|| format!("writing {}", file.display()))?;
-        println!("wrote {}", file.display());
+        write_atomic(file, json.as_bytes())?;
+        println!(
+            "wrote {}{}",
+            file.display(),
+            if rep.interrupted { " (partial)" } else { "" }
+        );
     }
     if let Some(f) = &rep.fault {
         bail!("real-time run ended with a fault: {f}");
+    }
+    if rep.interrupted {
+        bail!(
+            "real-time run interrupted after {} cycle(s); BYE sent, statistics above",
+            rep.cycles
+        );
     }
     Ok(())
 }

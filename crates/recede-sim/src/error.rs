@@ -95,6 +95,37 @@ pub enum SimError {
         /// What went wrong.
         reason: String,
     },
+    /// A plant-link datagram failed authentication (counted and dropped).
+    #[error("unauthenticated datagram: {reason}")]
+    LinkAuth {
+        /// What is wrong (no tag, wrong tag, tag on an unkeyed link).
+        reason: String,
+    },
+    /// A plant-link key file is unusable.
+    #[error("{}: link key: {reason}", path.display())]
+    LinkKey {
+        /// The key file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// An output file name is not a plain file name inside the output
+    /// directory (a path, `..`, absolute, NUL, too long).
+    #[error("output name {name:?}: {reason}")]
+    OutputName {
+        /// The name as given.
+        name: String,
+        /// Why it is refused.
+        reason: String,
+    },
+    /// A run setting (rate, duration, timeout, budget) is out of its range.
+    #[error("invalid setting `{name}`: {reason}")]
+    Setting {
+        /// The setting's name (field name, e.g. `duration`).
+        name: String,
+        /// What is wrong, with the admissible range and the value given.
+        reason: String,
+    },
     /// A CSV data file (e.g. a wind profile) could not be read or parsed.
     #[error("{}: CSV error: {reason}", path.display())]
     Csv {

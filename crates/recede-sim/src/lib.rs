@@ -8,10 +8,12 @@
 //! one error type.
 #![deny(missing_docs)]
 
+pub mod atomic;
 pub mod bench;
 pub mod error;
 pub mod experiments;
 pub mod helicopter;
+pub mod interrupt;
 pub mod link;
 pub mod output;
 pub mod parafoil;

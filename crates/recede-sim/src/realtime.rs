@@ -17,6 +17,7 @@ use crate::error::{Result, SimError};
 use crate::sim::Reference;
 use recede::Controller;
 use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
@@ -65,27 +66,109 @@ pub struct LinkStats {
     pub stale_or_duplicate: u64,
     /// Datagrams that failed to decode.
     pub malformed: u64,
-    /// Datagrams from an unexpected sender.
+    /// Datagrams from an unexpected sender or session (including HELLOs
+    /// of would-be second controllers).
     pub foreign: u64,
+    /// Datagrams that failed authentication on a keyed link.
+    pub unauthenticated: u64,
     /// Datagrams sent.
     pub sent: u64,
 }
 
-/// Settings of [`run_realtime`].
+/// Largest loop rate (Hz).
+pub const MAX_RATE_HZ: f64 = 10_000.0;
+/// Largest duration of a real-time run (s).
+pub const MAX_DURATION: f64 = 1e6;
+/// Default limit on the cycles of a run (duration x rate): about 7 h at
+/// 40 Hz, ~190 MB of per-cycle records with the trajectory.
+pub const DEFAULT_MAX_CYCLES: u64 = 1_000_000;
+
+/// Checks `value` is finite and in `(lo, hi]` (`[lo, hi]` if `lo_inclusive`).
+///
+/// # Errors
+/// [`SimError::Setting`] naming `name`, the range and the value.
+pub(crate) fn check_range(
+    name: &str,
+    value: f64,
+    lo: f64,
+    lo_inclusive: bool,
+    hi: f64,
+    unit: &str,
+) -> Result<()> {
+    let above = if lo_inclusive {
+        value >= lo
+    } else {
+        value > lo
+    };
+    if value.is_finite() && above && value <= hi {
+        return Ok(());
+    }
+    let open = if lo_inclusive { '[' } else { '(' };
+    Err(SimError::Setting {
+        name: name.to_string(),
+        reason: format!("must be finite and in {open}{lo}, {hi}] {unit}, got {value}"),
+    })
+}
+
+/// Settings of [`run_realtime`]. Ranges are checked by [`RtSettings::validate`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct RtSettings {
-    /// Loop rate (Hz); `None`: `1 / (N Ts)` of the controller (40 Hz for Chapter 6).
+    /// Loop rate (Hz), in (0, 10 000]; `None`: `1 / (N Ts)` of the
+    /// controller (40 Hz for Chapter 6), checked the same way.
     pub rate_hz: Option<f64>,
-    /// Duration (s).
+    /// Duration (s), in (0, 1e6].
     pub duration: f64,
     /// Fraction of the period the controller may use before the cycle
-    /// falls back to the shifted plan. Default 0.9.
+    /// falls back to the shifted plan, in (0, 1]. Default 0.9.
     pub budget_fraction: f64,
     /// The loop stops with a fault when no fresh measurement arrived for
-    /// this long (s). Default 0.25.
+    /// this long (s), in [0.001, 60]. Default 0.25.
     pub link_timeout: f64,
     /// Keep the per-cycle trajectory (`y`, `u`, reference). Default true.
     pub record_trajectory: bool,
+    /// Most cycles (`duration x rate`) a run may have: a bound on its
+    /// memory; raise it explicitly for longer runs. Default
+    /// [`DEFAULT_MAX_CYCLES`].
+    pub max_cycles: u64,
+}
+
+impl RtSettings {
+    /// Checks every setting is finite and in its range, and the run's
+    /// cycle count is within `max_cycles`, for a controller whose own rate
+    /// is `default_rate` (used when `rate_hz` is `None`). Returns the rate.
+    ///
+    /// # Errors
+    /// [`SimError::Setting`] naming the first bad setting (`rate_hz`,
+    /// `duration`, `budget_fraction`, `link_timeout`, `max_cycles`), its
+    /// range and the value given.
+    pub fn validate(&self, default_rate: f64) -> Result<f64> {
+        check_range("duration", self.duration, 0.0, false, MAX_DURATION, "s")?;
+        let rate = self.rate_hz.unwrap_or(default_rate);
+        if self.rate_hz.is_none() && !(rate.is_finite() && rate > 0.0 && rate <= MAX_RATE_HZ) {
+            return Err(SimError::Setting {
+                name: "rate_hz".into(),
+                reason: format!(
+                    "the controller's own rate 1/(N Ts) = {rate} Hz is outside (0, {MAX_RATE_HZ}] Hz; give a rate"
+                ),
+            });
+        }
+        check_range("rate_hz", rate, 0.0, false, MAX_RATE_HZ, "Hz")?;
+        check_range("budget_fraction", self.budget_fraction, 0.0, false, 1.0, "")?;
+        let (lo, hi) = crate::link::server::LINK_TIMEOUT_RANGE;
+        check_range("link_timeout", self.link_timeout, lo, true, hi, "s")?;
+        // Both factors are finite and bounded (1e6 s x 1e4 Hz = 1e10): exact enough in f64.
+        let cycles = (self.duration * rate).round();
+        if cycles > self.max_cycles as f64 {
+            return Err(SimError::Setting {
+                name: "max_cycles".into(),
+                reason: format!(
+                    "{} s at {rate} Hz is {cycles} cycles, more than the limit of {} (raise the limit explicitly for a longer run)",
+                    self.duration, self.max_cycles
+                ),
+            });
+        }
+        Ok(rate)
+    }
 }
 
 impl Default for RtSettings {
@@ -96,6 +179,7 @@ impl Default for RtSettings {
             budget_fraction: 0.9,
             link_timeout: 0.25,
             record_trajectory: true,
+            max_cycles: DEFAULT_MAX_CYCLES,
         }
     }
 }
@@ -131,6 +215,9 @@ pub struct RtReport {
     pub link: LinkStats,
     /// Why the loop stopped early, if it did.
     pub fault: Option<String>,
+    /// The run was ended by a stop request (Ctrl-C, SIGTERM) before its
+    /// duration: the records are those of the cycles run (partial).
+    pub interrupted: bool,
 }
 
 /// Summary statistics of a sample (seconds).
@@ -196,12 +283,15 @@ impl RtReport {
             "{} cycles at {} Hz: {} deadline miss(es), {} overrun tick(s), {} stale measurement(s), {} controller error(s)\n\
              compute: mean {:.1} us, p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us\n\
              jitter:  mean {:.1} us, p99 {:.1} us, max {:.1} us\n\
-             link: {} received, {} lost, {} stale/duplicate, {} malformed, {} foreign, {} sent",
+             link: {} received, {} lost, {} stale/duplicate, {} malformed, {} foreign, {} unauthenticated, {} sent",
             self.cycles, self.rate_hz, self.deadline_misses, self.overruns, self.stale_measurements,
             self.controller_errors, c.mean * 1e6, c.p50 * 1e6, c.p99 * 1e6, c.p999 * 1e6, c.max * 1e6,
             j.mean * 1e6, j.p99 * 1e6, j.max * 1e6, l.received, l.lost, l.stale_or_duplicate,
-            l.malformed, l.foreign, l.sent
+            l.malformed, l.foreign, l.unauthenticated, l.sent
         );
+        if self.interrupted {
+            s.push_str("\nINTERRUPTED: stopped by request before the end (partial run)");
+        }
         if let Some(f) = &self.fault {
             s.push_str(&format!("\nFAULT: {f}"));
         }
@@ -282,20 +372,47 @@ fn worker(shared: Arc<Shared>, mut controller: Box<dyn Controller>, ny: usize, n
     }
 }
 
-/// Runs `controller` against `plant` at a fixed rate for `settings.duration`.
+/// Runs `controller` against `plant` at a fixed rate for `settings.duration`,
+/// or until the process-wide stop flag ([`crate::interrupt::flag`]) is
+/// raised (Ctrl-C, SIGTERM once [`crate::interrupt::install`] ran).
 ///
 /// The controller's reference preview is taken from `reference` at the
-/// cycle time plus multiples of the controller's `Ts`.
+/// cycle time plus multiples of the controller's `Ts`. However the loop
+/// ends, the plant's [`PlantIo::finish`] is called (the link sends BYE: the
+/// plant ramps the motors to 0 V).
 ///
 /// # Errors
-/// [`SimError::Mpc`] for mismatched dimensions or a bad rate; link errors
-/// from the first read. A link that goes quiet later is not an error: the
-/// loop stops and reports it in [`RtReport::fault`].
+/// [`SimError::Mpc`] for mismatched dimensions; [`SimError::Setting`] for a
+/// setting out of range ([`RtSettings::validate`]); link errors from the
+/// first read. A link that goes quiet later is not an error: the loop stops
+/// and reports it in [`RtReport::fault`]; a stop request is reported in
+/// [`RtReport::interrupted`].
 pub fn run_realtime(
     plant: &mut dyn PlantIo,
     controller: Box<dyn Controller>,
     reference: &dyn Reference,
     settings: &RtSettings,
+) -> Result<RtReport> {
+    run_realtime_until(
+        plant,
+        controller,
+        reference,
+        settings,
+        crate::interrupt::flag(),
+    )
+}
+
+/// As [`run_realtime`], polling `stop` (once per cycle) instead of the
+/// process-wide flag.
+///
+/// # Errors
+/// As [`run_realtime`].
+pub fn run_realtime_until(
+    plant: &mut dyn PlantIo,
+    controller: Box<dyn Controller>,
+    reference: &dyn Reference,
+    settings: &RtSettings,
+    stop: &AtomicBool,
 ) -> Result<RtReport> {
     let (ny, nu) = (plant.ny(), plant.nu());
     if controller.nu() != nu || controller.nx() != ny {
@@ -307,20 +424,7 @@ pub fn run_realtime(
         .into());
     }
     let ts = controller.dt();
-    let rate = settings
-        .rate_hz
-        .unwrap_or(1.0 / (ts * controller.applied() as f64));
-    if !(rate.is_finite() && rate > 0.0 && settings.duration.is_finite() && settings.duration > 0.0)
-    {
-        return Err(recede::MpcError::setting(
-            "rate_hz",
-            format!("need a positive rate and duration, got {rate} Hz"),
-        )
-        .into());
-    }
-    if !(settings.budget_fraction > 0.0 && settings.budget_fraction <= 1.0) {
-        return Err(recede::MpcError::setting("budget_fraction", "must be in (0, 1]").into());
-    }
+    let rate = settings.validate(1.0 / (ts * controller.applied() as f64))?;
     let period = 1.0 / rate;
     let l = controller.horizon();
     let nr = controller.ny();
@@ -349,7 +453,7 @@ pub fn run_realtime(
             reason: e.to_string(),
         })?;
     let result = timing_loop(
-        plant, reference, settings, &shared, period, ts, l, nr, nu, ny,
+        plant, reference, settings, stop, &shared, period, ts, l, nr, nu, ny,
     );
     {
         let mut g = lock(&shared);
@@ -377,6 +481,7 @@ fn timing_loop(
     plant: &mut dyn PlantIo,
     reference: &dyn Reference,
     settings: &RtSettings,
+    stop: &AtomicBool,
     shared: &Shared,
     period: f64,
     ts: f64,
@@ -385,18 +490,21 @@ fn timing_loop(
     nu: usize,
     ny: usize,
 ) -> Result<RtReport> {
+    // validate() bounded duration / period by max_cycles.
     let n_cycles = (settings.duration / period).round() as usize;
+    // Reserve at most 2^16 cycles up front; longer runs grow as they go.
+    let cap = n_cycles.min(1 << 16);
     let mut rep = RtReport {
         rate_hz: 1.0 / period,
-        compute: Vec::with_capacity(n_cycles),
-        jitter: Vec::with_capacity(n_cycles),
-        t: Vec::with_capacity(n_cycles),
+        compute: Vec::with_capacity(cap),
+        jitter: Vec::with_capacity(cap),
+        t: Vec::with_capacity(cap),
         ..Default::default()
     };
     if settings.record_trajectory {
-        rep.y.reserve(n_cycles);
-        rep.u.reserve(n_cycles);
-        rep.reference.reserve(n_cycles);
+        rep.y.reserve(cap);
+        rep.u.reserve(cap);
+        rep.reference.reserve(cap);
     }
     let mut y = vec![0.0; ny];
     let mut preview = vec![0.0; l * nr];
@@ -412,7 +520,11 @@ fn timing_loop(
     let mut k = 0usize;
     while k < n_cycles {
         let tick = k as f64 * period;
-        sleep_until(start, tick);
+        sleep_until(start, tick, stop);
+        if stop.load(Ordering::Relaxed) {
+            rep.interrupted = true;
+            break;
+        }
         let now = start.elapsed().as_secs_f64();
         if now >= tick + period {
             // Woke after the next tick: skip to the current one.
@@ -518,12 +630,18 @@ fn timing_loop(
     Ok(rep)
 }
 
-/// Sleeps until `offset` seconds after `start` (returns at once if past).
-fn sleep_until(start: Instant, offset: f64) {
+/// Sleeps until `offset` seconds after `start` (returns at once if past),
+/// in slices of at most 20 ms so that a stop request is seen at a slow rate.
+fn sleep_until(start: Instant, offset: f64, stop: &AtomicBool) {
     let target = start + Duration::from_secs_f64(offset.max(0.0));
-    let now = Instant::now();
-    if target > now {
-        std::thread::sleep(target - now);
+    let slice = Duration::from_millis(20);
+    // Bounded: each pass sleeps min(slice, remaining) > 0 towards a fixed target.
+    loop {
+        let now = Instant::now();
+        if target <= now || stop.load(Ordering::Relaxed) {
+            return;
+        }
+        std::thread::sleep((target - now).min(slice));
     }
 }
 

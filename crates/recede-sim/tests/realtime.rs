@@ -113,3 +113,184 @@ fn a_missed_deadline_applies_the_shifted_plan_and_never_stalls() {
         rep.deadline_misses
     );
 }
+
+fn quick() -> Slow {
+    Slow {
+        calls: 0,
+        plan: vec![0.0; 5],
+        every: usize::MAX,
+        slow: Duration::ZERO,
+    }
+}
+
+#[test]
+fn timing_settings_must_be_finite_positive_and_in_range() {
+    let bad: Vec<(RtSettings, &str)> = vec![
+        (
+            RtSettings {
+                duration: f64::NAN,
+                ..Default::default()
+            },
+            "`duration`",
+        ),
+        (
+            RtSettings {
+                duration: 2e6,
+                ..Default::default()
+            },
+            "`duration`",
+        ),
+        (
+            RtSettings {
+                rate_hz: Some(1e9),
+                ..Default::default()
+            },
+            "`rate_hz`",
+        ),
+        (
+            RtSettings {
+                rate_hz: Some(-40.0),
+                ..Default::default()
+            },
+            "`rate_hz`",
+        ),
+        (
+            RtSettings {
+                link_timeout: f64::NAN,
+                ..Default::default()
+            },
+            "`link_timeout`",
+        ),
+        (
+            RtSettings {
+                link_timeout: f64::INFINITY,
+                ..Default::default()
+            },
+            "`link_timeout`",
+        ),
+        (
+            RtSettings {
+                budget_fraction: 0.0,
+                ..Default::default()
+            },
+            "`budget_fraction`",
+        ),
+        (
+            // 1e6 s at 100 Hz = 1e8 cycles > the default limit of 1e6.
+            RtSettings {
+                duration: 1e6,
+                ..Default::default()
+            },
+            "`max_cycles`",
+        ),
+    ];
+    for (s, want) in bad {
+        let mut plant = LocalPlant::new(Still([0.0]));
+        let e = run_realtime(&mut plant, Box::new(quick()), &Constant(vec![0.0]), &s)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(want), "{s:?}: {e} should name {want}");
+    }
+    // The `rt --duration nan` case names the duration, not the rate.
+    let e = RtSettings {
+        duration: f64::NAN,
+        ..Default::default()
+    }
+    .validate(40.0)
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("duration") && !e.contains("rate"), "{e}");
+    // Raising the limit explicitly admits the long run (validation only).
+    let long = RtSettings {
+        duration: 1e6,
+        max_cycles: 100_000_000,
+        ..Default::default()
+    };
+    assert_eq!(long.validate(100.0).unwrap(), 100.0);
+}
+
+#[test]
+fn plant_server_settings_are_checked() {
+    use recede_sim::link::server::ServeSettings;
+    let cases = [
+        (
+            ServeSettings {
+                link_timeout: f64::NAN,
+                ..Default::default()
+            },
+            "`link_timeout`",
+        ),
+        (
+            ServeSettings {
+                link_timeout: 0.0,
+                ..Default::default()
+            },
+            "`link_timeout`",
+        ),
+        (
+            ServeSettings {
+                physics_hz: 1e9,
+                ..Default::default()
+            },
+            "`physics_hz`",
+        ),
+        (
+            ServeSettings {
+                idle_exit: Some(f64::NAN),
+                ..Default::default()
+            },
+            "`idle_exit`",
+        ),
+        (
+            ServeSettings {
+                ramp_rate: -1.0,
+                ..Default::default()
+            },
+            "`ramp_rate`",
+        ),
+    ];
+    for (s, want) in cases {
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains(want), "{e} should name {want}");
+        // serve() refuses before binding anything.
+        let e = recede_sim::link::server::serve(
+            "127.0.0.1:0",
+            &s,
+            &std::sync::atomic::AtomicBool::new(true),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains(want), "{e}");
+    }
+    assert!(ServeSettings::default().validate().is_ok());
+}
+
+#[test]
+fn a_stop_request_ends_the_loop_early_and_marks_the_report() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let stop = Arc::new(AtomicBool::new(false));
+    let s2 = Arc::clone(&stop);
+    let t = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(300));
+        s2.store(true, Ordering::Relaxed);
+    });
+    let mut plant = LocalPlant::new(Still([0.0]));
+    let settings = RtSettings {
+        duration: 30.0,
+        ..Default::default()
+    };
+    let rep = recede_sim::realtime::run_realtime_until(
+        &mut plant,
+        Box::new(quick()),
+        &Constant(vec![0.0]),
+        &settings,
+        &stop,
+    )
+    .unwrap();
+    t.join().unwrap();
+    assert!(rep.interrupted, "{}", rep.summary());
+    assert!(rep.cycles > 0 && rep.cycles < 3000, "{}", rep.summary());
+    assert_eq!(rep.u.len(), rep.cycles);
+    assert!(rep.summary().contains("INTERRUPTED"));
+}

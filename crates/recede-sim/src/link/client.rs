@@ -2,27 +2,62 @@
 //! and keeps the newest measurement.
 //!
 //! The controller works in thrust deviations `u` (N); the link carries
-//! motor voltages `v = volts_per_newton (trim + u)` (5.5). Measurements are
-//! accepted only if their sequence number is newer than the last accepted
-//! one; gaps count as lost, older or repeated ones as stale/duplicate.
+//! motor voltages `v = volts_per_newton (trim + u)` (5.5). Each connection
+//! is a session with a random 64-bit nonce carried by every datagram.
+//! Measurements are accepted only from the plant's address, with the
+//! session's nonce (and, on a keyed link, a valid tag), and only if their
+//! sequence number is newer than the last accepted one; gaps count as lost,
+//! older or repeated ones as stale/duplicate.
 
-use super::{nanos_since, FaultPlan, Kind, Packet, Sender, FLAG_FAULT, MAX_DATAGRAM};
+use super::server::LINK_TIMEOUT_RANGE;
+use super::{nanos_since, FaultPlan, Kind, LinkKey, Packet, Sender, FLAG_FAULT, MAX_DATAGRAM};
 use crate::error::{Result, SimError};
-use crate::realtime::{Freshness, LinkStats, PlantIo};
+use crate::realtime::{check_range, Freshness, LinkStats, PlantIo};
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// Settings of [`UdpPlant::connect`].
+/// Settings of [`UdpPlant::connect`]. Ranges are checked by
+/// [`ClientSettings::validate`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClientSettings {
-    /// How long to wait for the first measurement after HELLO (s). Default 2.
+    /// How long to wait for the first measurement after HELLO (s), in
+    /// [0.001, 60]. Default 2.
     pub connect_timeout: f64,
-    /// Voltage per newton (5.5). Default 2.
+    /// Voltage per newton (5.5), in (0, 100]. Default 2.
     pub volts_per_newton: f64,
-    /// Hover thrust per motor added to the deviations (N). Default 0.25.
+    /// Hover thrust per motor added to the deviations (N), finite, |trim| <= 100. Default 0.25.
     pub trim: f64,
     /// Faults injected into the commands sent.
     pub faults: FaultPlan,
+    /// Shared key (the plant's): every datagram is tagged and checked.
+    pub key: Option<LinkKey>,
+}
+
+impl ClientSettings {
+    /// Checks every setting is finite and in its range.
+    ///
+    /// # Errors
+    /// [`SimError::Setting`] naming the first bad setting.
+    pub fn validate(&self) -> Result<()> {
+        let (lo, hi) = LINK_TIMEOUT_RANGE;
+        check_range("connect_timeout", self.connect_timeout, lo, true, hi, "s")?;
+        check_range(
+            "volts_per_newton",
+            self.volts_per_newton,
+            0.0,
+            false,
+            100.0,
+            "V/N",
+        )?;
+        if !(self.trim.is_finite() && self.trim.abs() <= 100.0) {
+            return Err(SimError::Setting {
+                name: "trim".into(),
+                reason: format!("must be finite with |trim| <= 100 N, got {}", self.trim),
+            });
+        }
+        Ok(())
+    }
 }
 
 impl Default for ClientSettings {
@@ -32,6 +67,7 @@ impl Default for ClientSettings {
             volts_per_newton: 2.0,
             trim: 0.25,
             faults: FaultPlan::default(),
+            key: None,
         }
     }
 }
@@ -43,6 +79,8 @@ pub struct UdpPlant {
     peer: SocketAddr,
     settings: ClientSettings,
     sender: Sender,
+    key: Option<LinkKey>,
+    nonce: u64,
     start: Instant,
     seq: u32,
     last_meas_seq: Option<u32>,
@@ -54,13 +92,29 @@ pub struct UdpPlant {
 }
 
 impl UdpPlant {
-    /// Binds an ephemeral local port, sends HELLO to `addr` and waits for
-    /// the first measurement (resending HELLO every 100 ms).
+    /// Binds an ephemeral local port, sends HELLO with a fresh session
+    /// nonce to `addr` and waits for the first measurement of that session
+    /// (resending HELLO every 100 ms). Gives up early when the process-wide
+    /// stop flag ([`crate::interrupt`]) is raised.
     ///
     /// # Errors
-    /// [`SimError::Link`] if the address does not resolve, the socket fails,
-    /// or no measurement arrives within `connect_timeout`.
+    /// [`SimError::Setting`] for a setting out of range; [`SimError::Link`]
+    /// if the address does not resolve, the socket fails, no measurement
+    /// arrives within `connect_timeout`, or a stop was requested.
     pub fn connect(addr: &str, settings: ClientSettings) -> Result<UdpPlant> {
+        Self::connect_until(addr, settings, crate::interrupt::flag())
+    }
+
+    /// As [`UdpPlant::connect`], giving up when `stop` is set.
+    ///
+    /// # Errors
+    /// As [`UdpPlant::connect`].
+    pub fn connect_until(
+        addr: &str,
+        settings: ClientSettings,
+        stop: &AtomicBool,
+    ) -> Result<UdpPlant> {
+        settings.validate()?;
         let err = |reason: String| SimError::Link {
             addr: addr.to_string(),
             reason,
@@ -78,10 +132,21 @@ impl UdpPlant {
         let sock = UdpSocket::bind(local).map_err(|e| err(format!("bind: {e}")))?;
         sock.set_nonblocking(true)
             .map_err(|e| err(format!("set_nonblocking: {e}")))?;
+        // A random non-zero nonce per session (ThreadRng: ChaCha seeded from
+        // the OS), so that datagrams of an earlier session, or another
+        // controller's, never pass for this one's.
+        let nonce = loop {
+            let n: u64 = rand::random();
+            if n != 0 {
+                break n;
+            }
+        };
         let mut c = UdpPlant {
             sock,
             peer,
-            sender: Sender::new(settings.faults),
+            sender: Sender::new(settings.faults, settings.key.clone()),
+            key: settings.key.clone(),
+            nonce,
             settings,
             start: Instant::now(),
             seq: 0,
@@ -95,6 +160,9 @@ impl UdpPlant {
         let deadline =
             Instant::now() + Duration::from_secs_f64(c.settings.connect_timeout.max(0.0));
         while Instant::now() < deadline {
+            if stop.load(Ordering::Relaxed) {
+                return Err(err("stop requested while connecting".into()));
+            }
             c.send_raw(Kind::Hello, &[]);
             let wait_until = Instant::now() + Duration::from_millis(100);
             while Instant::now() < wait_until {
@@ -115,6 +183,11 @@ impl UdpPlant {
         self.plant_time
     }
 
+    /// The session nonce of this connection.
+    pub fn session(&self) -> u64 {
+        self.nonce
+    }
+
     /// Whether the plant flagged a link fault in its newest measurement.
     pub fn plant_fault(&self) -> bool {
         self.plant_fault
@@ -122,16 +195,12 @@ impl UdpPlant {
 
     fn send_raw(&mut self, kind: Kind, values: &[f64]) {
         self.seq = self.seq.wrapping_add(1);
-        let p = Packet::new(kind, self.seq, nanos_since(self.start), values);
+        let p = Packet::new(kind, self.nonce, self.seq, nanos_since(self.start), values);
         // HELLO and BYE bypass the fault plan (they are not part of the stream under test).
         if kind == Kind::Command {
             self.sender.send(&self.sock, self.peer, &p);
         } else {
-            let mut b = [0u8; MAX_DATAGRAM];
-            let n = p.encode(&mut b);
-            if self.sock.send_to(&b[..n], self.peer).is_err() {
-                self.sender.send_errors += 1;
-            }
+            self.sender.send_direct(&self.sock, self.peer, &p);
         }
         self.stats.sent += 1;
     }
@@ -151,8 +220,17 @@ impl UdpPlant {
                 self.stats.foreign += 1;
                 continue;
             }
-            let p = match Packet::decode(&self.buf[..len]) {
+            let p = match Packet::decode(&self.buf[..len], self.key.as_ref()) {
+                Ok(p) if p.session != self.nonce => {
+                    // Another session's datagram (an earlier one, or a replay).
+                    self.stats.foreign += 1;
+                    continue;
+                }
                 Ok(p) if p.kind == Kind::Measurement && p.n == 9 => p,
+                Err(SimError::LinkAuth { .. }) => {
+                    self.stats.unauthenticated += 1;
+                    continue;
+                }
                 _ => {
                     self.stats.malformed += 1;
                     continue;
