@@ -2,7 +2,7 @@
 //! process over the UDP plant link (docs/plant-link.md), or in-process.
 
 use anyhow::{bail, Context, Result};
-use recede_sim::atomic::{out_path, write_atomic};
+use recede_sim::atomic::{check_file_name, out_path, write_atomic};
 use recede_sim::link::client::{ClientSettings, UdpPlant};
 use recede_sim::link::server::{serve, ServeSettings};
 use recede_sim::link::{FaultPlan, LinkKey};
@@ -97,9 +97,17 @@ pub fn rt(path: &Path, o: &RtOptions<'_>) -> Result<()> {
     // The output file is checked before anything runs.
     let file = o
         .out
-        .map(|out| out_path(out, &format!("{}-rt.json", sc.name())))
+        .map(|out| {
+            check_file_name(sc.name())
+                .and_then(|()| out_path(out, &format!("{}-rt.json", sc.name())))
+        })
         .transpose()
-        .context("--out: the scenario's `name` gives the file name")?;
+        .with_context(|| {
+            format!(
+                "--out: {}: the scenario's `name` is the stem of the output file",
+                path.display()
+            )
+        })?;
     let b = sc.build(&src, path)?;
     let settings = RtSettings {
         rate_hz: o.rate,

@@ -1,6 +1,7 @@
 //! `recede run`: one scenario, CSV and plots.
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
+use recede_sim::atomic::{check_file_name, out_path, write_atomic};
 use recede_sim::output::write_csv;
 use recede_sim::plot::time_series_figure;
 use recede_sim::qpseq::QpRecorder;
@@ -10,7 +11,18 @@ use std::path::Path;
 
 pub fn run(path: &Path, out: &Path, record_qp: Option<&Path>) -> Result<()> {
     let (sc, src) = Scenario::load(path)?;
+    // Output names are checked before anything runs: the scenario's name is
+    // a file stem inside --out, never a path.
+    check_file_name(sc.name())
+        .and_then(|()| out_path(out, &format!("{}.partial-states.svg", sc.name())))
+        .with_context(|| {
+            format!(
+                "{}: the scenario's `name` is the stem of the output files",
+                path.display()
+            )
+        })?;
     let mut b = sc.build(&src, path)?;
+    recede_sim::interrupt::install()?;
     let mut recorder = QpRecorder::default();
     let res = simulate_observed(
         b.plant.as_mut(),
@@ -22,7 +34,14 @@ pub fn run(path: &Path, out: &Path, record_qp: Option<&Path>) -> Result<()> {
             _ => Ok(()),
         },
     )?;
-    if let Some(file) = record_qp {
+    // An interrupted run is written as <name>.partial.*: it is never taken
+    // for a complete one.
+    let stem = if res.interrupted {
+        format!("{}.partial", sc.name())
+    } else {
+        sc.name().to_string()
+    };
+    if let Some(file) = record_qp.filter(|_| !res.interrupted) {
         let n = recorder.len();
         let seq = recorder.finish().with_context(|| {
             format!(
@@ -39,7 +58,7 @@ pub fn run(path: &Path, out: &Path, record_qp: Option<&Path>) -> Result<()> {
         );
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let csv = out.join(format!("{}.csv", sc.name()));
+    let csv = out_path(out, &format!("{stem}.csv"))?;
     write_csv(&csv, &res, &b.state_names, &b.input_names)?;
     let states = b
         .state_names
@@ -53,13 +72,22 @@ pub fn run(path: &Path, out: &Path, record_qp: Option<&Path>) -> Result<()> {
             )
         })
         .collect();
+    let note = if res.interrupted {
+        format!(
+            " (interrupted at t = {} s)",
+            res.t.last().copied().unwrap_or(0.0)
+        )
+    } else {
+        String::new()
+    };
     let fig = time_series_figure(
         format!("{}-states", sc.name()),
-        format!("{}: states", sc.name()),
+        format!("{}: states{note}", sc.name()),
         &res.t,
         states,
     );
-    fig.write_svg(&out.join(format!("{}-states.svg", sc.name())))?;
+    let svg = out_path(out, &format!("{stem}-states.svg"))?;
+    write_atomic(&svg, fig.to_svg_string(&svg)?.as_bytes())?;
     let inputs = b
         .input_names
         .iter()
@@ -74,11 +102,12 @@ pub fn run(path: &Path, out: &Path, record_qp: Option<&Path>) -> Result<()> {
         .collect();
     let fig = time_series_figure(
         format!("{}-inputs", sc.name()),
-        format!("{}: inputs", sc.name()),
+        format!("{}: inputs{note}", sc.name()),
         &res.t,
         inputs,
     );
-    fig.write_svg(&out.join(format!("{}-inputs.svg", sc.name())))?;
+    let svg = out_path(out, &format!("{stem}-inputs.svg"))?;
+    write_atomic(&svg, fig.to_svg_string(&svg)?.as_bytes())?;
     let st = res.solve_times();
     let mean = st.iter().sum::<f64>() / st.len().max(1) as f64;
     let max = st.iter().copied().fold(0.0, f64::max);
@@ -91,5 +120,17 @@ pub fn run(path: &Path, out: &Path, record_qp: Option<&Path>) -> Result<()> {
         res.failures,
         out.display()
     );
+    if res.interrupted {
+        bail!(
+            "interrupted: the {} sample(s) simulated are in {} (partial{})",
+            res.t.len(),
+            csv.display(),
+            if record_qp.is_some() {
+                "; the QP record was not written"
+            } else {
+                ""
+            }
+        );
+    }
     Ok(())
 }

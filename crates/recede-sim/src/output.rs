@@ -1,14 +1,18 @@
-//! CSV output of a run.
+//! CSV output of a run, written atomically ([`crate::atomic`]): a reader
+//! sees the previous file or the complete new one, never a truncated one.
 
+use crate::atomic::AtomicFile;
 use crate::error::{Result, SimError};
 use crate::sim::SimResult;
 use std::path::Path;
 
 /// Writes a run as CSV: `t`, the states, the measurements, the inputs, the
-/// references and the solve time, one row per sample.
+/// references and the solve time, one row per sample. The file appears
+/// complete or not at all (temporary file + rename).
 ///
 /// # Errors
-/// [`SimError::Io`] if the file cannot be written.
+/// [`SimError::Io`] if the file cannot be written (the destination is then
+/// left as it was).
 pub fn write_csv(
     path: &Path,
     res: &SimResult,
@@ -19,7 +23,7 @@ pub fn write_csv(
         path: path.to_path_buf(),
         source: e,
     };
-    let mut w = csv::Writer::from_path(path).map_err(|e| io(e.into()))?;
+    let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
     let nx = res.x.first().map_or(0, Vec::len);
     let ny = res.y.first().map_or(0, Vec::len);
     let nu = res.u.first().map_or(0, Vec::len);
@@ -53,6 +57,7 @@ pub fn write_csv(
         row.push(format!("{}", res.iterations[k]));
         w.write_record(&row).map_err(|e| io(e.into()))?;
     }
-    w.flush().map_err(io)?;
-    Ok(())
+    w.into_inner()
+        .map_err(|e| io(std::io::Error::other(e.error().to_string())))?
+        .commit()
 }

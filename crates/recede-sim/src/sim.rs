@@ -49,6 +49,9 @@ pub struct SimResult {
     pub failures: usize,
     /// Largest relaxation of a soft constraint over the run.
     pub max_relaxation: f64,
+    /// The run stopped early on a stop request ([`crate::interrupt`]):
+    /// the samples are those simulated so far (a partial run).
+    pub interrupted: bool,
 }
 
 impl SimResult {
@@ -87,6 +90,8 @@ pub fn simulate(
 
 /// As [`simulate`], calling `observe(t, controller)` after every control step
 /// (e.g. to record the QP the controller just solved, [`Controller::last_qp`]).
+/// A stop request ([`crate::interrupt::requested`]) ends the run before
+/// the next sample, with [`SimResult::interrupted`] set.
 ///
 /// # Errors
 /// As [`simulate`], and the first error `observe` returns.
@@ -120,6 +125,10 @@ pub fn simulate_observed(
     let mut pending: Vec<f64> = Vec::new();
     let mut next = 0usize;
     for k in 0..=steps {
+        if crate::interrupt::requested() {
+            res.interrupted = true;
+            break;
+        }
         let t = k as f64 * ts;
         plant.measure(&mut y);
         reference.at(t, &mut r_now);

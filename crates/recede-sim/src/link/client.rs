@@ -172,8 +172,18 @@ impl UdpPlant {
                 std::thread::sleep(Duration::from_millis(1));
             }
         }
+        let hint = if c.stats.unauthenticated > 0 {
+            format!(
+                "; {} datagram(s) failed authentication: do both ends use the same --key?",
+                c.stats.unauthenticated
+            )
+        } else if c.key.is_some() {
+            "; a keyed plant drops a HELLO under another key without answering: do the --key files match?".to_string()
+        } else {
+            "; a keyed plant (--key) drops unkeyed HELLOs".to_string()
+        };
         Err(err(format!(
-            "no measurement within {} s of HELLO (is `recede plant serve` running?)",
+            "no measurement within {} s of HELLO (is `recede plant serve` running, and not serving another controller?{hint})",
             c.settings.connect_timeout
         )))
     }

@@ -1,6 +1,7 @@
 //! The outputs of a drop study: per-drop CSV, summary CSV and table, plots.
 
-use super::study::{summarise, DropRecord, Pairing, Study, SummaryRow};
+use super::study::{summarise, Case, DropRecord, FailedDrop, Pairing, Study, StudyRun, SummaryRow};
+use crate::atomic::{write_atomic, AtomicFile};
 use crate::error::{Result, SimError};
 use crate::plot::{Figure, LineStyle, Panel};
 use std::path::Path;
@@ -12,12 +13,38 @@ const TRACKS: usize = 8;
 
 /// Writes `drops.csv`, `summary.csv`, `tracks.svg`, `touchdown.svg` and
 /// `miss_vs_wind.svg` into `dir` (created if needed) and returns the summary.
+/// Every file is written atomically (a reader never sees half a file).
 ///
 /// # Errors
 /// [`SimError::Io`], [`SimError::Csv`] or [`SimError::Plot`].
 pub fn write_outputs(dir: &Path, study: &Study, records: &[DropRecord]) -> Result<Vec<SummaryRow>> {
+    write_all(dir, study, records, &[], &[])
+}
+
+/// As [`write_outputs`] for a [`StudyRun`]: `drops.csv` also has a row for
+/// every failed drop (status `failed`, with its error) and for every drop
+/// not flown (status `not_run`, after an interrupt); summary and figures
+/// are of the drops flown.
+///
+/// # Errors
+/// As [`write_outputs`].
+pub fn write_run_outputs(dir: &Path, study: &Study, run: &StudyRun) -> Result<Vec<SummaryRow>> {
+    write_all(dir, study, &run.records, &run.failed, &run.not_run)
+}
+
+fn write_svg(fig: &Figure, path: &Path) -> Result<()> {
+    write_atomic(path, fig.to_svg_string(path)?.as_bytes())
+}
+
+fn write_all(
+    dir: &Path,
+    study: &Study,
+    records: &[DropRecord],
+    failed: &[FailedDrop],
+    not_run: &[Case],
+) -> Result<Vec<SummaryRow>> {
     std::fs::create_dir_all(dir).map_err(|e| SimError::io(dir, e))?;
-    write_drops_csv(&dir.join("drops.csv"), study, records)?;
+    write_drops_csv(&dir.join("drops.csv"), study, records, failed, not_run)?;
     let rows = summarise(study, records);
     write_summary_csv(&dir.join("summary.csv"), &rows)?;
     let first_wind = records.first().map(|r| r.case.wind);
@@ -38,23 +65,23 @@ pub fn write_outputs(dir: &Path, study: &Study, records: &[DropRecord]) -> Resul
         records,
         |r| per_point || Some(r.case.wind) == first_wind,
     );
-    tracks.write_svg(&dir.join("tracks.svg"))?;
+    write_svg(&tracks, &dir.join("tracks.svg"))?;
     let wind = first_wind.map_or(String::new(), |w| study.winds[w].group.clone());
-    touchdown_figure(
+    let touchdown = touchdown_figure(
         "touchdown",
         &format!("{}: touchdown points ({wind})", study.name),
         study,
         records,
         &wind,
-    )
-    .write_svg(&dir.join("touchdown.svg"))?;
-    miss_vs_wind_figure(
+    );
+    write_svg(&touchdown, &dir.join("touchdown.svg"))?;
+    let miss = miss_vs_wind_figure(
         "miss_vs_wind",
         &format!("{}: miss against wind speed", study.name),
         study,
         records,
-    )
-    .write_svg(&dir.join("miss_vs_wind.svg"))?;
+    );
+    write_svg(&miss, &dir.join("miss_vs_wind.svg"))?;
     Ok(rows)
 }
 
@@ -65,8 +92,40 @@ fn csv_err(path: &Path, e: impl std::fmt::Display) -> SimError {
     }
 }
 
-fn write_drops_csv(path: &Path, study: &Study, records: &[DropRecord]) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).map_err(|e| csv_err(path, e))?;
+/// The first twelve columns of a drop's row: its case.
+fn case_fields(study: &Study, c: &Case) -> Vec<String> {
+    let wind = &study.winds[c.wind];
+    vec![
+        c.point.to_string(),
+        format!("{:.3}", c.start.north),
+        format!("{:.3}", c.start.east),
+        format!("{:.3}", c.start.heading.to_degrees()),
+        wind.label.clone(),
+        wind.group.clone(),
+        format!("{:.3}", wind.mean_speed),
+        c.lidar.look_ahead.to_string(),
+        c.lidar.enabled.to_string(),
+        c.lidar.bias_std.to_string(),
+        c.lidar.noise_std.to_string(),
+        c.seed.to_string(),
+    ]
+}
+
+/// Commits a CSV writer's atomic file.
+fn commit_csv(path: &Path, w: csv::Writer<AtomicFile>) -> Result<()> {
+    w.into_inner()
+        .map_err(|e| csv_err(path, e.error()))?
+        .commit()
+}
+
+fn write_drops_csv(
+    path: &Path,
+    study: &Study,
+    records: &[DropRecord],
+    failed: &[FailedDrop],
+    not_run: &[Case],
+) -> Result<()> {
+    let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
     w.write_record([
         "point",
         "north0_ft",
@@ -88,25 +147,14 @@ fn write_drops_csv(path: &Path, study: &Study, records: &[DropRecord]) -> Result
         "compute_total_s",
         "compute_mean_s",
         "compute_max_s",
+        "status",
+        "error",
     ])
     .map_err(|e| csv_err(path, e))?;
     for r in records {
-        let c = &r.case;
-        let wind = &study.winds[c.wind];
         let td = &r.result.touchdown;
-        w.write_record([
-            c.point.to_string(),
-            format!("{:.3}", c.start.north),
-            format!("{:.3}", c.start.east),
-            format!("{:.3}", c.start.heading.to_degrees()),
-            wind.label.clone(),
-            wind.group.clone(),
-            format!("{:.3}", wind.mean_speed),
-            c.lidar.look_ahead.to_string(),
-            c.lidar.enabled.to_string(),
-            c.lidar.bias_std.to_string(),
-            c.lidar.noise_std.to_string(),
-            c.seed.to_string(),
+        let mut row = case_fields(study, &r.case);
+        row.extend([
             format!("{:.3}", td.x),
             format!("{:.3}", td.y),
             format!("{:.3}", td.t),
@@ -118,14 +166,33 @@ fn write_drops_csv(path: &Path, study: &Study, records: &[DropRecord]) -> Result
                 r.result.compute_total / r.result.solves.max(1) as f64
             ),
             format!("{:.3e}", r.result.compute_max),
-        ])
-        .map_err(|e| csv_err(path, e))?;
+            "ok".into(),
+            String::new(),
+        ]);
+        w.write_record(&row).map_err(|e| csv_err(path, e))?;
     }
-    w.flush().map_err(|e| SimError::io(path, e))
+    // Failed and not-flown drops: the case, empty results, the status.
+    let blank = |status: &str, error: &str| {
+        let mut v = vec![String::new(); 8];
+        v.push(status.to_string());
+        v.push(error.to_string());
+        v
+    };
+    for f in failed {
+        let mut row = case_fields(study, &f.case);
+        row.extend(blank("failed", &f.error));
+        w.write_record(&row).map_err(|e| csv_err(path, e))?;
+    }
+    for c in not_run {
+        let mut row = case_fields(study, c);
+        row.extend(blank("not_run", "interrupted before this drop started"));
+        w.write_record(&row).map_err(|e| csv_err(path, e))?;
+    }
+    commit_csv(path, w)
 }
 
 fn write_summary_csv(path: &Path, rows: &[SummaryRow]) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).map_err(|e| csv_err(path, e))?;
+    let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
     w.write_record([
         "wind",
         "look_ahead_ft",
@@ -156,7 +223,7 @@ fn write_summary_csv(path: &Path, rows: &[SummaryRow]) -> Result<()> {
         ])
         .map_err(|e| csv_err(path, e))?;
     }
-    w.flush().map_err(|e| SimError::io(path, e))
+    commit_csv(path, w)
 }
 
 /// The summary as an aligned text table.

@@ -34,7 +34,7 @@ use recede_plants::wind::synthetic::SyntheticWind;
 use recede_plants::wind::WindProfile;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// Where the drop-point circles are centred.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -616,6 +616,82 @@ impl Study {
             })
             .collect()
     }
+
+    /// Flies all cases in parallel (rayon) like [`Study::run`], but a failed
+    /// drop does not end the study: it is kept with its error, and the
+    /// others fly on. Once `stop` is raised (e.g. [`crate::interrupt::flag`])
+    /// no further drop starts; the cases not flown are returned as such.
+    pub fn run_all(&self, progress: &(dyn Fn(usize) + Sync), stop: &AtomicBool) -> StudyRun {
+        enum Outcome {
+            Flown(Box<DropRecord>),
+            Failed(FailedDrop),
+            NotRun(Case),
+        }
+        let done = AtomicUsize::new(0);
+        let outcomes: Vec<Outcome> = self
+            .cases
+            .par_iter()
+            .map(|c| {
+                if stop.load(Ordering::Relaxed) {
+                    return Outcome::NotRun(*c);
+                }
+                let o = match self.fly_case(c) {
+                    Ok(r) => Outcome::Flown(Box::new(r)),
+                    Err(e) => Outcome::Failed(FailedDrop {
+                        case: *c,
+                        error: e.to_string(),
+                    }),
+                };
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1);
+                o
+            })
+            .collect();
+        let mut run = StudyRun {
+            records: Vec::with_capacity(outcomes.len()),
+            failed: Vec::new(),
+            not_run: Vec::new(),
+            interrupted: false,
+        };
+        for o in outcomes {
+            match o {
+                Outcome::Flown(r) => run.records.push(*r),
+                Outcome::Failed(f) => run.failed.push(f),
+                Outcome::NotRun(c) => run.not_run.push(c),
+            }
+        }
+        run.interrupted = !run.not_run.is_empty();
+        run
+    }
+}
+
+/// A drop that failed, with its error.
+#[derive(Debug, Clone)]
+pub struct FailedDrop {
+    /// The case.
+    pub case: Case,
+    /// The error, as text.
+    pub error: String,
+}
+
+/// The outcome of [`Study::run_all`]: every case is in exactly one list,
+/// each in case order.
+#[derive(Debug, Clone, Default)]
+pub struct StudyRun {
+    /// The drops flown.
+    pub records: Vec<DropRecord>,
+    /// The drops that failed.
+    pub failed: Vec<FailedDrop>,
+    /// The drops not flown because a stop was requested.
+    pub not_run: Vec<Case>,
+    /// A stop request ended the study early (`not_run` is not empty).
+    pub interrupted: bool,
+}
+
+impl StudyRun {
+    /// Every case flown (none failed, none left out).
+    pub fn is_complete(&self) -> bool {
+        self.failed.is_empty() && self.not_run.is_empty()
+    }
 }
 
 /// One row of the summary: a group of drops with the same wind group,
@@ -727,4 +803,4 @@ pub fn mean_miss(rows: &[SummaryRow], wind: &str, look_ahead: f64, lidar: bool) 
         .map_or(f64::NAN, |r| r.mean_miss)
 }
 
-pub use super::outputs::write_outputs;
+pub use super::outputs::{write_outputs, write_run_outputs};
