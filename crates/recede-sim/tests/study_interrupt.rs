@@ -93,7 +93,13 @@ fn a_stop_request_starts_no_further_drop_and_lists_the_rest() {
     names.sort();
     assert_eq!(
         names,
-        ["drops.csv", "miss_vs_wind.svg", "summary.csv", "touchdown.svg", "tracks.svg"]
+        [
+            "drops.csv",
+            "miss_vs_wind.svg",
+            "summary.csv",
+            "touchdown.svg",
+            "tracks.svg"
+        ]
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
