@@ -1,0 +1,461 @@
+//! Chapter 6: linear MPC of the 3DOF helicopter (Figs 6-3..6-20, Tables
+//! 6.1, 6.2) on the nonlinear plant with the rig's sensors, offline.
+
+use super::common::DEG;
+use crate::error::Result;
+use crate::report::{num, nums, Experiment, Table};
+use recede::basis::{BasisKind, BasisSpec};
+use recede_sim::helicopter::{ch6_mpc, Ch6Settings, HelicopterPlant, Run};
+use recede_sim::plot::{Figure, Panel};
+use recede_sim::sim::{simulate, SimResult};
+use serde_json::Value;
+
+/// Duration of every run (s).
+pub const RUN_S: f64 = 100.0;
+/// Start of the RMS window (s): the thesis leaves out the first 10 s.
+pub const RMS_FROM_S: f64 = 10.0;
+
+/// One flight and its metrics.
+pub struct Flight {
+    /// The recorded run.
+    pub result: SimResult,
+    /// RMS errors `[pitch, yaw, roll]` (deg) of the sensed angles over [10, 100] s.
+    pub rms_deg: [f64; 3],
+    /// Largest |roll| (deg, true state) after the start.
+    pub max_roll_deg: f64,
+    /// Mean and max controller time per step (s).
+    pub compute_mean_max: (f64, f64),
+}
+
+/// Flies `run` for `duration` s from rest on the table with the Chapter 6 controller.
+///
+/// # Errors
+/// Controller construction or simulation errors.
+pub fn fly(run: Run, settings: &Ch6Settings, duration: f64) -> Result<Flight> {
+    let mut mpc = ch6_mpc(settings)?;
+    let mut plant = HelicopterPlant::at_rest();
+    let reference = move |t: f64, r: &mut [f64]| run.reference(t, r);
+    let result = simulate(&mut plant, &mut mpc, &reference, duration)?;
+    Ok(metrics(result))
+}
+
+/// RMS errors, roll peak and compute times of a recorded helicopter run.
+pub fn metrics(result: SimResult) -> Flight {
+    let mut sq = [0.0; 3];
+    let mut n = 0usize;
+    let mut max_roll = 0.0f64;
+    for (k, &t) in result.t.iter().enumerate() {
+        max_roll = max_roll.max(result.x[k][4].abs() * DEG);
+        if t + 1e-9 < RMS_FROM_S {
+            continue;
+        }
+        let (y, r) = (&result.y[k], &result.reference[k]);
+        for (j, i) in [0usize, 2, 4].into_iter().enumerate() {
+            let e = (y[i] - r[i]) * DEG;
+            sq[j] += e * e;
+        }
+        n += 1;
+    }
+    let rms = sq.map(|s| (s / n.max(1) as f64).sqrt());
+    let st = result.solve_times();
+    let mean = st.iter().sum::<f64>() / st.len().max(1) as f64;
+    let max = st.iter().copied().fold(0.0, f64::max);
+    Flight {
+        result,
+        rms_deg: rms,
+        max_roll_deg: max_roll,
+        compute_mean_max: (mean, max),
+    }
+}
+
+fn deg_col(r: &SimResult, rows: &[Vec<f64>], i: usize) -> Vec<f64> {
+    let _ = r;
+    rows.iter().map(|v| v[i] * DEG).collect()
+}
+
+/// The three angle panels and the thrust panel of a run (sensed angles, as the rig plots).
+fn flight_figure(name: &str, title: &str, f: &Flight, roll_limit: Option<f64>) -> Figure {
+    let r = &f.result;
+    let mut fig = Figure::new(name, title);
+    for (i, what) in [(0usize, "Pitch"), (2, "Yaw"), (4, "Roll")] {
+        let mut p = Panel::new(format!("{what} (deg)"), "t (s)", format!("{what} (deg)"))
+            .line("3DOF helicopter", r.t.clone(), deg_col(r, &r.y, i))
+            .dashed("reference", r.t.clone(), deg_col(r, &r.reference, i));
+        if i == 4 {
+            if let Some(lim) = roll_limit {
+                p = p
+                    .hline(lim, format!("+{lim} deg"))
+                    .hline(-lim, format!("-{lim} deg"));
+            }
+        }
+        fig = fig.panel(p);
+    }
+    let u = Panel::new("Thrust deviations", "t (s)", "u (N)")
+        .line("u1", r.t.clone(), SimResult::column(&r.u, 0))
+        .line("u2", r.t.clone(), SimResult::column(&r.u, 1));
+    fig.panel(u).columns(2)
+}
+
+fn flight_experiment(
+    id: &str,
+    title: &str,
+    run: Run,
+    settings: &Ch6Settings,
+    thesis: &[(&str, Value)],
+    summary: &str,
+) -> Result<Experiment> {
+    let f = fly(run, settings, RUN_S)?;
+    let mut e = Experiment::new(id, title)
+        .summary(summary)
+        .value("rms_deg", nums(&f.rms_deg))
+        .value("max_abs_roll_deg", num(f.max_roll_deg))
+        .value("compute_mean_s", num(f.compute_mean_max.0))
+        .value("compute_max_s", num(f.compute_mean_max.1))
+        .value("qp_failures", Value::from(f.result.failures))
+        .value("max_relaxation_rad", num(f.result.max_relaxation));
+    if let Some(lim) = settings.roll_limit_deg {
+        let over = f
+            .result
+            .x
+            .iter()
+            .filter(|x| x[4].abs() * DEG > lim + 1e-9)
+            .count();
+        e = e
+            .value("roll_violation_deg", num((f.max_roll_deg - lim).max(0.0)))
+            .value("roll_violation_samples", Value::from(over));
+    }
+    for (k, v) in thesis {
+        e = e.thesis(*k, v.clone());
+    }
+    let radius = spectral_radius(settings)?;
+    e = e.value("closed_loop_radius", num(radius));
+    if run == Run::Q2 {
+        e = e.note(format!(
+            "The unconstrained law of this controller has closed-loop spectral radius \
+             {radius:.5} on the reconstructed linear model: a yaw mode that decays over tens \
+             of seconds (the 0.25 s prediction does not see the yaw rate the roll builds up; \
+             Q(psidot) = 0 as in (6.1)). The large yaw steps therefore overshoot and ring, and \
+             the yaw RMS is dominated by that; the thesis printed no RMS for Q2."
+        ));
+    }
+    let fig = flight_figure(id, title, &f, settings.roll_limit_deg);
+    Ok(e.figure(fig).note(
+        "RMS errors of the sensed (encoder) angles against the reference over [10, 100] s, \
+         deg, in the order [pitch, yaw, roll]. The references are docs/models.md §2's fixed versions \
+         of the thesis's hand-given steps; the controller previews them over its horizon. \
+         Compute times are this machine's, measured inside the controller (not the 500 MHz PC).",
+    ))
+}
+
+fn settings(roll: Option<f64>) -> Ch6Settings {
+    Ch6Settings {
+        roll_limit_deg: roll,
+        ..Default::default()
+    }
+}
+
+/// Weight on the yaw rate added for the l = 15 runs (see [`basis_settings`]).
+pub const BASIS_Q_PSIDOT: f64 = 5.0;
+
+/// The basis variant (6.5): l = m = 15, Legendre degrees 0..9 per input
+/// (10 of the 15 pulses per input), orthonormalised (same span as raw D.3).
+///
+/// **Tuned**: with the thesis weights (6.1) the unconstrained l = 15 law is
+/// unstable on the reconstructed model (a yaw mode outside the unit circle,
+/// for l from about 12 to 40, with or without the basis); a yaw-rate
+/// weight `Q(psidot) = 5` is the smallest of 0.5, 1, 2, 5, 10 that makes
+/// l = 12..50 stable. The experiments report the spectral radii.
+pub fn basis_settings(roll: Option<f64>) -> Ch6Settings {
+    let mut q = recede_sim::helicopter::CH6_Q;
+    q[3] = BASIS_Q_PSIDOT;
+    Ch6Settings {
+        horizon: 15,
+        roll_limit_deg: roll,
+        basis: Some(BasisSpec::new(BasisKind::Legendre, 10)),
+        q,
+        ..Default::default()
+    }
+}
+
+/// Largest closed-loop pole magnitude of the unconstrained law of `s` on
+/// its own linear model (> 1: unstable).
+///
+/// # Errors
+/// Controller construction or eigenvalue errors.
+pub fn spectral_radius(s: &Ch6Settings) -> Result<f64> {
+    let mpc = ch6_mpc(s)?;
+    let k = mpc.state_feedback();
+    let p = recede::analysis::closed_loop_poles(mpc.model(), &k)?;
+    Ok(p.iter().map(|c| c.norm()).fold(0.0, f64::max))
+}
+
+/// Values and a note on the stability of the thesis weights against the tuned ones.
+fn stability_note(e: Experiment, tuned: &Ch6Settings) -> Result<Experiment> {
+    let thesis_w = Ch6Settings {
+        q: recede_sim::helicopter::CH6_Q,
+        ..tuned.clone()
+    };
+    let (r0, r1) = (spectral_radius(&thesis_w)?, spectral_radius(tuned)?);
+    Ok(e.value("closed_loop_radius_thesis_weights", num(r0))
+        .value("closed_loop_radius_tuned", num(r1))
+        .note(format!(
+            "Tuned: with the thesis weights (6.1) the unconstrained l = m = {} law with this \
+             basis has closed-loop spectral radius {r0:.5} on the reconstructed model \
+             (unstable, a yaw mode); the runs add Q(psidot) = {BASIS_Q_PSIDOT}, radius {r1:.5}.",
+            tuned.horizon
+        )))
+}
+
+/// Figs 6-3..6-5: Q1, pitch steps.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn fig_6_3_5() -> Result<Experiment> {
+    flight_experiment(
+        "fig-6-3-5",
+        "Figs 6-3..6-5: Q1 pitch steps (|u| <= 1.25 N)",
+        Run::Q1,
+        &settings(None),
+        &[
+            ("rms_deg", nums(&[2.77, 2.42])),
+            ("compute_max_s", num(0.012)),
+        ],
+        "Chapter 6 controller (Ts = 0.025 s, l = m = 10, Q = diag(100, 0, 50, 0, 0.1, 0), \
+         R = 0.25 I2, |u| <= 1.25 N) on the nonlinear helicopter from rest on the table \
+         (theta = -25 deg); pitch steps 0, +10, -10, +15, 0 deg every 20 s, yaw 0.",
+    )
+}
+
+/// Figs 6-6..6-8: Q2 yaw steps with the roll limit +-35 deg.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn fig_6_6_8() -> Result<Experiment> {
+    flight_experiment(
+        "fig-6-6-8",
+        "Figs 6-6..6-8: Q2 yaw steps, roll limit +-35 deg",
+        Run::Q2,
+        &settings(Some(35.0)),
+        &[("compute_max_s", num(0.018))],
+        "Q2: pitch 0, yaw steps 0, 90, 180, -180, -90, 0 deg; |u| <= 1.25 N and \
+         |roll| <= 35 deg over the horizon (soft). The thesis saw small roll violations.",
+    )
+}
+
+/// Figs 6-9..6-11: Q2 yaw steps with the roll limit +-25 deg.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn fig_6_9_11() -> Result<Experiment> {
+    flight_experiment(
+        "fig-6-9-11",
+        "Figs 6-9..6-11: Q2 yaw steps, roll limit +-25 deg",
+        Run::Q2,
+        &settings(Some(25.0)),
+        &[("compute_max_s", num(0.019))],
+        "Q2 with |roll| <= 25 deg (soft). The thesis saw slower steps, less overshoot \
+         and roll oscillation after the -360 deg yaw change (34-44 s).",
+    )
+}
+
+/// Figs 6-12..6-14: Q3, pitch sinusoid and yaw ramp, no basis.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn fig_6_12_14() -> Result<Experiment> {
+    flight_experiment(
+        "fig-6-12-14",
+        "Figs 6-12..6-14: Q3 pitch sinusoid and yaw ramp",
+        Run::Q3,
+        &settings(None),
+        &[
+            ("rms_deg", nums(&[1.46, 14.99, 2.61])),
+            ("compute_max_s", num(0.013)),
+        ],
+        "Q3: pitch 10 deg sin(2 pi 0.05 t), yaw ramp 3.4 deg/s from t = 0, input limits only.",
+    )
+}
+
+/// Figs 6-15..6-17: Q2 with the roll limit +-35 deg and basis functions.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn fig_6_15_17() -> Result<Experiment> {
+    let e = flight_experiment(
+        "fig-6-15-17",
+        "Figs 6-15..6-17: Q2 yaw steps, roll limit +-35 deg, Legendre basis (l = m = 15)",
+        Run::Q2,
+        &basis_settings(Some(35.0)),
+        &[("compute_max_s", num(0.024))],
+        "Q2 with |roll| <= 35 deg (soft) and the basis variant: l = m = 15, Legendre \
+         degrees 0..9 per input (20 unknowns instead of 30). The thesis saw more roll \
+         violations and oscillation than without the basis.",
+    )?;
+    stability_note(e, &basis_settings(Some(35.0)))
+}
+
+/// Figs 6-18..6-20: Q3 with basis functions.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn fig_6_18_20() -> Result<Experiment> {
+    let e = flight_experiment(
+        "fig-6-18-20",
+        "Figs 6-18..6-20: Q3 pitch sinusoid and yaw ramp, Legendre basis (l = m = 15)",
+        Run::Q3,
+        &basis_settings(None),
+        &[
+            ("rms_deg", nums(&[1.34, 13.69, 2.26])),
+            ("compute_max_s", num(0.015)),
+        ],
+        "Q3 with the basis variant (l = m = 15, Legendre degrees 0..9 per input), input \
+         limits only.",
+    )?;
+    stability_note(e, &basis_settings(None))
+}
+
+/// Table 6.1: RMS errors of Q3 without (and, when available, with) basis
+/// functions, and the Q1 RMS errors.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn table_6_1() -> Result<Experiment> {
+    let q3 = fly(Run::Q3, &settings(None), RUN_S)?;
+    let q3b = fly(Run::Q3, &basis_settings(None), RUN_S)?;
+    let q1 = fly(Run::Q1, &settings(None), RUN_S)?;
+    let tuned = Ch6Settings {
+        q: basis_settings(None).q,
+        ..settings(None)
+    };
+    let q3t = fly(Run::Q3, &tuned, RUN_S)?;
+    let row = |name: &str, v: &[f64]| {
+        let mut r = vec![name.to_string()];
+        r.extend(v.iter().map(|x| format!("{x:.2}")));
+        r
+    };
+    let rows = vec![
+        row("No basis functions (ours)", &q3.rms_deg),
+        row("No basis functions (thesis)", &[1.46, 14.99, 2.61]),
+        row("No basis functions, basis-run weights (ours)", &q3t.rms_deg),
+        row("Basis functions (ours, Q(psidot) = 5)", &q3b.rms_deg),
+        row("Basis functions (thesis)", &[1.34, 13.69, 2.26]),
+        row("Q1 pitch steps (ours)", &q1.rms_deg),
+        row("Q1 pitch steps (thesis)", &[2.77, 2.42]),
+    ];
+    Ok(Experiment::new("table-6.1", "Table 6.1: RMS error (deg)")
+        .summary(
+            "RMS errors of the sensed pitch, yaw and roll against the reference over \
+             [10, 100] s for Q3 (pitch sinusoid, yaw ramp) and, for comparison, Q1.",
+        )
+        .value("no_basis", nums(&q3.rms_deg))
+        .value("basis", nums(&q3b.rms_deg))
+        .value("no_basis_basis_weights", nums(&q3t.rms_deg))
+        .value("q1", nums(&q1.rms_deg[..2]))
+        .value("q1_roll", num(q1.rms_deg[2]))
+        .thesis("no_basis", nums(&[1.46, 14.99, 2.61]))
+        .thesis("basis", nums(&[1.34, 13.69, 2.26]))
+        .thesis("q1", nums(&[2.77, 2.42]))
+        .table(Table {
+            caption: "RMS error (deg)".into(),
+            header: vec![
+                "Controller".into(),
+                "Pitch".into(),
+                "Yaw".into(),
+                "Roll".into(),
+            ],
+            rows,
+        })
+        .note(
+            "Basis: l = m = 15, Legendre degrees 0..9 per input (orthonormalised), with \
+             the yaw-rate weight Q(psidot) = 5 added because the thesis weights give an \
+             unstable l = 15 loop on the reconstructed model (see fig-6-18-20); the row \
+             'basis-run weights' is l = 10 without basis under those same weights. \
+             Q1's yaw and roll are 0 here: the model is symmetric and noise-free, so \
+             pitch steps excite neither (the rig's 2.42 deg yaw error came from \
+             disturbances and asymmetries that docs/models.md §2 does not model).",
+        ))
+}
+
+/// Table 6.2: prediction length, prediction time and compute time per step.
+///
+/// # Errors
+/// Controller or simulation errors.
+pub fn table_6_2() -> Result<Experiment> {
+    let s = settings(None);
+    let q3 = fly(Run::Q3, &s, RUN_S)?;
+    let (mean, max) = q3.compute_mean_max;
+    let l = s.horizon;
+    let sb = basis_settings(None);
+    let q3b = fly(Run::Q3, &sb, RUN_S)?;
+    let (mean_b, max_b) = q3b.compute_mean_max;
+    let lb = sb.horizon;
+    let rows = vec![
+        vec![
+            "No basis functions (ours)".into(),
+            l.to_string(),
+            format!("{:.3}", l as f64 * s.dt),
+            format!("{max:.2e}"),
+            format!("{mean:.2e}"),
+        ],
+        vec![
+            "Basis functions (ours)".into(),
+            lb.to_string(),
+            format!("{:.3}", lb as f64 * sb.dt),
+            format!("{max_b:.2e}"),
+            format!("{mean_b:.2e}"),
+        ],
+        vec![
+            "No basis functions (thesis)".into(),
+            "10".into(),
+            "0.25".into(),
+            "0.013".into(),
+            "n/a".into(),
+        ],
+        vec![
+            "Basis functions (thesis)".into(),
+            "15".into(),
+            "0.375".into(),
+            "0.015".into(),
+            "n/a".into(),
+        ],
+    ];
+    Ok(Experiment::new(
+        "table-6.2",
+        "Table 6.2: prediction length and computation time",
+    )
+    .summary(
+        "Controller time per step over the 4001 steps of Q3 (QP set-up, dual active-set \
+             solve, expansion), measured offline inside the controller on this machine. \
+             The thesis measured the whole controller on a 500 MHz PC; it had no mean \
+             (ftime was unavailable under WinCon).",
+    )
+    .value("no_basis_horizon", Value::from(l))
+    .value("no_basis_prediction_s", num(l as f64 * s.dt))
+    .value("no_basis_max_s", num(max))
+    .value("no_basis_mean_s", num(mean))
+    .value("basis_horizon", Value::from(lb))
+    .value("basis_prediction_s", num(lb as f64 * sb.dt))
+    .value("basis_max_s", num(max_b))
+    .value("basis_mean_s", num(mean_b))
+    .thesis("no_basis_horizon", Value::from(10))
+    .thesis("no_basis_prediction_s", num(0.25))
+    .thesis("no_basis_max_s", num(0.013))
+    .thesis("basis_horizon", Value::from(15))
+    .thesis("basis_prediction_s", num(0.375))
+    .thesis("basis_max_s", num(0.015))
+    .table(Table {
+        caption: "Prediction length and computation time".into(),
+        header: vec![
+            "Controller".into(),
+            "l".into(),
+            "Prediction (s)".into(),
+            "Max time (s)".into(),
+            "Mean time (s)".into(),
+        ],
+        rows,
+    })
+    .note(
+        "The maximum is a single worst step on a shared, loaded 2-core machine; the \
+             mean is the typical cost. Both are far below the 25 ms period.",
+    ))
+}
