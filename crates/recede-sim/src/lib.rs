@@ -10,9 +10,11 @@
 //! in the separate `recede-thesis` crate, on top of this one.
 #![deny(missing_docs)]
 
+pub mod atomic;
 pub mod bench;
 pub mod error;
 pub mod helicopter;
+pub mod interrupt;
 pub mod link;
 pub mod output;
 pub mod parafoil;

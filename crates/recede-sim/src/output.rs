@@ -1,5 +1,7 @@
-//! CSV output of a run.
+//! CSV output of a run, written atomically ([`crate::atomic`]): a reader
+//! sees the previous file or the complete new one, never a truncated one.
 
+use crate::atomic::AtomicFile;
 use crate::error::{Result, SimError};
 use crate::sim::SimResult;
 use std::path::Path;
@@ -40,15 +42,17 @@ pub fn header(cols: &Columns, nx: usize, ny: usize, nu: usize, nr: usize) -> Vec
 }
 
 /// Writes a run as CSV, one row per sample, with the columns of [`header`].
+/// The file appears complete or not at all (temporary file + rename).
 ///
 /// # Errors
-/// [`SimError::Io`] if the file cannot be written.
+/// [`SimError::Io`] if the file cannot be written (the destination is then
+/// left as it was).
 pub fn write_run_csv(path: &Path, res: &SimResult, cols: &Columns) -> Result<()> {
     let io = |e: std::io::Error| SimError::Io {
         path: path.to_path_buf(),
         source: e,
     };
-    let mut w = csv::Writer::from_path(path).map_err(|e| io(e.into()))?;
+    let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
     let nx = res.x.first().map_or(0, Vec::len);
     let ny = res.outputs.first().map_or(0, Vec::len);
     let nu = res.u.first().map_or(0, Vec::len);
@@ -72,8 +76,9 @@ pub fn write_run_csv(path: &Path, res: &SimResult, cols: &Columns) -> Result<()>
         row.push(format!("{}", res.iterations[k]));
         w.write_record(&row).map_err(|e| io(e.into()))?;
     }
-    w.flush().map_err(io)?;
-    Ok(())
+    w.into_inner()
+        .map_err(|e| io(std::io::Error::other(e.error().to_string())))?
+        .commit()
 }
 
 /// Writes a run as CSV with states named by `state_names`, outputs unnamed
