@@ -57,6 +57,26 @@ pub enum MpcError {
         /// The upper bound.
         upper: f64,
     },
+    /// A noise covariance is not a covariance (not symmetric, not positive
+    /// (semi-)definite).
+    #[error("covariance {what} is not {required}: {reason}")]
+    Covariance {
+        /// Which covariance (e.g. "R (measurement noise covariance)").
+        what: String,
+        /// "symmetric positive definite" or "symmetric positive semi-definite".
+        required: String,
+        /// Why, e.g. "smallest eigenvalue is -1e-3".
+        reason: String,
+    },
+    /// A system is not detectable (an estimator cannot converge), e.g. a
+    /// disturbance model that the outputs cannot tell apart from the state.
+    #[error("{what} is not detectable: {reason}")]
+    NotDetectable {
+        /// Which system (e.g. "plant augmented with input disturbances").
+        what: String,
+        /// Why: the mode and the PBH test value, or a count condition.
+        reason: String,
+    },
     /// A numerical routine failed (e.g. a Riccati iteration that does not converge).
     #[error("numerical failure in {what}: {reason}")]
     Numerical {

@@ -17,7 +17,8 @@
 //! Modules: [`model`] (LTI models, ZOH, linearisation), [`linear`] (linear
 //! MPC), [`qp`] (QP solvers), [`analysis`] (poles, LQR, margins),
 //! [`basis`] (control-history bases), [`integrate`] (Euler, RK4, PC4),
-//! [`nonlinear`] (nonlinear MPC).
+//! [`nonlinear`] (nonlinear MPC), [`estimate`] (Kalman filters, EKF,
+//! disturbance models for offset-free tracking).
 #![deny(missing_docs)]
 
 pub mod analysis;
@@ -25,6 +26,7 @@ pub mod basis;
 pub mod check;
 pub mod controller;
 pub mod error;
+pub mod estimate;
 pub mod integrate;
 pub mod linear;
 pub mod model;
