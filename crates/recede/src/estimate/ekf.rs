@@ -119,7 +119,7 @@ impl EkfSettings {
 /// }
 /// assert!((ekf.state()[0] - 1.0).abs() < 1e-6);
 /// ```
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct ExtendedKalman<D: Dynamics> {
     model: D,
     settings: EkfSettings,
@@ -239,6 +239,18 @@ impl<D: Dynamics> ExtendedKalman<D> {
             integ.step(model, t + i as f64 * h, h, x, u, v)?;
         }
         Ok(())
+    }
+}
+
+impl<D: Dynamics> std::fmt::Debug for ExtendedKalman<D> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // The model need not be Debug.
+        f.debug_struct("ExtendedKalman")
+            .field("settings", &self.settings)
+            .field("t", &self.t)
+            .field("x", &self.x.as_slice())
+            .field("p", &self.p)
+            .finish_non_exhaustive()
     }
 }
 

@@ -42,7 +42,7 @@ def kalman(a, g, c, qn, rn):
 
 
 def rust(name, x):
-    rows = ", ".join("[" + ", ".join(repr(float(v)) for v in row) + "]" for row in np.atleast_2d(x))
+    rows = ", ".join("&[" + ", ".join(repr(float(v)) for v in row) + "]" for row in np.atleast_2d(x))
     print(f"const {name}: &[&[f64]] = &[{rows}];")
 
 
