@@ -1,14 +1,15 @@
 //! `Estimator::update` and `Estimator::predict` do not allocate: the
 //! steady-state and time-varying Kalman filters (plain and with a
-//! disturbance model) and the EKF with every integrator, through
+//! disturbance model) and the EKF with every integrator (and on a model with
+//! an input disturbance), through
 //! `&mut dyn Estimator`, under a counting global allocator.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 #![allow(unsafe_code)] // the counting GlobalAlloc impl is unsafe by definition
 
 use nalgebra::{dmatrix, DMatrix};
 use recede::estimate::{
-    DisturbanceModel, EkfSettings, Estimator, ExtendedKalman, KalmanFilter, Noise,
-    TimeVaryingKalman,
+    DisturbanceModel, DisturbedDynamics, EkfSettings, Estimator, ExtendedKalman, KalmanFilter,
+    Noise, TimeVaryingKalman,
 };
 use recede::integrate::IntegratorKind;
 use recede::{Dynamics, LinearModel};
@@ -98,7 +99,11 @@ fn update_and_predict_do_not_allocate() {
             ),
         ),
     ];
-    for kind in [IntegratorKind::Euler, IntegratorKind::Rk4, IntegratorKind::Pc4] {
+    for kind in [
+        IntegratorKind::Euler,
+        IntegratorKind::Rk4,
+        IntegratorKind::Pc4,
+    ] {
         let settings = EkfSettings {
             integrator: kind,
             substeps: 5,
@@ -109,6 +114,19 @@ fn update_and_predict_do_not_allocate() {
             Box::new(ExtendedKalman::new(Pendulum, settings, &noise, p0.clone()).unwrap()),
         ));
     }
+    let disturbed = DisturbedDynamics::new(Pendulum, &DisturbanceModel::Input).unwrap();
+    estimators.push((
+        "EKF rk4, input disturbance".into(),
+        Box::new(
+            ExtendedKalman::new(
+                disturbed,
+                EkfSettings::new(0.1),
+                &aug_noise,
+                DMatrix::identity(3, 3),
+            )
+            .unwrap(),
+        ),
+    ));
     for (name, est) in &mut estimators {
         let n = allocations(est.as_mut());
         assert_eq!(n, 0, "{name}: {n} allocation(s) in 50 update/predict pairs");

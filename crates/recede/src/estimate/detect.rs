@@ -32,7 +32,11 @@ fn pbh_value(a: &DMatrix<f64>, c: &DMatrix<f64>, lambda: Complex<f64>) -> f64 {
     let (n, ny) = (a.nrows(), c.nrows());
     let h = DMatrix::<Complex<f64>>::from_fn(n + ny, n, |i, j| {
         if i < n {
-            let d = if i == j { lambda } else { Complex::new(0.0, 0.0) };
+            let d = if i == j {
+                lambda
+            } else {
+                Complex::new(0.0, 0.0)
+            };
             Complex::new(a[(i, j)], 0.0) - d
         } else {
             Complex::new(c[(i - n, j)], 0.0)
@@ -182,8 +186,14 @@ mod tests {
         // With A(0,0) = 1.12 there is no eigenvalue at 1: detectable.
         let mut a2 = a.clone();
         a2[(0, 0)] = 1.12;
-        check_disturbance_detectable("ok", &a2, &c, &DMatrix::zeros(3, 2), &DMatrix::identity(2, 2))
-            .unwrap();
+        check_disturbance_detectable(
+            "ok",
+            &a2,
+            &c,
+            &DMatrix::zeros(3, 2),
+            &DMatrix::identity(2, 2),
+        )
+        .unwrap();
     }
 
     #[test]
@@ -192,14 +202,26 @@ mod tests {
         let e = check_detectable("plant", &a, &dmatrix![0.0, 1.0]).unwrap_err();
         assert!(e.to_string().contains("1.200000"), "{e}");
         // The same mode stable is fine (detectable, not observable).
-        assert!(check_detectable("plant", &dmatrix![0.8, 0.0; 0.0, 0.5], &dmatrix![0.0, 1.0]).is_ok());
+        assert!(
+            check_detectable("plant", &dmatrix![0.8, 0.0; 0.0, 0.5], &dmatrix![0.0, 1.0]).is_ok()
+        );
     }
 
     #[test]
     fn more_disturbances_than_outputs_is_not_detectable() {
         let a = dmatrix![0.5];
-        let e = check_disturbance_detectable("x", &a, &dmatrix![1.0], &dmatrix![1.0, 0.0], &dmatrix![0.0, 1.0])
-            .unwrap_err();
-        assert!(e.to_string().contains("2 integrating disturbances but only 1"), "{e}");
+        let e = check_disturbance_detectable(
+            "x",
+            &a,
+            &dmatrix![1.0],
+            &dmatrix![1.0, 0.0],
+            &dmatrix![0.0, 1.0],
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("2 integrating disturbances but only 1"),
+            "{e}"
+        );
     }
 }

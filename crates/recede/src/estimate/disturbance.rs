@@ -133,15 +133,7 @@ impl DisturbanceModel {
         let mut c = DMatrix::zeros(ny, n);
         c.view_mut((0, 0), (ny, nx)).copy_from(&model.c);
         c.view_mut((0, nx), (ny, nd)).copy_from(&cd);
-        let augmented = LinearModel::new(
-            a,
-            b,
-            bv,
-            c,
-            model.d.clone(),
-            model.dd.clone(),
-            model.dt,
-        )?;
+        let augmented = LinearModel::new(a, b, bv, c, model.d.clone(), model.dd.clone(), model.dt)?;
         Ok(AugmentedModel {
             model: augmented,
             nx,
@@ -242,15 +234,27 @@ mod tests {
         );
         assert_eq!(aug.model.c, dmatrix![1.0, 0.0, 0.0; 0.0, 1.0, 0.0]);
         let aug = DisturbanceModel::Output.augment(&m).unwrap();
-        assert_eq!(aug.model.c, dmatrix![1.0, 0.0, 1.0, 0.0; 0.0, 1.0, 0.0, 1.0]);
+        assert_eq!(
+            aug.model.c,
+            dmatrix![1.0, 0.0, 1.0, 0.0; 0.0, 1.0, 0.0, 1.0]
+        );
         assert_eq!(aug.nd(), 2);
         let xa = [1.0, 2.0, 3.0, 4.0];
-        assert_eq!((aug.plant_state(&xa), aug.disturbance(&xa)), (&xa[..2], &xa[2..]));
+        assert_eq!(
+            (aug.plant_state(&xa), aug.disturbance(&xa)),
+            (&xa[..2], &xa[2..])
+        );
         let n = aug
-            .noise(&Noise::diagonal(&[1.0, 2.0], &[0.1, 0.1]), &dmatrix![0.5, 0.0; 0.0, 0.25])
+            .noise(
+                &Noise::diagonal(&[1.0, 2.0], &[0.1, 0.1]),
+                &dmatrix![0.5, 0.0; 0.0, 0.25],
+            )
             .unwrap();
         let w = n.state_covariance(4, 2).unwrap();
-        assert_eq!(w, DMatrix::from_diagonal(&nalgebra::dvector![1.0, 2.0, 0.5, 0.25]));
+        assert_eq!(
+            w,
+            DMatrix::from_diagonal(&nalgebra::dvector![1.0, 2.0, 0.5, 0.25])
+        );
     }
 
     #[test]
@@ -258,14 +262,20 @@ mod tests {
         let aug = DisturbanceModel::Input.augment(&plant()).unwrap();
         let plant_noise = Noise::diagonal(&[1.0, 2.0], &[0.1, 0.1]);
         let e = aug.noise(&plant_noise, &dmatrix![-1.0]).unwrap_err();
-        assert!(matches!(e, MpcError::Covariance { .. }) && e.to_string().contains("Qd"), "{e}");
+        assert!(
+            matches!(e, MpcError::Covariance { .. }) && e.to_string().contains("Qd"),
+            "{e}"
+        );
         let e = aug.noise(&plant_noise, &dmatrix![1.0, 0.0]).unwrap_err();
         assert!(matches!(e, MpcError::Dimension { .. }), "{e}");
     }
 
     #[test]
     fn names_parse() {
-        assert_eq!("Input".parse::<DisturbanceModel>().unwrap(), DisturbanceModel::Input);
+        assert_eq!(
+            "Input".parse::<DisturbanceModel>().unwrap(),
+            DisturbanceModel::Input
+        );
         assert!("integral".parse::<DisturbanceModel>().is_err());
     }
 }

@@ -302,7 +302,8 @@ impl<D: Dynamics + Send> Estimator for ExtendedKalman<D> {
                 self.h[(r, i)] = (self.yp[r] - self.ym[r]) / (hp + hm);
             }
         }
-        self.model.output(self.t, self.x.as_slice(), u, v, &mut self.yp);
+        self.model
+            .output(self.t, self.x.as_slice(), u, v, &mut self.yp);
         for (r, (&yi, &gi)) in y.iter().zip(&self.yp).enumerate() {
             self.e[r] = yi - gi;
         }

@@ -39,6 +39,7 @@
 //! (output or input); the augmented estimator's disturbance estimate is fed
 //! to the controller's prediction (see `ARCHITECTURE.md`). Detectability of
 //! the augmented model is checked ([`check_disturbance_detectable`]).
+//! [`DisturbedDynamics`] does the same for a nonlinear model and the EKF.
 //!
 //! # Allocation
 //!
@@ -51,6 +52,7 @@ mod disturbance;
 mod ekf;
 mod kalman;
 mod noise;
+mod nonlinear_disturbance;
 mod tv_kalman;
 
 pub use detect::{check_detectable, check_disturbance_detectable, PBH_TOL};
@@ -58,6 +60,7 @@ pub use disturbance::{AugmentedModel, DisturbanceModel};
 pub use ekf::{EkfSettings, ExtendedKalman, MAX_SUBSTEPS};
 pub use kalman::{KalmanFilter, KalmanGain};
 pub use noise::{covariance, Noise, DEFINITENESS_TOL, SYMMETRY_TOL};
+pub use nonlinear_disturbance::{DisturbedDynamics, MAX_DISTURBED_INPUTS};
 pub use tv_kalman::TimeVaryingKalman;
 
 use crate::check;

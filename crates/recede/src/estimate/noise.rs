@@ -82,7 +82,12 @@ impl Noise {
             None => nx,
         };
         covariance("Qn (process noise covariance)", &self.process, nw, false)?;
-        covariance("Rn (measurement noise covariance)", &self.measurement, ny, true)?;
+        covariance(
+            "Rn (measurement noise covariance)",
+            &self.measurement,
+            ny,
+            true,
+        )?;
         Ok(())
     }
 
@@ -196,7 +201,9 @@ mod tests {
         assert!(ok.validate(2, 1).is_ok());
         let e = ok.validate(3, 1).unwrap_err();
         assert!(e.to_string().contains("Qn"), "{e}");
-        let e = Noise::diagonal(&[1.0, 1.0], &[0.0]).validate(2, 1).unwrap_err();
+        let e = Noise::diagonal(&[1.0, 1.0], &[0.0])
+            .validate(2, 1)
+            .unwrap_err();
         assert!(matches!(e, MpcError::Covariance { .. }) && e.to_string().contains("Rn"));
         let g = Noise::diagonal(&[1.0], &[0.1]).with_input(dmatrix![1.0; 0.5]);
         assert!(g.validate(2, 1).is_ok());
