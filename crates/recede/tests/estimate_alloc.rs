@@ -133,3 +133,34 @@ fn update_and_predict_do_not_allocate() {
         assert!(est.state().iter().all(|x| x.is_finite()), "{name}");
     }
 }
+
+#[test]
+fn offset_free_control_steps_do_not_allocate() {
+    use recede::estimate::{EstimatorForm, OffsetFree};
+    use recede::linear::{LinearMpc, LinearMpcSettings, Weights};
+    use recede::Controller;
+    let aug = DisturbanceModel::Input.augment(&model()).unwrap();
+    let noise = aug
+        .noise(&Noise::diagonal(&[1e-3, 1e-3], &[1e-2]), &dmatrix![1e-3])
+        .unwrap();
+    for form in [EstimatorForm::Filter, EstimatorForm::Predictor] {
+        let settings = LinearMpcSettings::new(
+            15,
+            Weights::diagonal(&[1.0], &[0.0]).with_move_penalty(&[0.1]),
+        );
+        let mpc = LinearMpc::new(aug.controller_model().unwrap(), settings).unwrap();
+        let kf = KalmanFilter::new(aug.model.clone(), &noise).unwrap();
+        let mut of = OffsetFree::new(mpc, kf, 1, 0, form).unwrap();
+        let before = counting_alloc::this_thread();
+        for k in 0..50 {
+            let y = [0.2 * (0.1 * k as f64).sin()];
+            let u = of.control(0.1 * k as f64, &y, &[1.0], &[]).unwrap().u[0];
+            assert!(u.is_finite());
+        }
+        let n = counting_alloc::this_thread() - before;
+        assert_eq!(
+            n, 0,
+            "{form:?}: {n} allocation(s) in 50 offset-free control steps"
+        );
+    }
+}

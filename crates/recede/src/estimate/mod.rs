@@ -36,8 +36,9 @@
 //! # Offset-free tracking
 //!
 //! [`DisturbanceModel`] augments the model with integrating disturbances
-//! (output or input); the augmented estimator's disturbance estimate is fed
-//! to the controller's prediction (see `ARCHITECTURE.md`). Detectability of
+//! (output or input); [`OffsetFree`] runs the augmented estimator in the
+//! loop of a controller and feeds the disturbance estimate to the
+//! controller's prediction (see `ARCHITECTURE.md`). Detectability of
 //! the augmented model is checked ([`check_disturbance_detectable`]).
 //! [`DisturbedDynamics`] does the same for a nonlinear model and the EKF.
 //!
@@ -53,6 +54,7 @@ mod ekf;
 mod kalman;
 mod noise;
 mod nonlinear_disturbance;
+mod offset_free;
 mod tv_kalman;
 
 pub use detect::{check_detectable, check_disturbance_detectable, PBH_TOL};
@@ -61,6 +63,7 @@ pub use ekf::{EkfSettings, ExtendedKalman, MAX_SUBSTEPS};
 pub use kalman::{KalmanFilter, KalmanGain};
 pub use noise::{covariance, Noise, DEFINITENESS_TOL, SYMMETRY_TOL};
 pub use nonlinear_disturbance::{DisturbedDynamics, MAX_DISTURBED_INPUTS};
+pub use offset_free::OffsetFree;
 pub use tv_kalman::TimeVaryingKalman;
 
 use crate::check;
