@@ -545,3 +545,33 @@ fn undetectable_disturbance_model_is_refused_with_the_reason() {
     // Input disturbances on the same plant are detectable.
     DisturbanceModel::Input.augment(&model).unwrap();
 }
+
+#[test]
+fn steady_state_filter_without_a_solution_is_an_error_not_a_wrong_gain() {
+    let (model, noise) = plant();
+    // Qd = 0: the disturbance mode at 1 is never excited, so the filter DARE
+    // has no stabilising solution (the disturbance would never be learnt).
+    let aug = DisturbanceModel::Input.augment(&model).unwrap();
+    let e = KalmanFilter::new(
+        aug.model.clone(),
+        &aug.noise(&noise, &dmatrix![0.0]).unwrap(),
+    )
+    .unwrap_err();
+    eprintln!("{e}");
+    assert!(matches!(e, MpcError::Numerical { .. }), "{e}");
+    // Only the stable third state measured: the unstable mode is invisible.
+    let blind = model
+        .clone()
+        .with_output(dmatrix![0.0, 0.0, 1.0], dmatrix![0.0])
+        .unwrap();
+    let e = KalmanFilter::new(
+        blind,
+        &Noise {
+            measurement: dmatrix![0.01],
+            ..noise
+        },
+    )
+    .unwrap_err();
+    eprintln!("{e}");
+    assert!(matches!(e, MpcError::NotDetectable { .. }), "{e}");
+}

@@ -2,11 +2,13 @@
 //! any [`Controller`], the disturbance estimate entering the controller's
 //! prediction.
 
-use super::disturbance::AugmentedModel;
+use super::disturbance::{AugmentedModel, DisturbanceModel};
+use super::noise::Noise;
 use super::{Estimator, EstimatorForm, KalmanFilter};
 use crate::check;
 use crate::controller::{ControlOutput, Controller};
 use crate::error::{MpcError, Result};
+use crate::linear::{LinearMpc, LinearMpcSettings};
 use crate::model::LinearModel;
 use nalgebra::DMatrix;
 
@@ -85,6 +87,30 @@ impl<C: Controller, E: Estimator> OffsetFree<C, E> {
     /// measured disturbances followed by the `nd` estimated ones) with
     /// `estimator` (on `[x; d]`, `nx + nd` states). The estimator's current
     /// state is the initial estimate (restored by [`Controller::reset`]).
+    ///
+    /// ```
+    /// use nalgebra::{dmatrix, DMatrix};
+    /// use recede::estimate::{DisturbanceModel, EstimatorForm, KalmanFilter, Noise, OffsetFree};
+    /// use recede::linear::{LinearMpc, LinearMpcSettings, Weights};
+    /// use recede::{Controller, LinearModel};
+    /// let plant = LinearModel::discrete(dmatrix![0.9], dmatrix![0.1], dmatrix![1.0],
+    ///     dmatrix![0.0], 0.1).unwrap();
+    /// let aug = DisturbanceModel::Input.augment(&plant).unwrap();
+    /// let noise = aug.noise(&Noise::diagonal(&[1e-4], &[1e-4]), &dmatrix![1e-2]).unwrap();
+    /// let kf = KalmanFilter::new(aug.model.clone(), &noise).unwrap();
+    /// let weights = Weights::diagonal(&[1.0], &[0.0]).with_move_penalty(&[0.1]);
+    /// let mpc = LinearMpc::new(aug.controller_model().unwrap(), LinearMpcSettings::new(10, weights))
+    ///     .unwrap();
+    /// let mut of = OffsetFree::new(mpc, kf, aug.nd(), 0, EstimatorForm::Filter).unwrap();
+    /// // The plant has an unknown input offset of 0.3.
+    /// let mut x = 0.0;
+    /// for k in 0..300 {
+    ///     let u = of.control(0.1 * k as f64, &[x], &[1.0], &[]).unwrap().u[0];
+    ///     x = 0.9 * x + 0.1 * (u + 0.3);
+    /// }
+    /// assert!((x - 1.0).abs() < 1e-9);
+    /// assert!((of.disturbance_estimate()[0] - 0.3).abs() < 1e-9);
+    /// ```
     ///
     /// # Errors
     /// [`MpcError::Dimension`] if the estimator's states, inputs or measured
@@ -189,6 +215,45 @@ impl<C: Controller, E: Estimator> OffsetFree<C, E> {
             row[nv..].copy_from_slice(d);
         }
         Ok(())
+    }
+}
+
+impl OffsetFree<LinearMpc, KalmanFilter> {
+    /// The usual combination in one call: `plant` augmented with
+    /// `disturbance`, a steady-state [`KalmanFilter`] with the plant noise
+    /// and the disturbance increments' covariance `qd`, and a [`LinearMpc`]
+    /// with `settings` on [`AugmentedModel::controller_model`].
+    ///
+    /// ```
+    /// use nalgebra::dmatrix;
+    /// use recede::estimate::{DisturbanceModel, EstimatorForm, Noise, OffsetFree};
+    /// use recede::linear::{LinearMpcSettings, Weights};
+    /// use recede::LinearModel;
+    /// let plant = LinearModel::discrete(dmatrix![0.9], dmatrix![0.1], dmatrix![1.0],
+    ///     dmatrix![0.0], 0.1).unwrap();
+    /// let weights = Weights::diagonal(&[1.0], &[0.0]).with_move_penalty(&[0.1]);
+    /// let of = OffsetFree::linear(&plant, &DisturbanceModel::Output,
+    ///     &Noise::diagonal(&[1e-4], &[1e-4]), &dmatrix![1e-2],
+    ///     LinearMpcSettings::new(10, weights), EstimatorForm::Filter).unwrap();
+    /// assert_eq!(of.disturbance_estimate().len(), 1);
+    /// ```
+    ///
+    /// # Errors
+    /// The errors of [`DisturbanceModel::augment`] (e.g.
+    /// [`MpcError::NotDetectable`]), [`AugmentedModel::noise`],
+    /// [`KalmanFilter::new`], [`LinearMpc::new`] and [`OffsetFree::new`].
+    pub fn linear(
+        plant: &LinearModel,
+        disturbance: &DisturbanceModel,
+        noise: &Noise,
+        qd: &DMatrix<f64>,
+        settings: LinearMpcSettings,
+        form: EstimatorForm,
+    ) -> Result<Self> {
+        let aug = disturbance.augment(plant)?;
+        let kf = KalmanFilter::new(aug.model.clone(), &aug.noise(noise, qd)?)?;
+        let mpc = LinearMpc::new(aug.controller_model()?, settings)?;
+        OffsetFree::new(mpc, kf, aug.nd(), plant.nv(), form)
     }
 }
 
