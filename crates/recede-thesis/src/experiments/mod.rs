@@ -13,6 +13,7 @@ pub mod constrained;
 pub mod helicopter_ch6;
 pub mod linear_ch3;
 pub mod nonlinear_ch7;
+pub mod offset_free;
 pub mod parafoil_ch9;
 pub mod parafoil_studies;
 pub mod realtime;
@@ -140,6 +141,7 @@ pub fn registry() -> Vec<Entry> {
             about: "real-time loop: longest 40 Hz horizon (with/without basis), 200 Hz, 1 kHz",
             run: realtime::realtime,
         },
+        Entry { id: "offset-free", about: "helicopter Q1 with 10 % weak motors, without and with offset-free estimation (beyond the thesis)", run: offset_free::offset_free },
         Entry {
             id: "fig-7-2-4",
             about: "Euler, PC4, RK4 (second-order forms) against the reference, Ts = 0.25/0.1/0.05",

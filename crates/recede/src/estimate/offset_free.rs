@@ -147,7 +147,8 @@ impl<C: Controller, E: Estimator> OffsetFree<C, E> {
             ));
         }
         let (ts, te) = (controller.dt(), estimator.dt());
-        if !((ts - te).abs() <= 1e-9 * ts.abs().max(te.abs())) {
+        let same = (ts - te).abs() <= 1e-9 * ts.abs().max(te.abs());
+        if !same {
             return Err(MpcError::setting(
                 "dt",
                 format!("controller sample time {ts} s differs from the estimator's {te} s"),
@@ -311,7 +312,7 @@ impl<C: Controller, E: Estimator> Controller for OffsetFree<C, E> {
         }
         // One time update per applied control (the next call measures after
         // all of them), with v(k+i).
-        let n = if nu == 0 { 0 } else { out.u.len() / nu };
+        let n = out.u.len().checked_div(nu).unwrap_or(0);
         for i in 0..n {
             // v beyond the horizon (a controller applying more than l
             // controls) holds the last previewed value.
