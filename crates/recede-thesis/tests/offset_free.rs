@@ -3,7 +3,12 @@
 //! smaller than without.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-use recede_thesis::experiments::offset_free::offset_free;
+use recede_thesis::experiments::{self, offset_free::offset_free};
+
+#[test]
+fn offset_free_is_registered() {
+    assert!(experiments::ids().contains(&"offset-free"));
+}
 
 #[test]
 fn offset_free_removes_the_steady_state_pitch_error() {
