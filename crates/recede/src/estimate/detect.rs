@@ -21,14 +21,25 @@
 
 use crate::check;
 use crate::error::{MpcError, Result};
-use nalgebra::{Complex, DMatrix};
+use nalgebra::{Complex, ComplexField, DMatrix, SVD};
 
 /// Relative tolerance of the PBH rank test (module docs).
 pub const PBH_TOL: f64 = 1e-6;
 
-/// The PBH value of one mode: `sigma_min([A - lambda I; C])` and the scale
-/// it is compared against.
-fn pbh_value(a: &DMatrix<f64>, c: &DMatrix<f64>, lambda: Complex<f64>) -> f64 {
+/// The smallest singular value of `m`, by an iteration-capped SVD.
+fn sigma_min<T: ComplexField<RealField = f64>>(m: DMatrix<T>, what: &str) -> Result<f64> {
+    SVD::try_new(m, false, false, f64::EPSILON, super::MAX_FACTOR_ITER)
+        .map(|svd| svd.singular_values.min())
+        .ok_or_else(|| {
+            MpcError::numerical(
+                what,
+                "the SVD of the PBH test matrix did not converge (badly scaled model?)",
+            )
+        })
+}
+
+/// The PBH value of one mode: `sigma_min([A - lambda I; C])`.
+fn pbh_value(a: &DMatrix<f64>, c: &DMatrix<f64>, lambda: Complex<f64>) -> Result<f64> {
     let (n, ny) = (a.nrows(), c.nrows());
     let h = DMatrix::<Complex<f64>>::from_fn(n + ny, n, |i, j| {
         if i < n {
@@ -42,7 +53,7 @@ fn pbh_value(a: &DMatrix<f64>, c: &DMatrix<f64>, lambda: Complex<f64>) -> f64 {
             Complex::new(c[(i - n, j)], 0.0)
         }
     });
-    h.singular_values().min()
+    sigma_min(h, "detectability test")
 }
 
 /// Checks that `(C, A)` (discrete time) is detectable (module docs).
@@ -57,7 +68,9 @@ fn pbh_value(a: &DMatrix<f64>, c: &DMatrix<f64>, lambda: Complex<f64>) -> f64 {
 ///
 /// # Errors
 /// [`MpcError::Dimension`] / [`MpcError::NonFinite`] for bad matrices,
-/// [`MpcError::NotDetectable`] naming `what`, the mode and its PBH value.
+/// [`MpcError::NotDetectable`] naming `what`, the mode and its PBH value;
+/// [`MpcError::Numerical`] if an eigenvalue or SVD iteration does not
+/// converge.
 pub fn check_detectable(what: &str, a: &DMatrix<f64>, c: &DMatrix<f64>) -> Result<()> {
     let n = a.nrows();
     check::shape("A (state matrix)", a, n, n)?;
@@ -72,7 +85,7 @@ pub fn check_detectable(what: &str, a: &DMatrix<f64>, c: &DMatrix<f64>) -> Resul
         if lambda.norm() < 1.0 - PBH_TOL {
             continue;
         }
-        let s = pbh_value(a, c, lambda);
+        let s = pbh_value(a, c, lambda)?;
         if s <= PBH_TOL * scale {
             return Err(MpcError::NotDetectable {
                 what: what.into(),
@@ -110,7 +123,8 @@ pub fn check_detectable(what: &str, a: &DMatrix<f64>, c: &DMatrix<f64>) -> Resul
 ///
 /// # Errors
 /// [`MpcError::Dimension`] / [`MpcError::NonFinite`] for bad matrices,
-/// [`MpcError::NotDetectable`] naming `what` with the failed condition.
+/// [`MpcError::NotDetectable`] naming `what` with the failed condition;
+/// [`MpcError::Numerical`] as [`check_detectable`].
 pub fn check_disturbance_detectable(
     what: &str,
     a: &DMatrix<f64>,
@@ -144,7 +158,7 @@ pub fn check_disturbance_detectable(
     let scale = (a.norm().powi(2) + bd.norm().powi(2) + c.norm().powi(2) + cd.norm().powi(2))
         .sqrt()
         .max(1.0);
-    let s = m.singular_values().min();
+    let s = sigma_min(m, "disturbance detectability test")?;
     if s <= PBH_TOL * scale {
         return Err(MpcError::NotDetectable {
             what: what.into(),

@@ -70,6 +70,11 @@ use crate::check;
 use crate::error::Result;
 use nalgebra::{DMatrix, DVectorView};
 
+/// Iteration cap of the eigenvalue and singular-value iterations of the
+/// checks here (nalgebra's default is no cap); not converging is a
+/// [`crate::MpcError::Numerical`], never a hang.
+pub const MAX_FACTOR_ITER: usize = 10_000;
+
 /// Which estimate the controller uses at time `k` (module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum EstimatorForm {

@@ -121,7 +121,8 @@ impl Noise {
 /// # Errors
 /// [`MpcError::Dimension`] for a wrong size, [`MpcError::NonFinite`] for NaN
 /// or infinite entries, [`MpcError::Covariance`] for an asymmetric or
-/// indefinite matrix; every error names `what`.
+/// indefinite matrix, [`MpcError::Numerical`] if the eigenvalue iteration
+/// does not converge; every error names `what`.
 pub fn covariance(what: &str, s: &DMatrix<f64>, n: usize, strict: bool) -> Result<()> {
     check::shape(what, s, n, n)?;
     check::finite_matrix(what, s)?;
@@ -152,7 +153,15 @@ pub fn covariance(what: &str, s: &DMatrix<f64>, n: usize, strict: bool) -> Resul
         return Ok(());
     }
     let sym = (s + s.transpose()) * 0.5;
-    let eig = sym.symmetric_eigen().eigenvalues;
+    let eig = sym
+        .try_symmetric_eigen(f64::EPSILON, super::MAX_FACTOR_ITER)
+        .ok_or_else(|| {
+            MpcError::numerical(
+                what,
+                "the symmetric eigenvalue iteration did not converge (badly scaled matrix?)",
+            )
+        })?
+        .eigenvalues;
     let min = eig.min();
     let max = eig.amax();
     let tol = DEFINITENESS_TOL * max;
