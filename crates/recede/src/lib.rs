@@ -18,7 +18,8 @@
 //! MPC), [`qp`] (QP solvers), [`analysis`] (poles, LQR, margins),
 //! [`basis`] (control-history bases), [`integrate`] (Euler, RK4, PC4),
 //! [`nonlinear`] (nonlinear MPC), [`linalg`] (pseudoinverse, condition
-//! numbers, iteration-capped SVD and eigendecompositions).
+//! numbers, iteration-capped SVD and eigendecompositions), [`estimate`]
+//! (Kalman filters, EKF, disturbance models for offset-free tracking).
 #![deny(missing_docs)]
 
 pub mod analysis;
@@ -26,6 +27,7 @@ pub mod basis;
 pub mod check;
 pub mod controller;
 pub mod error;
+pub mod estimate;
 pub mod integrate;
 pub mod linalg;
 pub mod linear;
