@@ -12,6 +12,15 @@
 //! of `J`). Both cost O(n^2); nothing is refactorised.
 //!
 //! All matrices are column-major in `Vec<f64>` buffers of n x n allocated once.
+//!
+//! An addition uses one Householder reflection of the trailing columns of `J`
+//! (2 n (n - q) flops given the primal direction `J2 d2` the iteration has
+//! already formed, against 6 n (n - q) for the equivalent Givens sequence); a
+//! removal applies its Givens rotations to `J` in one fused pass. `R` keeps a
+//! positive diagonal whose reciprocals are stored, so the triangular solves
+//! multiply instead of divide.
+
+use super::kernel::{self, givens, madd};
 
 /// A Cholesky pivot that is not positive (or not finite): H is not PD.
 #[derive(Debug, Clone, Copy)]
@@ -36,56 +45,24 @@ pub(super) struct Factor {
     lfac: Vec<f64>,
     /// `L^{-T}`: `J` of the empty active set, copied back on a cold start.
     jinit: Vec<f64>,
+    /// `1 / R[i, i]` for the leading q entries.
+    inv_diag: Vec<f64>,
+    /// Rotation pairs `(c, s)` of one removal (2 n).
+    cs: Vec<f64>,
+    /// Scratch for [`Factor::add`] (n).
+    w: Vec<f64>,
 }
 
-/// Dot product with four accumulators (no fast-math in Rust, so this gives
-/// the compiler independent chains to vectorise).
+/// `a . b` (the baseline kernel; the solver's hot loops use [`kernel::dot`]).
 #[inline]
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut s = [0.0f64; 4];
-    let ca = a.chunks_exact(4);
-    let cb = b.chunks_exact(4);
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        s[0] += x[0] * y[0];
-        s[1] += x[1] * y[1];
-        s[2] += x[2] * y[2];
-        s[3] += x[3] * y[3];
-    }
-    let mut t = (s[0] + s[2]) + (s[1] + s[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        t += x * y;
-    }
-    t
+    kernel::dot::<false>(a, b)
 }
 
-/// `y += alpha x`.
+/// `y += alpha x` (baseline kernel).
 #[inline]
 pub(super) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
-    for (yi, xi) in y.iter_mut().zip(x) {
-        *yi += alpha * xi;
-    }
-}
-
-/// Applies the rotation `[c s; -s c]` to the pair of columns `(a, b)`:
-/// `a <- c a + s b`, `b <- -s a + c b`.
-#[inline]
-fn rotate(c: f64, s: f64, a: &mut [f64], b: &mut [f64]) {
-    for (ai, bi) in a.iter_mut().zip(b.iter_mut()) {
-        let (x, y) = (*ai, *bi);
-        *ai = c * x + s * y;
-        *bi = c * y - s * x;
-    }
-}
-
-/// Two disjoint columns `i < k` of an n-row column-major buffer.
-#[inline]
-fn two_cols(m: &mut [f64], n: usize, i: usize, k: usize) -> (&mut [f64], &mut [f64]) {
-    debug_assert!(i < k);
-    let (lo, hi) = m.split_at_mut(k * n);
-    (&mut lo[i * n..(i + 1) * n], &mut hi[..n])
+    kernel::axpy::<false>(alpha, x, y)
 }
 
 impl Factor {
@@ -98,6 +75,9 @@ impl Factor {
             q: 0,
             lfac: vec![0.0; n * n],
             jinit: vec![0.0; n * n],
+            inv_diag: vec![0.0; n],
+            cs: vec![0.0; 2 * n],
+            w: vec![0.0; n],
         }
     }
 
@@ -197,7 +177,7 @@ impl Factor {
     }
 
     /// Column `i` of `J`.
-    #[inline]
+    #[cfg(test)]
     pub(super) fn jcol(&self, i: usize) -> &[f64] {
         &self.j[i * self.n..(i + 1) * self.n]
     }
@@ -209,76 +189,127 @@ impl Factor {
     }
 
     /// Solves `R v = v` in place (back substitution on the leading q entries).
-    pub(super) fn solve_r(&self, v: &mut [f64]) {
+    #[inline(always)]
+    pub(super) fn solve_r_k<const F: bool>(&self, v: &mut [f64]) {
         let n = self.n;
         for i in (0..self.q).rev() {
-            let vi = v[i] / self.r[i * n + i];
+            let vi = v[i] * self.inv_diag[i];
             v[i] = vi;
             // column i of R above the diagonal
-            let col = &self.r[i * n..i * n + i];
-            for (vk, rk) in v[..i].iter_mut().zip(col) {
-                *vk -= rk * vi;
-            }
+            kernel::axpy::<F>(-vi, &self.r[i * n..i * n + i], &mut v[..i]);
         }
     }
 
     /// Solves `R' v = v` in place (forward substitution on the leading q entries).
-    pub(super) fn solve_rt(&self, v: &mut [f64]) {
+    #[inline(always)]
+    pub(super) fn solve_rt_k<const F: bool>(&self, v: &mut [f64]) {
         let n = self.n;
         for i in 0..self.q {
-            let s = dot(&self.r[i * n..i * n + i], &v[..i]);
-            v[i] = (v[i] - s) / self.r[i * n + i];
+            let s = kernel::dot::<F>(&self.r[i * n..i * n + i], &v[..i]);
+            v[i] = (v[i] - s) * self.inv_diag[i];
         }
     }
 
-    /// Appends the constraint whose `d = J' n_p` is given (n entries; clobbered).
-    /// The caller has checked that `d[q..]` is not (numerically) zero.
+    /// `z = J2 d2`: the primal step direction of the constraint whose
+    /// `d = J' n_p` is given (n entries each).
+    #[inline(always)]
+    pub(super) fn primal_direction<const F: bool>(&self, d: &[f64], z: &mut [f64]) {
+        let (n, q) = (self.n, self.q);
+        z.iter_mut().for_each(|v| *v = 0.0);
+        kernel::gemv_n::<F>(&self.j[q * n..], n, &d[q..n], z);
+    }
+
+    /// As [`Factor::add_k`], forming the primal direction itself (baseline
+    /// kernels; used outside the iteration, when the active set is re-added).
     pub(super) fn add(&mut self, d: &mut [f64]) {
+        let mut w = std::mem::take(&mut self.w);
+        self.primal_direction::<false>(d, &mut w);
+        self.add_k::<false>(d, &mut w);
+        self.w = w;
+    }
+
+    /// Appends the constraint whose `d = J' n_p` (n entries; clobbered) and
+    /// primal direction `z = J2 d2` (n entries; clobbered) are given. The
+    /// caller has checked that `d[q..]` is not (numerically) zero.
+    ///
+    /// One Householder reflection `P = I - beta v v'` with
+    /// `v = d2 + sign(d2[0]) |d2| e1` maps `d2` to `-sign(d2[0]) |d2| e1`;
+    /// `J2 <- J2 P = J2 - beta (J2 v) v'` with `J2 v = z + sign(d2[0]) |d2| J e_q`.
+    /// Column q of `J` is then negated so that `R[q, q] = |d2| > 0`.
+    #[inline(always)]
+    pub(super) fn add_k<const F: bool>(&mut self, d: &mut [f64], z: &mut [f64]) {
         let n = self.n;
         let q = self.q;
         debug_assert!(q < n);
-        // zero d[q+1..] from the bottom, rotating the matching columns of J
-        for i in (q + 1..n).rev() {
-            let (a, b) = (d[i - 1], d[i]);
-            if b == 0.0 {
-                continue;
+        let d2 = &mut d[q..n];
+        let norm = kernel::dot::<F>(d2, d2).sqrt();
+        if q + 1 < n && d2[1..].iter().any(|&v| v != 0.0) {
+            let sg = if d2[0] < 0.0 { -1.0 } else { 1.0 };
+            let alpha = sg * norm;
+            // w = J2 v, in z
+            kernel::axpy::<F>(alpha, &self.j[q * n..(q + 1) * n], z);
+            // beta = 2 / v'v = 1 / (|d2| (|d2| + |d2[0]|)); v = d2 + alpha e1
+            let beta = 1.0 / (norm * (norm + d2[0].abs()));
+            d2[0] += alpha;
+            for (i, &vi) in d2.iter().enumerate() {
+                if vi != 0.0 {
+                    let col = &mut self.j[(q + i) * n..(q + i + 1) * n];
+                    kernel::axpy::<F>(-beta * vi, z, col);
+                }
             }
-            let h = a.hypot(b);
-            let (c, s) = (a / h, b / h);
-            d[i - 1] = h;
-            d[i] = 0.0;
-            let (ca, cb) = two_cols(&mut self.j, n, i - 1, i);
-            rotate(c, s, ca, cb);
+            // P d2 = -alpha e1: for alpha > 0 negate column q so that R[q, q] = |d2|
+            if sg > 0.0 {
+                for v in &mut self.j[q * n..(q + 1) * n] {
+                    *v = -*v;
+                }
+            }
+        } else if d2[0] < 0.0 {
+            // d2 = d2[0] e1 already: only the sign of column q
+            for v in &mut self.j[q * n..(q + 1) * n] {
+                *v = -*v;
+            }
         }
-        self.r[q * n..q * n + q + 1].copy_from_slice(&d[..=q]);
+        let col = &mut self.r[q * n..q * n + q + 1];
+        col[..q].copy_from_slice(&d[..q]);
+        col[q] = norm;
+        self.inv_diag[q] = 1.0 / norm;
         self.q = q + 1;
     }
 
-    /// Removes the active constraint at position `l` (0-based).
-    pub(super) fn drop(&mut self, l: usize) {
+    /// Removes the active constraint at position `l` (0-based): `R` loses
+    /// column l and is made triangular again by Givens rotations of rows
+    /// `i, i+1` (`i = l..q-1`), applied to the columns of `J` in one pass.
+    #[inline(always)]
+    pub(super) fn drop_k<const F: bool>(&mut self, l: usize) {
         let n = self.n;
         let q = self.q;
         debug_assert!(l < q);
         // shift columns l+1..q of R one to the left: R becomes upper Hessenberg
         self.r.copy_within((l + 1) * n..q * n, l * n);
-        for i in l..q - 1 {
+        let steps = q - 1 - l;
+        for (t, i) in (l..q - 1).enumerate() {
             // zero R[i+1, i] by rotating rows i, i+1 (columns i..q-1 of the new R)
             let a = self.r[i * n + i];
             let b = self.r[i * n + i + 1];
-            if b != 0.0 {
-                let h = a.hypot(b);
-                let (c, s) = (a / h, b / h);
-                for k in i..q - 1 {
+            let (c, s) = if b != 0.0 {
+                let (c, s, h) = givens(a, b);
+                self.r[i * n + i] = h;
+                self.r[i * n + i + 1] = 0.0;
+                for k in i + 1..q - 1 {
                     let x = self.r[k * n + i];
                     let y = self.r[k * n + i + 1];
-                    self.r[k * n + i] = c * x + s * y;
-                    self.r[k * n + i + 1] = c * y - s * x;
+                    self.r[k * n + i] = madd::<F>(c, x, s * y);
+                    self.r[k * n + i + 1] = madd::<F>(c, y, -(s * x));
                 }
-                self.r[i * n + i + 1] = 0.0;
-                let (ca, cb) = two_cols(&mut self.j, n, i, i + 1);
-                rotate(c, s, ca, cb);
-            }
+                (c, s)
+            } else {
+                (1.0, 0.0)
+            };
+            self.cs[2 * t] = c;
+            self.cs[2 * t + 1] = s;
+            self.inv_diag[i] = 1.0 / self.r[i * n + i];
         }
+        kernel::rotate_chain::<F>(&mut self.j, n, l, &self.cs[..2 * steps]);
         self.q = q - 1;
     }
 }
@@ -312,7 +343,7 @@ mod tests {
             }
             f.add(&mut d);
         }
-        f.drop(1);
+        f.drop_k::<false>(1);
         assert_eq!(f.q, 2);
         for a in 0..n {
             for b in 0..n {
@@ -329,6 +360,49 @@ mod tests {
         }
         // R stays upper triangular
         assert!(f.rij(1, 0).abs() < 1e-15);
+    }
+
+    /// `J' N = [R; 0]` for the active normals after additions (normals whose
+    /// `J' n` starts with either sign, so both Householder branches run) and a
+    /// removal, with `R` upper triangular with a positive diagonal: the
+    /// defining property of the factorisation (independent of the code).
+    #[test]
+    fn j_transpose_normals_is_r() {
+        let n = 6;
+        let h = spd(n);
+        let normal = |p: usize| -> Vec<f64> {
+            let mut v = vec![0.0; n];
+            let sg = if p % 2 == 0 { 1.0 } else { -1.0 };
+            v[p] = sg;
+            v[(p + 1) % n] = 0.5;
+            v[(p + 3) % n] = -0.25 * sg;
+            v
+        };
+        let jt = |f: &Factor, v: &[f64]| -> Vec<f64> {
+            (0..n).map(|i| dot(f.jcol(i), v)).collect()
+        };
+        for remove in [0usize, 1, 3] {
+            let mut f = Factor::new(n);
+            f.factorize(&h).expect("spd");
+            let mut active = Vec::new();
+            for p in 0..4 {
+                let mut d = jt(&f, &normal(p));
+                f.add(&mut d);
+                active.push(p);
+            }
+            f.drop_k::<true>(remove);
+            active.remove(remove);
+            assert_eq!(f.q, 3);
+            for (l, &p) in active.iter().enumerate() {
+                let d = jt(&f, &normal(p));
+                for i in 0..n {
+                    let want = if i <= l { f.rij(i, l) } else { 0.0 };
+                    // round-off of a few O(n^2) updates on O(1) data
+                    assert!((d[i] - want).abs() < 1e-12, "remove {remove} col {l} row {i}: {} vs {want}", d[i]);
+                }
+                assert!(f.rij(l, l) > 0.0 && (f.inv_diag[l] * f.rij(l, l) - 1.0).abs() < 1e-15);
+            }
+        }
     }
 
     #[test]

@@ -1,9 +1,39 @@
 //! Execution of the dual active-set method: warm start, iterations, results.
 //! Nothing here allocates (all buffers have their final capacity).
+//!
+//! A solve is dispatched once on the CPU's features ([`pulp::Arch`], detected
+//! once per process): the whole solve below [`DenseSolver::run`] is
+//! `#[inline(always)]` and generic over the kernels' `F` (fused multiply-add),
+//! so it is compiled once for the baseline target and once for AVX2 + FMA.
 
-use super::factor::{axpy, dot};
+use super::kernel::{self, dot4, madd};
 use super::{DenseSolver, Infeasibility};
 use crate::qp::{QpInfo, QpStatus};
+use std::sync::OnceLock;
+
+/// The instruction set of this machine, detected on first use.
+fn arch() -> pulp::Arch {
+    static ARCH: OnceLock<pulp::Arch> = OnceLock::new();
+    *ARCH.get_or_init(pulp::Arch::new)
+}
+
+/// A solve, as an operation [`pulp::Arch::dispatch`] compiles per target.
+struct Run<'a>(&'a mut DenseSolver);
+
+impl pulp::WithSimd for Run<'_> {
+    type Output = QpInfo;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> QpInfo {
+        // A vector target has hardware FMA (x86-64 v3/v4, NEON); the scalar
+        // fallback would call the software `fma`, so it multiplies and adds.
+        if S::IS_SCALAR {
+            self.0.run_k::<false>()
+        } else {
+            self.0.run_k::<true>()
+        }
+    }
+}
 
 /// `+1` for a lower side (`n = a`), `-1` for an upper side (`n = -a`).
 #[inline]
@@ -17,7 +47,7 @@ fn sigma(c: usize) -> f64 {
 
 impl DenseSolver {
     /// Right-hand side `b` of constraint id `c` written as `n'x >= b`.
-    #[inline]
+    #[inline(always)]
     fn rhs(&self, c: usize) -> f64 {
         let k = c >> 1;
         if c & 1 == 0 {
@@ -28,38 +58,44 @@ impl DenseSolver {
     }
 
     /// Whether the side of `c` is finite (an infinite side is no constraint).
-    #[inline]
+    #[inline(always)]
     pub(super) fn side_finite(&self, c: usize) -> bool {
         self.rhs(c).is_finite()
     }
 
     /// Equality constraints (equal sides) are never dropped.
-    #[inline]
+    #[inline(always)]
     fn is_equality(&self, c: usize) -> bool {
         let k = c >> 1;
         self.lo[k] == self.hi[k]
     }
 
     /// `a_k' v` (a lookup for a bound).
-    #[inline]
-    fn a_dot(&self, k: usize, v: &[f64]) -> f64 {
+    #[inline(always)]
+    fn a_dot<const F: bool>(&self, k: usize, v: &[f64]) -> f64 {
         let n = self.n;
         if k < n {
             v[k]
         } else {
             let i = k - n;
-            dot(&self.at[i * n..(i + 1) * n], v)
+            kernel::dot::<F>(&self.at[i * n..(i + 1) * n], v)
         }
     }
 
     /// `n_c' x - b_c` (negative when violated).
-    #[inline]
-    fn slack(&self, c: usize) -> f64 {
-        sigma(c) * self.a_dot(c >> 1, &self.x) - self.rhs(c)
+    #[inline(always)]
+    fn slack<const F: bool>(&self, c: usize) -> f64 {
+        sigma(c) * self.a_dot::<F>(c >> 1, &self.x) - self.rhs(c)
+    }
+
+    /// `work.d = J' n_c` (baseline kernels).
+    pub(super) fn compute_d(&mut self, c: usize) {
+        self.compute_d_k::<false>(c);
     }
 
     /// `work.d = J' n_c`.
-    pub(super) fn compute_d(&mut self, c: usize) {
+    #[inline(always)]
+    fn compute_d_k<const F: bool>(&mut self, c: usize) {
         let n = self.n;
         let k = c >> 1;
         let sg = sigma(c);
@@ -71,20 +107,18 @@ impl DenseSolver {
             }
         } else {
             let i0 = (k - n) * n;
-            let row = &self.at[i0..i0 + n];
-            for (i, di) in d.iter_mut().enumerate() {
-                *di = sg * dot(self.fac.jcol(i), row);
-            }
+            kernel::gemv_t::<F>(&self.fac.j, n, &self.at[i0..i0 + n], sg, d);
         }
     }
 
     /// `|d[q..]|^2` if the constraint in `work.d` is independent of the active
     /// set, `None` if it is (numerically) dependent.
+    #[inline(always)]
     pub(super) fn free_part(&self) -> Option<f64> {
         let q = self.fac.q;
         let d = &self.work.d;
-        let d1 = dot(&d[..q], &d[..q]);
-        let d2 = dot(&d[q..], &d[q..]);
+        let d1 = kernel::dot::<false>(&d[..q], &d[..q]);
+        let d2 = kernel::dot::<false>(&d[q..], &d[q..]);
         let tol = self.settings.dependence_tol;
         if d2 > 0.0 && d2 > tol * tol * (d1 + d2) {
             Some(d2)
@@ -94,8 +128,9 @@ impl DenseSolver {
     }
 
     /// Removes the active constraint at position `l`.
-    fn drop_at(&mut self, l: usize) {
-        self.fac.drop(l);
+    #[inline(always)]
+    fn drop_at<const F: bool>(&mut self, l: usize) {
+        self.fac.drop_k::<F>(l);
         let c = self.active.remove(l);
         self.u.remove(l);
         self.is_active[c >> 1] = false;
@@ -103,34 +138,33 @@ impl DenseSolver {
 
     /// The minimiser of the objective on the active set (as equalities) and
     /// its multipliers: `x = J1 R^{-T} b - J2 J2' f`, `u = R^{-1} (R^{-T} b + J1' f)`.
-    fn primal_dual_on_active(&mut self) {
+    #[inline(always)]
+    fn primal_dual_on_active<const F: bool>(&mut self) {
         let n = self.n;
         let q = self.fac.q;
-        for i in 0..n {
-            self.work.g[i] = dot(self.fac.jcol(i), &self.f);
-        }
+        kernel::gemv_t::<F>(&self.fac.j, n, &self.f, 1.0, &mut self.work.g);
         for l in 0..q {
             let b = self.rhs(self.active[l]);
             self.work.w[l] = b;
         }
-        self.fac.solve_rt(&mut self.work.w);
+        self.fac.solve_rt_k::<F>(&mut self.work.w);
         for l in 0..q {
             self.work.r[l] = self.work.w[l] + self.work.g[l];
         }
-        self.fac.solve_r(&mut self.work.r);
+        self.fac.solve_r_k::<F>(&mut self.work.r);
         self.u.copy_from_slice(&self.work.r[..q]);
+        // x = J c with c = [w1; -g2] (g is free after this)
+        let g = &mut self.work.g;
+        g[..q].copy_from_slice(&self.work.w[..q]);
+        g[q..].iter_mut().for_each(|v| *v = -*v);
         self.x.iter_mut().for_each(|v| *v = 0.0);
-        for i in 0..q {
-            axpy(self.work.w[i], self.fac.jcol(i), &mut self.x);
-        }
-        for i in q..n {
-            axpy(-self.work.g[i], self.fac.jcol(i), &mut self.x);
-        }
+        kernel::gemv_n::<F>(&self.fac.j, n, g, &mut self.x);
     }
 
     /// The inactive constraint with the largest violation (scaled by `1/|a|`)
     /// beyond the tolerance; with `bland`, the first violated one.
-    fn most_violated(&self, bland: bool) -> Option<usize> {
+    #[inline(always)]
+    fn most_violated<const F: bool>(&self, bland: bool) -> Option<usize> {
         let n = self.n;
         let tol = self.settings.primal_tol;
         let mut best = 0.0;
@@ -158,37 +192,65 @@ impl DenseSolver {
                 return pick;
             }
         }
-        for &i in &self.rows_used {
-            let k = n + i;
-            if self.is_active[k] {
-                continue;
-            }
-            let ax = dot(&self.at[i * n..(i + 1) * n], &self.x);
-            let (lo, hi) = (self.lo[k], self.hi[k]);
-            if ax < lo {
-                let v = lo - ax;
-                let vs = v * self.inv_norm[i];
-                if v > tol * lo.abs().max(1.0) && vs > best {
-                    best = vs;
-                    pick = Some(2 * k);
-                }
-            } else if ax > hi {
-                let v = ax - hi;
-                let vs = v * self.inv_norm[i];
-                if v > tol * hi.abs().max(1.0) && vs > best {
-                    best = vs;
-                    pick = Some(2 * k + 1);
+        let row = |i: usize| &self.at[i * n..(i + 1) * n];
+        let used = &self.rows_used;
+        let mut t = 0;
+        let mut ax = [0.0f64; 4];
+        while t < used.len() {
+            // four rows' products at once (the inactive ones are skipped below)
+            let len = (used.len() - t).min(4);
+            if len == 4 {
+                ax = dot4::<F>(
+                    [row(used[t]), row(used[t + 1]), row(used[t + 2]), row(used[t + 3])],
+                    &self.x,
+                );
+            } else {
+                for (e, &i) in used[t..t + len].iter().enumerate() {
+                    if !self.is_active[n + i] {
+                        ax[e] = kernel::dot::<F>(row(i), &self.x);
+                    }
                 }
             }
-            if bland && pick.is_some() {
-                return pick;
+            for (e, &i) in used[t..t + len].iter().enumerate() {
+                let k = n + i;
+                if self.is_active[k] {
+                    continue;
+                }
+                let ax = ax[e];
+                let (lo, hi) = (self.lo[k], self.hi[k]);
+                if ax < lo {
+                    let v = lo - ax;
+                    let vs = v * self.inv_norm[i];
+                    if v > tol * lo.abs().max(1.0) && vs > best {
+                        best = vs;
+                        pick = Some(2 * k);
+                    }
+                } else if ax > hi {
+                    let v = ax - hi;
+                    let vs = v * self.inv_norm[i];
+                    if v > tol * hi.abs().max(1.0) && vs > best {
+                        best = vs;
+                        pick = Some(2 * k + 1);
+                    }
+                }
+                if bland && pick.is_some() {
+                    return pick;
+                }
             }
+            t += len;
         }
         pick
     }
 
-    /// One full solve from the current active set.
+    /// One full solve from the current active set, on the best kernels for
+    /// this CPU.
     pub(super) fn run(&mut self) -> QpInfo {
+        arch().dispatch(Run(self))
+    }
+
+    /// One full solve from the current active set.
+    #[inline(always)]
+    pub(super) fn run_k<const F: bool>(&mut self) -> QpInfo {
         self.infeasibility = None;
         if !self.settings.warm_start {
             self.reset();
@@ -201,13 +263,13 @@ impl DenseSolver {
             if self.side_finite(self.active[l]) {
                 l += 1;
             } else {
-                self.drop_at(l);
+                self.drop_at::<F>(l);
                 iters += 1;
             }
         }
         // 2. a dual-feasible start: drop negative multipliers one at a time
         loop {
-            self.primal_dual_on_active();
+            self.primal_dual_on_active::<F>();
             let mut worst = None;
             let mut wv = 0.0;
             for (l, &c) in self.active.iter().enumerate() {
@@ -218,27 +280,27 @@ impl DenseSolver {
             }
             match worst {
                 Some(l) => {
-                    self.drop_at(l);
+                    self.drop_at::<F>(l);
                     iters += 1;
                 }
                 None => break,
             }
         }
         // 3. Goldfarb-Idnani iterations
-        let status = self.iterate(&mut iters, limit);
-        self.finish(status, iters)
+        let status = self.iterate::<F>(&mut iters, limit);
+        self.finish::<F>(status, iters)
     }
 
     /// The main loop: add violated constraints until none is left.
-    fn iterate(&mut self, iters: &mut usize, limit: usize) -> QpStatus {
-        let n = self.n;
+    #[inline(always)]
+    fn iterate<const F: bool>(&mut self, iters: &mut usize, limit: usize) -> QpStatus {
         let mut degenerate = 0usize;
         loop {
             if *iters >= limit {
                 return QpStatus::MaxIterations;
             }
             let bland = degenerate >= self.settings.degenerate_switch;
-            let Some(p) = self.most_violated(bland) else {
+            let Some(p) = self.most_violated::<F>(bland) else {
                 return QpStatus::Solved;
             };
             let mut up = 0.0;
@@ -247,13 +309,13 @@ impl DenseSolver {
                     return QpStatus::MaxIterations;
                 }
                 *iters += 1;
-                let sp = self.slack(p);
-                self.compute_d(p);
+                let sp = self.slack::<F>(p);
+                self.compute_d_k::<F>(p);
                 let free = self.free_part();
                 let q = self.fac.q;
                 // dual step direction r = R^{-1} d1
                 self.work.r[..q].copy_from_slice(&self.work.d[..q]);
-                self.fac.solve_r(&mut self.work.r);
+                self.fac.solve_r_k::<F>(&mut self.work.r);
                 let rmax = self.work.r[..q].iter().fold(0.0f64, |a, v| a.max(v.abs()));
                 let rtol = 1e-13 * rmax;
                 let mut t1 = f64::INFINITY;
@@ -280,21 +342,19 @@ impl DenseSolver {
                     self.dual_step(t1, q);
                     up += t1;
                     degenerate = if t1 > 0.0 { 0 } else { degenerate + 1 };
-                    self.drop_at(blk);
+                    self.drop_at::<F>(blk);
                     continue;
                 };
                 // primal step direction z = J2 d2
-                self.work.z.iter_mut().for_each(|v| *v = 0.0);
-                for i in q..n {
-                    axpy(self.work.d[i], self.fac.jcol(i), &mut self.work.z);
-                }
+                self.fac
+                    .primal_direction::<F>(&self.work.d, &mut self.work.z);
                 let t2 = (-sp / d2).max(0.0);
                 let t = t1.min(t2);
-                axpy(t, &self.work.z, &mut self.x);
+                kernel::axpy::<F>(t, &self.work.z, &mut self.x);
                 self.dual_step(t, q);
                 up += t;
                 if t2 <= t1 {
-                    self.fac.add(&mut self.work.d);
+                    self.fac.add_k::<F>(&mut self.work.d, &mut self.work.z);
                     self.active.push(p);
                     self.u.push(up);
                     self.is_active[p >> 1] = true;
@@ -302,13 +362,14 @@ impl DenseSolver {
                     break;
                 }
                 degenerate = if t > 0.0 { 0 } else { degenerate + 1 };
-                self.drop_at(blk);
+                self.drop_at::<F>(blk);
             }
         }
     }
 
     /// `u -= t r` on the active set (inequality multipliers clipped at 0
     /// against round-off).
+    #[inline(always)]
     fn dual_step(&mut self, t: f64, q: usize) {
         for l in 0..q {
             let v = self.u[l] - t * self.work.r[l];
@@ -321,16 +382,17 @@ impl DenseSolver {
     }
 
     /// Fills the multipliers and the info.
-    fn finish(&mut self, status: QpStatus, iterations: usize) -> QpInfo {
+    #[inline(always)]
+    fn finish<const F: bool>(&mut self, status: QpStatus, iterations: usize) -> QpInfo {
         self.y.iter_mut().for_each(|v| *v = 0.0);
         let mut ub = 0.0;
         for (l, &c) in self.active.iter().enumerate() {
             let ul = self.u[l];
             // n = sigma a, so H x + f = sum u n  =>  y_k = -sigma u
             self.y[c >> 1] = -sigma(c) * ul;
-            ub += ul * self.rhs(c);
+            ub = madd::<F>(ul, self.rhs(c), ub);
         }
-        let fx = dot(&self.f, &self.x);
+        let fx = kernel::dot::<F>(&self.f, &self.x);
         let objective = if status == QpStatus::Solved {
             // x'Hx = u'b - f'x at a KKT point: avoids the O(n^2) product
             0.5 * (ub + fx)
@@ -338,7 +400,7 @@ impl DenseSolver {
             let n = self.n;
             let mut xhx = 0.0;
             for j in 0..n {
-                xhx += self.x[j] * dot(&self.h[j * n..(j + 1) * n], &self.x);
+                xhx += self.x[j] * kernel::dot::<F>(&self.h[j * n..(j + 1) * n], &self.x);
             }
             0.5 * xhx + fx
         };

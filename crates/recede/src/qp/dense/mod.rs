@@ -39,6 +39,7 @@
 //! [`DenseSettings::warm_start`] `= false` give cold starts.
 
 mod factor;
+mod kernel;
 mod iterate;
 mod settings;
 
