@@ -2,7 +2,7 @@
 
 use anyhow::{bail, Context, Result};
 use recede::qp::Backend;
-use recede_sim::bench::{available_backends, bench_qp};
+use recede_sim::bench::{available_backends, bench_qp, BackendReport, TimeShift};
 use recede_sim::qpseq::QpSequence;
 use std::path::Path;
 
@@ -11,8 +11,13 @@ pub fn qp(
     backend: &str,
     repeat: usize,
     solutions: Option<&Path>,
+    time_structure: Option<&str>,
     json: bool,
 ) -> Result<()> {
+    let shift: Option<TimeShift> = time_structure
+        .map(|t| t.parse().map_err(anyhow::Error::msg))
+        .transpose()
+        .context("--time-structure")?;
     if repeat == 0 {
         bail!("--repeat must be at least 1");
     }
@@ -26,7 +31,7 @@ pub fn qp(
         vec![b]
     };
     let seq = QpSequence::load(problems)?;
-    let report = bench_qp(&seq, &backends, repeat)?;
+    let report = bench_qp(&seq, &backends, repeat, shift)?;
     if let Some(path) = solutions {
         let text = serde_json::to_string(&report.builtin_solutions)?;
         std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
@@ -43,11 +48,23 @@ pub fn qp(
         report.m,
         report.repeat
     );
+    table(&report.backends);
+    if let Some(t) = report.time_shift {
+        println!(
+            "shifted replay (--time-structure {},{}: the working set moved one step ahead before each QP, timed with the solve)",
+            t.rows, t.bounds
+        );
+        table(&report.shifted);
+    }
+    Ok(())
+}
+
+fn table(backends: &[BackendReport]) {
     println!(
         "{:10} {:>10} {:>10} {:>10} {:>8} {:>8} {:>6} {:>10} {:>12}",
         "backend", "median", "p99", "max", "it-med", "it-max", "fail", "KKT", "max|dx|"
     );
-    for b in &report.backends {
+    for b in backends {
         println!(
             "{:10} {:>10.3} {:>10.3} {:>10.3} {:>8} {:>8} {:>6} {:>10.1e} {:>12}",
             b.backend,
@@ -62,5 +79,4 @@ pub fn qp(
                 .map_or("-".to_string(), |d| format!("{d:.2e}"))
         );
     }
-    Ok(())
 }

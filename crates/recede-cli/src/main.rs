@@ -126,9 +126,15 @@ enum BenchCommand {
         /// Passes over the sequence; a QP's time is its median over the passes.
         #[arg(long, default_value_t = 20)]
         repeat: usize,
-        /// Write the built-in solution of every QP here (JSON list of lists).
+        /// Write the built-in result of every QP here: a JSON list of
+        /// {"qp", "status", "x"}, with "x" null unless the QP was solved.
         #[arg(long, value_name = "OUT.json")]
         solutions: Option<PathBuf>,
+        /// Also replay with the working set shifted as the controller does:
+        /// row i of one QP is row i - ROWS of the next, bound j is bound
+        /// j - BOUNDS (reported separately from the plain replay).
+        #[arg(long, value_name = "ROWS[,BOUNDS]")]
+        time_structure: Option<String>,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -175,9 +181,17 @@ fn run_command(cli: Cli) -> Result<()> {
                     backend,
                     repeat,
                     solutions,
+                    time_structure,
                     json,
                 },
-        } => bench::qp(&problems, &backend, repeat, solutions.as_deref(), json),
+        } => bench::qp(
+            &problems,
+            &backend,
+            repeat,
+            solutions.as_deref(),
+            time_structure.as_deref(),
+            json,
+        ),
         Command::Reproduce { only, out } => {
             let exps = recede_sim::experiments::run(&only, |id| eprintln!("running {id} ..."))?;
             recede_sim::report::write_report(&out, &exps)

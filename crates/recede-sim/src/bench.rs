@@ -4,12 +4,61 @@
 //! the previous solution, as in the closed loop that recorded them. `repeat`
 //! passes are made over the whole sequence, each with a freshly set-up
 //! solver (set-up is not timed); a QP's time is its median over the passes.
+//!
+//! With a [`TimeShift`] a second, separately reported replay does what a
+//! receding-horizon controller does between two steps: the working set of
+//! QP k, moved one sample ahead in time (the constraint on row `i` becomes
+//! the one on row `i - rows`, bound `j` becomes `j - bounds`; those that
+//! leave the horizon are dropped), is handed to the solver before QP k+1
+//! (the active-set half of the shifted warm start (3.43)). That hand-over is
+//! timed with the solve, as it is part of the controller's step.
 
 use crate::error::Result;
 use crate::qpseq::QpSequence;
-use recede::qp::{kkt_residuals, make_solver, Backend};
+use recede::qp::{kkt_residuals, make_solver, Backend, ConstraintKind, ConstraintRef, QpStatus};
 use serde::Serialize;
 use std::time::Instant;
+
+/// How the constraints of a recorded sequence move between consecutive QPs
+/// (`recede bench qp --time-structure ROWS[,BOUNDS]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct TimeShift {
+    /// Row `i` of QP k is row `i - rows` of QP k+1.
+    pub rows: usize,
+    /// Bound `j` of QP k is bound `j - bounds` of QP k+1.
+    pub bounds: usize,
+}
+
+impl TimeShift {
+    /// Maps one constraint one step ahead (`None`: it leaves the horizon).
+    pub fn map(&self, c: &ConstraintRef) -> Option<ConstraintRef> {
+        let shift = match c.kind {
+            ConstraintKind::Row => self.rows,
+            ConstraintKind::Bound => self.bounds,
+        };
+        c.index.checked_sub(shift).map(|index| ConstraintRef { index, ..*c })
+    }
+}
+
+impl std::str::FromStr for TimeShift {
+    type Err = String;
+
+    /// `"ROWS"` (bounds do not move) or `"ROWS,BOUNDS"`, non-negative integers.
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let parse = |t: &str| {
+            t.trim().parse::<usize>().map_err(|_| {
+                format!("time structure {s:?}: expected ROWS or ROWS,BOUNDS (non-negative integers)")
+            })
+        };
+        let mut it = s.split(',');
+        let rows = parse(it.next().unwrap_or(""))?;
+        let bounds = it.next().map(parse).transpose()?.unwrap_or(0);
+        if it.next().is_some() {
+            return Err(format!("time structure {s:?}: at most two numbers, ROWS,BOUNDS"));
+        }
+        Ok(TimeShift { rows, bounds })
+    }
+}
 
 /// The result of one backend on a sequence.
 #[derive(Debug, Clone, Serialize)]
@@ -51,9 +100,25 @@ pub struct BenchReport {
     pub repeat: usize,
     /// One entry per backend, in the order asked.
     pub backends: Vec<BackendReport>,
-    /// The built-in solver's solution of each QP (empty if it did not run).
+    /// The time structure of the shifted replay, if one was asked for.
+    pub time_shift: Option<TimeShift>,
+    /// The shifted replay (`time_shift`), one entry per backend; empty without one.
+    pub shifted: Vec<BackendReport>,
+    /// The built-in solver's result of each QP (plain replay, first pass).
     #[serde(skip)]
-    pub builtin_solutions: Vec<Vec<f64>>,
+    pub builtin_solutions: Vec<QpResult>,
+}
+
+/// One QP's result: its status and, only when solved, its solution.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct QpResult {
+    /// Index of the QP in the sequence.
+    pub qp: usize,
+    /// The solver's status.
+    pub status: QpStatus,
+    /// The solution; `None` unless `status` is solved (an infeasible QP or
+    /// the last iterate of a stopped solve is never presented as a solution).
+    pub x: Option<Vec<f64>>,
 }
 
 /// Sorted-sample quantile by the nearest-rank rule (`q` in [0, 1]).
@@ -78,15 +143,26 @@ struct Run {
     iterations: Vec<usize>,
     /// QPs not solved (first pass).
     failures: usize,
-    /// Per-QP solutions (first pass).
+    /// Per-QP iterates (first pass).
     solutions: Vec<Vec<f64>>,
+    /// Per-QP statuses (first pass).
+    statuses: Vec<QpStatus>,
     /// Largest KKT residual over the solved QPs (first pass).
     kkt_max: f64,
 }
 
-/// Solves one sequence on one backend, `repeat` passes.
-fn run_backend(seq: &QpSequence, backend: Backend, repeat: usize) -> Result<Run> {
+/// Solves one sequence on one backend, `repeat` passes (with `shift`, the
+/// working set is handed over shifted before each QP, timed with the solve).
+fn run_backend(
+    seq: &QpSequence,
+    backend: Backend,
+    repeat: usize,
+    shift: Option<TimeShift>,
+) -> Result<Run> {
     let n_qp = seq.len();
+    let mut statuses = vec![QpStatus::Solved; n_qp];
+    let mut active = Vec::with_capacity(seq.n() + seq.m());
+    let mut moved = Vec::with_capacity(seq.n() + seq.m());
     let mut times = vec![Vec::with_capacity(repeat); n_qp];
     let mut iterations = vec![0; n_qp];
     let mut failures = 0;
@@ -114,7 +190,17 @@ fn run_backend(seq: &QpSequence, backend: Backend, repeat: usize) -> Result<Run>
             solver.update_linear(&q.f)?;
             solver.update_bounds(&lb, &ub, &bl, &bu)?;
             solver.warm_start(&warm);
+            if k > 0 {
+                if let Some(sh) = shift {
+                    solver.active_set_into(&mut active);
+                    moved.clear();
+                    moved.extend(active.iter().filter_map(|c| sh.map(c)));
+                }
+            }
             let start = Instant::now();
+            if k > 0 && shift.is_some() {
+                solver.set_active_set(&moved);
+            }
             let info = solver.solve();
             times[k].push(start.elapsed().as_secs_f64());
             let x = solver.solution();
@@ -123,6 +209,7 @@ fn run_backend(seq: &QpSequence, backend: Backend, repeat: usize) -> Result<Run>
             }
             if pass == 0 {
                 iterations[k] = info.iterations;
+                statuses[k] = info.status;
                 if info.status.is_solved() {
                     if let Some(p) = seq.problem(k) {
                         kkt_max = kkt_max.max(kkt_residuals(&p, x, solver.multipliers()).max());
@@ -143,67 +230,90 @@ fn run_backend(seq: &QpSequence, backend: Backend, repeat: usize) -> Result<Run>
         iterations,
         failures,
         solutions,
+        statuses,
         kkt_max,
     })
 }
 
 /// Benchmarks `backends` on `seq` with `repeat` passes. The built-in solver
 /// is always run first (it is the reference of `max_diff_from_builtin`),
-/// reported only if asked for.
+/// reported only if asked for. With `shift`, every backend is also replayed
+/// with the shifted working set and reported in [`BenchReport::shifted`].
 ///
 /// # Errors
 /// [`crate::SimError::Mpc`] if a backend is not compiled in or rejects the problem.
-pub fn bench_qp(seq: &QpSequence, backends: &[Backend], repeat: usize) -> Result<BenchReport> {
+pub fn bench_qp(
+    seq: &QpSequence,
+    backends: &[Backend],
+    repeat: usize,
+    shift: Option<TimeShift>,
+) -> Result<BenchReport> {
     let repeat = repeat.max(1);
-    let mut reports = Vec::new();
-    let builtin = run_backend(seq, Backend::Builtin, repeat)?;
-    for &b in backends {
-        let (times, iters, failures, kkt_max, diff) = if b == Backend::Builtin {
-            (
-                builtin.medians.clone(),
-                builtin.iterations.clone(),
-                builtin.failures,
-                builtin.kkt_max,
-                None,
-            )
-        } else {
-            let Run {
-                medians: t,
-                iterations: i,
-                failures: f,
-                solutions: s,
-                kkt_max: kk,
-            } = run_backend(seq, b, repeat)?;
-            let d = s
-                .iter()
-                .zip(&builtin.solutions)
-                .flat_map(|(x, y)| x.iter().zip(y).map(|(a, b)| (a - b).abs()))
-                .fold(0.0, f64::max);
-            (t, i, f, kk, Some(d))
-        };
-        let ts = sorted(times);
-        let it = sorted(iters.iter().map(|&i| i as f64).collect());
-        reports.push(BackendReport {
-            backend: b.name().into(),
-            qps: seq.len(),
-            median_us: quantile(&ts, 0.5) * 1e6,
-            p99_us: quantile(&ts, 0.99) * 1e6,
-            max_us: ts.last().copied().unwrap_or(f64::NAN) * 1e6,
-            mean_us: ts.iter().sum::<f64>() / ts.len().max(1) as f64 * 1e6,
-            iterations_median: quantile(&it, 0.5),
-            iterations_max: iters.iter().copied().max().unwrap_or(0),
-            failures,
-            kkt_max,
-            max_diff_from_builtin: diff,
-        });
-    }
+    let builtin = run_backend(seq, Backend::Builtin, repeat, None)?;
+    let backends_report = |shift: Option<TimeShift>| -> Result<Vec<BackendReport>> {
+        let mut reports = Vec::new();
+        for &b in backends {
+            let run = if b == Backend::Builtin && shift.is_none() {
+                None
+            } else {
+                Some(run_backend(seq, b, repeat, shift)?)
+            };
+            let r = run.as_ref().unwrap_or(&builtin);
+            let diff = run.as_ref().map(|r| {
+                r.solutions
+                    .iter()
+                    .zip(&builtin.solutions)
+                    .flat_map(|(x, y)| x.iter().zip(y).map(|(a, b)| (a - b).abs()))
+                    .fold(0.0, f64::max)
+            });
+            reports.push(report(b, seq.len(), r, diff));
+        }
+        Ok(reports)
+    };
+    let plain = backends_report(None)?;
+    let shifted = match shift {
+        Some(_) => backends_report(shift)?,
+        None => Vec::new(),
+    };
+    let builtin_solutions = builtin
+        .statuses
+        .iter()
+        .zip(builtin.solutions)
+        .enumerate()
+        .map(|(qp, (&status, x))| QpResult {
+            qp,
+            status,
+            x: status.is_solved().then_some(x),
+        })
+        .collect();
     Ok(BenchReport {
         n: seq.n(),
         m: seq.m(),
         repeat,
-        backends: reports,
-        builtin_solutions: builtin.solutions,
+        backends: plain,
+        time_shift: shift,
+        shifted,
+        builtin_solutions,
     })
+}
+
+/// The statistics of one run.
+fn report(b: Backend, qps: usize, r: &Run, diff: Option<f64>) -> BackendReport {
+    let ts = sorted(r.medians.clone());
+    let it = sorted(r.iterations.iter().map(|&i| i as f64).collect());
+    BackendReport {
+        backend: b.name().into(),
+        qps,
+        median_us: quantile(&ts, 0.5) * 1e6,
+        p99_us: quantile(&ts, 0.99) * 1e6,
+        max_us: ts.last().copied().unwrap_or(f64::NAN) * 1e6,
+        mean_us: ts.iter().sum::<f64>() / ts.len().max(1) as f64 * 1e6,
+        iterations_median: quantile(&it, 0.5),
+        iterations_max: r.iterations.iter().copied().max().unwrap_or(0),
+        failures: r.failures,
+        kkt_max: r.kkt_max,
+        max_diff_from_builtin: diff,
+    }
 }
 
 /// The backends compiled into this build.
@@ -217,6 +327,26 @@ pub fn available_backends() -> Vec<Backend> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn time_shift_parses_and_maps() {
+        let t: TimeShift = "2".parse().unwrap();
+        assert_eq!(t, TimeShift { rows: 2, bounds: 0 });
+        let t: TimeShift = " 1 , 3".parse().unwrap();
+        assert_eq!(t, TimeShift { rows: 1, bounds: 3 });
+        for bad in ["", "-1", "1,2,3", "x"] {
+            assert!(bad.parse::<TimeShift>().is_err(), "{bad}");
+        }
+        let c = |kind, index| ConstraintRef {
+            kind,
+            index,
+            side: recede::qp::Side::Upper,
+        };
+        assert_eq!(t.map(&c(ConstraintKind::Row, 4)), Some(c(ConstraintKind::Row, 3)));
+        assert_eq!(t.map(&c(ConstraintKind::Row, 0)), None);
+        assert_eq!(t.map(&c(ConstraintKind::Bound, 2)), None);
+        assert_eq!(t.map(&c(ConstraintKind::Bound, 5)), Some(c(ConstraintKind::Bound, 2)));
+    }
 
     #[test]
     fn nearest_rank_quantiles() {

@@ -51,7 +51,21 @@ pub(super) struct Factor {
     cs: Vec<f64>,
     /// Scratch for [`Factor::add`] (n).
     w: Vec<f64>,
+    /// `delta` of a regularised factorisation `L L' = H + delta I` (0 when
+    /// `H` itself was factorised); the solver then refines (see `iterate.rs`).
+    pub(super) shift: f64,
+    /// The caller's linear term during a refined solve (n).
+    pub(super) f_orig: Vec<f64>,
+    /// The previous proximal iterate of a refined solve (n).
+    pub(super) x_prev: Vec<f64>,
 }
+
+/// Shifts `delta / max_i H_ii` tried, in order, when `H` itself fails the
+/// Cholesky test: a positive semidefinite `H` formed in floating point (a
+/// condensed MPC Hessian `M'M` with cond ~ 1e15) passes at the first or
+/// second; a negative eigenvalue below `-1e-8 max H_ii` fails all and `H` is
+/// rejected as indefinite.
+const SHIFTS: [f64; 6] = [1e-13, 1e-12, 1e-11, 1e-10, 1e-9, 1e-8];
 
 /// `a . b` (the baseline kernel; the solver's hot loops use [`kernel::dot`]).
 #[inline]
@@ -78,6 +92,9 @@ impl Factor {
             inv_diag: vec![0.0; n],
             cs: vec![0.0; 2 * n],
             w: vec![0.0; n],
+            shift: 0.0,
+            f_orig: vec![0.0; n],
+            x_prev: vec![0.0; n],
         }
     }
 
@@ -86,16 +103,50 @@ impl Factor {
     ///
     /// A pivot below `1e-14 max_i H_ii` (or non-finite) counts as not positive
     /// definite: beyond that the dual step operators lose all accuracy.
+    ///
+    /// When `H` fails, `H + delta I` is tried for the [`SHIFTS`] (relative to
+    /// `max_i H_ii`); the first that passes is kept in `shift` and the solver
+    /// refines each solution to the QP of `H` by proximal-point iterations.
+    /// The error names the pivot of `H` itself.
     pub(super) fn factorize(&mut self, h: &[f64]) -> Result<(), NotPositiveDefinite> {
         let n = self.n;
-        let l = &mut self.lfac;
         let dmax = (0..n).map(|i| h[i * n + i].abs()).fold(0.0f64, f64::max);
+        let first = match self.cholesky(h, 0.0, dmax) {
+            Ok(()) => {
+                self.shift = 0.0;
+                return self.finish_factor();
+            }
+            Err(e) => e,
+        };
+        if !dmax.is_finite() || dmax == 0.0 {
+            return Err(first);
+        }
+        for rel in SHIFTS {
+            if self.cholesky(h, rel * dmax, dmax).is_ok() {
+                self.shift = rel * dmax;
+                return self.finish_factor();
+            }
+        }
+        Err(first)
+    }
+
+    fn finish_factor(&mut self) -> Result<(), NotPositiveDefinite> {
+        self.set_jinit();
+        self.reset();
+        Ok(())
+    }
+
+    /// Cholesky factor of `H + delta I` into `lfac`.
+    fn cholesky(&mut self, h: &[f64], delta: f64, dmax: f64) -> Result<(), NotPositiveDefinite> {
+        let n = self.n;
+        let l = &mut self.lfac;
         let tiny = 1e-14 * dmax.max(f64::MIN_POSITIVE);
         for jc in 0..n {
             // L[jc.., jc] = H[jc.., jc] - sum_k L[jc.., k] L[jc, k]
             for i in jc..n {
                 l[jc * n + i] = h[jc * n + i];
             }
+            l[jc * n + jc] += delta;
             for k in 0..jc {
                 let ljk = l[k * n + jc];
                 if ljk != 0.0 {
@@ -115,8 +166,6 @@ impl Factor {
                 l[jc * n + i] = 0.0;
             }
         }
-        self.set_jinit();
-        self.reset();
         Ok(())
     }
 
@@ -146,6 +195,7 @@ impl Factor {
                 self.lfac[jc * n + i] = if i >= jc { lower[jc * n + i] } else { 0.0 };
             }
         }
+        self.shift = 0.0;
         self.set_jinit();
         self.reset();
         Ok(())

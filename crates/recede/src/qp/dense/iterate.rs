@@ -243,9 +243,77 @@ impl DenseSolver {
     }
 
     /// One full solve from the current active set, on the best kernels for
-    /// this CPU.
+    /// this CPU; refined when `H` was factorised with a shift.
     pub(super) fn run(&mut self) -> QpInfo {
-        arch().dispatch(Run(self))
+        if self.fac.shift > 0.0 {
+            self.run_refined()
+        } else {
+            arch().dispatch(Run(self))
+        }
+    }
+
+    /// The diagonal shift `delta` of a regularised set-up: `H` (formed, e.g.
+    /// `M'M` of a condensed MPC with cond H ~ 1e15) failed the Cholesky test
+    /// but `H + delta I` passed, with `delta / max_i H_ii` in `1e-13..=1e-8`.
+    /// Each solve then solves the QP of `H` by proximal-point refinement:
+    /// `x_{k+1} = argmin 1/2 x'(H + delta I)x + (f - delta x_k)'x` subject to
+    /// the constraints, warm-started (only the linear term changes, so the
+    /// factorisation is reused), until the stationarity residual of the QP of
+    /// `H`, `delta max |x_{k+1} - x_k|`, is below `1e-13 max(1, max |f|)`, at
+    /// most 50 times; a fixed point is a KKT point of the QP of `H`. Not
+    /// converging returns [`QpStatus::MaxIterations`]. `0` when `H` itself was
+    /// factorised (or the factor came from [`DenseSolver::from_least_squares`],
+    /// the better remedy when `M` is known; pre-stabilised predictions are
+    /// better conditioned still).
+    pub fn hessian_shift(&self) -> f64 {
+        self.fac.shift
+    }
+
+    /// [`DenseSolver::run`] for a shifted factorisation (see
+    /// [`DenseSolver::hessian_shift`]).
+    fn run_refined(&mut self) -> QpInfo {
+        const MAX_REFINE: usize = 50;
+        let n = self.n;
+        let delta = self.fac.shift;
+        self.fac.f_orig.copy_from_slice(&self.f);
+        // start from the last solution (the warm start of a sequence)
+        self.fac.x_prev.copy_from_slice(&self.x);
+        let fscale = self.f.iter().fold(1.0f64, |a, v| a.max(v.abs()));
+        let mut iterations = 0;
+        let mut status = QpStatus::MaxIterations;
+        for _ in 0..MAX_REFINE {
+            for i in 0..n {
+                self.f[i] = self.fac.f_orig[i] - delta * self.fac.x_prev[i];
+            }
+            let info = arch().dispatch(Run(self));
+            iterations += info.iterations;
+            if !info.status.is_solved() {
+                status = info.status;
+                break;
+            }
+            let mut diff = 0.0f64;
+            for i in 0..n {
+                diff = diff.max((self.x[i] - self.fac.x_prev[i]).abs());
+            }
+            self.fac.x_prev.copy_from_slice(&self.x);
+            // H x + f - N u = delta (x_prev - x): stationarity of the QP of H
+            // at round-off relative to the gradient's scale (>= |f|)
+            if delta * diff <= 1e-13 * fscale {
+                status = QpStatus::Solved;
+                break;
+            }
+        }
+        self.f.copy_from_slice(&self.fac.f_orig);
+        // the objective of the caller's QP, with H itself
+        let mut xhx = 0.0;
+        for j in 0..n {
+            xhx += self.x[j] * kernel::dot::<false>(&self.h[j * n..(j + 1) * n], &self.x);
+        }
+        QpInfo {
+            status,
+            iterations,
+            objective: 0.5 * xhx + kernel::dot::<false>(&self.f, &self.x),
+        }
     }
 
     /// One full solve from the current active set.
