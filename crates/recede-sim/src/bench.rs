@@ -36,7 +36,9 @@ impl TimeShift {
             ConstraintKind::Row => self.rows,
             ConstraintKind::Bound => self.bounds,
         };
-        c.index.checked_sub(shift).map(|index| ConstraintRef { index, ..*c })
+        c.index
+            .checked_sub(shift)
+            .map(|index| ConstraintRef { index, ..*c })
     }
 }
 
@@ -47,14 +49,18 @@ impl std::str::FromStr for TimeShift {
     fn from_str(s: &str) -> std::result::Result<Self, String> {
         let parse = |t: &str| {
             t.trim().parse::<usize>().map_err(|_| {
-                format!("time structure {s:?}: expected ROWS or ROWS,BOUNDS (non-negative integers)")
+                format!(
+                    "time structure {s:?}: expected ROWS or ROWS,BOUNDS (non-negative integers)"
+                )
             })
         };
         let mut it = s.split(',');
         let rows = parse(it.next().unwrap_or(""))?;
         let bounds = it.next().map(parse).transpose()?.unwrap_or(0);
         if it.next().is_some() {
-            return Err(format!("time structure {s:?}: at most two numbers, ROWS,BOUNDS"));
+            return Err(format!(
+                "time structure {s:?}: at most two numbers, ROWS,BOUNDS"
+            ));
         }
         Ok(TimeShift { rows, bounds })
     }
@@ -342,10 +348,16 @@ mod tests {
             index,
             side: recede::qp::Side::Upper,
         };
-        assert_eq!(t.map(&c(ConstraintKind::Row, 4)), Some(c(ConstraintKind::Row, 3)));
+        assert_eq!(
+            t.map(&c(ConstraintKind::Row, 4)),
+            Some(c(ConstraintKind::Row, 3))
+        );
         assert_eq!(t.map(&c(ConstraintKind::Row, 0)), None);
         assert_eq!(t.map(&c(ConstraintKind::Bound, 2)), None);
-        assert_eq!(t.map(&c(ConstraintKind::Bound, 5)), Some(c(ConstraintKind::Bound, 2)));
+        assert_eq!(
+            t.map(&c(ConstraintKind::Bound, 5)),
+            Some(c(ConstraintKind::Bound, 2))
+        );
     }
 
     #[test]

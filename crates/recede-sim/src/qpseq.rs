@@ -138,11 +138,14 @@ impl QpSequence {
         if self.h.rows != n {
             return Err(format!("H is {}x{}, not square", self.h.rows, n));
         }
-        if self.h.data.len() != n * n {
+        // sizes multiply: checked, so that a huge n cannot wrap to a small count
+        let nn = n
+            .checked_mul(n)
+            .ok_or_else(|| format!("H is {n}x{n}: the size overflows"))?;
+        if self.h.data.len() != nn {
             return Err(format!(
-                "H.data has {} entries, expected {}",
-                self.h.data.len(),
-                n * n
+                "H.data has {} entries, expected {nn} ({n}x{n})",
+                self.h.data.len()
             ));
         }
         if n == 0 {
@@ -151,11 +154,14 @@ impl QpSequence {
         if self.a.cols != n && m > 0 {
             return Err(format!("A has {} columns, H has {n}", self.a.cols));
         }
-        if self.a.data.len() != m * self.a.cols {
+        let ma = m
+            .checked_mul(self.a.cols)
+            .ok_or_else(|| format!("A is {m}x{}: the size overflows", self.a.cols))?;
+        if self.a.data.len() != ma {
             return Err(format!(
-                "A.data has {} entries, expected {}",
+                "A.data has {} entries, expected {ma} ({m}x{})",
                 self.a.data.len(),
-                m * self.a.cols
+                self.a.cols
             ));
         }
         if let Some(i) = self.h.data.iter().position(|v| !v.is_finite()) {
@@ -363,6 +369,22 @@ mod tests {
         let mut s = tiny();
         s.qps[0].a_lower[0] = Some(1.0);
         assert!(s.check().unwrap_err().contains("lower above upper"));
+        // n = 2^32: n*n wraps to 0 in release builds; must be an error, not an
+        // out-of-bounds index
+        let mut s = tiny();
+        s.h.rows = 1 << 32;
+        s.h.cols = 1 << 32;
+        s.h.data.clear();
+        let e = s.check().unwrap_err();
+        assert!(e.contains("overflows"), "{e}");
+        let mut s = tiny();
+        s.h.rows = 1 << 31;
+        s.h.cols = 1 << 31;
+        assert!(s.check().unwrap_err().contains("H.data has 4 entries"));
+        let mut s = tiny();
+        s.a.rows = usize::MAX;
+        s.a.cols = 2;
+        assert!(s.check().unwrap_err().contains("overflows"));
         let dir = std::env::temp_dir().join("recede-qpseq-test");
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("bad.json");

@@ -416,3 +416,59 @@ fn least_squares_factor_gives_the_same_solution_and_checks_h() {
     q.h = flat.transpose() * &flat;
     assert!(DenseSolver::from_least_squares(&q, &flat, DenseSettings::default()).is_err());
 }
+
+/// A formed `H = M'M` with cond(H) ~ 1e18 (singular values of M from 1 to
+/// 1e-9; the condensed pendulum at l = 80 has 3e15) fails the Cholesky test;
+/// the solver sets up with a shift and refines. Checked by a property that
+/// does not depend on the method: the KKT residual of the QP of the formed
+/// `H`. (The objective of the
+/// least-squares factorisation is no reference here: at cond 1e18 the formed
+/// `H` has lost the small eigenvalues of M'M, so it is another QP.)
+#[test]
+fn ill_conditioned_formed_h_is_set_up_with_a_shift_and_refined() {
+    use rand::Rng;
+    let mut solved = 0;
+    for seed in 0..10u64 {
+        let mut r = rng(100 + seed);
+        let n = 12;
+        let rnd = |r: &mut rand_chacha::ChaCha8Rng, k: usize| {
+            DMatrix::from_fn(k, k, |_, _| r.random_range(-1.0..1.0))
+                .qr()
+                .q()
+        };
+        let u = rnd(&mut r, n + 3);
+        let v = rnd(&mut r, n);
+        let sigma = DMatrix::from_fn(n + 3, n, |i, j| {
+            if i == j {
+                10f64.powf(-9.0 * i as f64 / (n - 1) as f64)
+            } else {
+                0.0
+            }
+        });
+        let m = &u * sigma * v.transpose() * 30.0;
+        let mut p = feasible(&mut r, n, 2 * n, 10.0, Shape::Generic);
+        let h = m.transpose() * &m;
+        p.h = (&h + h.transpose()) * 0.5;
+        let mut a = DenseSolver::new(&p, DenseSettings::default()).unwrap();
+        assert!(a.hessian_shift() > 0.0, "seed {seed}: H passed Cholesky");
+        let ia = a.solve();
+        if ia.status.is_solved() {
+            solved += 1;
+            let k = kkt_residuals(&p, a.solution(), a.multipliers());
+            // 1e-8, not the bench's 1e-9: the subproblems have cond(H + delta I)
+            // ~ 1e12 here (1e11-1e13 shifts), whose round-off (1e-16 * 1e12 *
+            // |x| / |gradient|) reaches 1e-9 on some seeds
+            assert!(k.max() < 1e-8, "seed {seed}: {k:?}");
+        } else {
+            assert_eq!(ia.status, QpStatus::MaxIterations, "seed {seed}");
+        }
+    }
+    assert!(solved >= 5, "{solved} of 10 solved");
+    // an indefinite H is still rejected
+    let mut q = small();
+    q.h = dmatrix![1.0, 2.0; 2.0, 1.0];
+    assert!(matches!(
+        DenseSolver::new(&q, DenseSettings::default()),
+        Err(MpcError::Weight { .. })
+    ));
+}

@@ -118,7 +118,10 @@ impl Factor {
             }
             Err(e) => e,
         };
-        if !dmax.is_finite() || dmax == 0.0 {
+        // A (numerically) zero diagonal entry is a direction without
+        // curvature, not round-off of a formed product: no shift for that.
+        let dmin = (0..n).map(|i| h[i * n + i]).fold(f64::INFINITY, f64::min);
+        if !dmax.is_finite() || dmin <= 1e-14 * dmax {
             return Err(first);
         }
         for rel in SHIFTS {
@@ -428,9 +431,8 @@ mod tests {
             v[(p + 3) % n] = -0.25 * sg;
             v
         };
-        let jt = |f: &Factor, v: &[f64]| -> Vec<f64> {
-            (0..n).map(|i| dot(f.jcol(i), v)).collect()
-        };
+        let jt =
+            |f: &Factor, v: &[f64]| -> Vec<f64> { (0..n).map(|i| dot(f.jcol(i), v)).collect() };
         for remove in [0usize, 1, 3] {
             let mut f = Factor::new(n);
             f.factorize(&h).expect("spd");
@@ -448,7 +450,11 @@ mod tests {
                 for i in 0..n {
                     let want = if i <= l { f.rij(i, l) } else { 0.0 };
                     // round-off of a few O(n^2) updates on O(1) data
-                    assert!((d[i] - want).abs() < 1e-12, "remove {remove} col {l} row {i}: {} vs {want}", d[i]);
+                    assert!(
+                        (d[i] - want).abs() < 1e-12,
+                        "remove {remove} col {l} row {i}: {} vs {want}",
+                        d[i]
+                    );
                 }
                 assert!(f.rij(l, l) > 0.0 && (f.inv_diag[l] * f.rij(l, l) - 1.0).abs() < 1e-15);
             }

@@ -201,7 +201,12 @@ impl DenseSolver {
             let len = (used.len() - t).min(4);
             if len == 4 {
                 ax = dot4::<F>(
-                    [row(used[t]), row(used[t + 1]), row(used[t + 2]), row(used[t + 3])],
+                    [
+                        row(used[t]),
+                        row(used[t + 1]),
+                        row(used[t + 2]),
+                        row(used[t + 3]),
+                    ],
                     &self.x,
                 );
             } else {
@@ -476,6 +481,51 @@ impl DenseSolver {
             status,
             iterations,
             objective,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::qp::{kkt_residuals, DenseSettings, QpProblem, QpSolver};
+    use nalgebra::{DMatrix, DVector};
+
+    /// The baseline (`F = false`) and the FMA (`F = true`) compilations of a
+    /// solve give the same active set and solutions equal to round-off, on a
+    /// sequence of QPs with many constraint changes; both satisfy KKT to 1e-9.
+    #[test]
+    fn both_kernel_variants_agree() {
+        let n = 13;
+        let h = DMatrix::from_fn(n, n, |i, j| {
+            1.0 / (1.0 + (i as f64 - j as f64).abs()) + if i == j { 1.0 } else { 0.0 }
+        });
+        let mut p = QpProblem::unconstrained(h, DVector::zeros(n));
+        p.a = DMatrix::from_fn(9, n, |i, j| ((i * n + j) as f64 * 0.37).sin());
+        p.bl = DVector::from_element(9, -0.3);
+        p.bu = DVector::from_element(9, 0.4);
+        p.lb = DVector::from_element(n, -0.5);
+        p.ub = DVector::from_element(n, 0.6);
+        let mut a = DenseSolver::new(&p, DenseSettings::default()).unwrap();
+        let mut b = a.clone();
+        for k in 0..30 {
+            let f: Vec<f64> = (0..n)
+                .map(|i| 3.0 * ((k * 7 + i) as f64 * 0.9).cos())
+                .collect();
+            a.update_linear(&f).unwrap();
+            b.update_linear(&f).unwrap();
+            p.f = DVector::from_vec(f);
+            let (ia, ib) = (a.run_k::<false>(), b.run_k::<true>());
+            assert_eq!(ia.status, ib.status, "qp {k}");
+            assert_eq!(a.active, b.active, "qp {k}");
+            for (x, y) in a.solution().iter().zip(b.solution()) {
+                // different rounding of O(n^2) sums of O(1) terms
+                assert!((x - y).abs() < 1e-12, "qp {k}: {x} vs {y}");
+            }
+            for s in [&a, &b] {
+                let r = kkt_residuals(&p, s.solution(), s.multipliers());
+                assert!(r.max() < 1e-9, "qp {k}: {r:?}");
+            }
         }
     }
 }

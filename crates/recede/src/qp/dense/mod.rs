@@ -39,8 +39,8 @@
 //! [`DenseSettings::warm_start`] `= false` give cold starts.
 
 mod factor;
-mod kernel;
 mod iterate;
+mod kernel;
 mod settings;
 
 pub use settings::DenseSettings;
