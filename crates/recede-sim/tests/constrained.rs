@@ -255,7 +255,7 @@ fn recorded_sequences_round_trip_and_replay_on_every_backend() {
         .into_iter()
         .filter(|b| b.is_available())
         .collect();
-    let report = bench_qp(&back, &backends, 2).unwrap();
+    let report = bench_qp(&back, &backends, 2, None).unwrap();
     assert_eq!(report.builtin_solutions.len(), seq.len());
     for b in &report.backends {
         assert_eq!(b.failures, 0, "{}", b.backend);

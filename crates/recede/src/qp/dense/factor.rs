@@ -447,13 +447,12 @@ mod tests {
             assert_eq!(f.q, 3);
             for (l, &p) in active.iter().enumerate() {
                 let d = jt(&f, &normal(p));
-                for i in 0..n {
+                for (i, di) in d.iter().enumerate() {
                     let want = if i <= l { f.rij(i, l) } else { 0.0 };
                     // round-off of a few O(n^2) updates on O(1) data
                     assert!(
-                        (d[i] - want).abs() < 1e-12,
-                        "remove {remove} col {l} row {i}: {} vs {want}",
-                        d[i]
+                        (di - want).abs() < 1e-12,
+                        "remove {remove} col {l} row {i}: {di} vs {want}"
                     );
                 }
                 assert!(f.rij(l, l) > 0.0 && (f.inv_diag[l] * f.rij(l, l) - 1.0).abs() < 1e-15);
