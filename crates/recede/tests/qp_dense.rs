@@ -461,7 +461,9 @@ fn update_least_squares_solves_where_cholesky_of_the_formed_h_fails() {
         // minimiser M1^+ b is determined to cond(M1), not cond(H1).
         let b = DVector::from_fn(rows, |_, _| 10.0 * r.random_range(-1.0..1.0));
         p1.f = -(m1.transpose() * &b);
-        if DenseSolver::new(&p1, DenseSettings::default()).is_err() {
+        // Cholesky of the formed H (nalgebra's, which fails only on a
+        // non-positive pivot; DenseSolver::new would regularise instead).
+        if h1.clone().cholesky().is_none() {
             cholesky_failed += 1;
         }
         s.update_least_squares(&m1, &h1, &p1.a).unwrap();
@@ -546,4 +548,59 @@ fn update_least_squares_solves_where_cholesky_of_the_formed_h_fails() {
         Err(MpcError::Weight { .. })
     ));
     assert!(s.solve().status.is_solved());
+
+/// A formed `H = M'M` with cond(H) ~ 1e18 (singular values of M from 1 to
+/// 1e-9; the condensed pendulum at l = 80 has 3e15) fails the Cholesky test;
+/// the solver sets up with a shift and refines. Checked by a property that
+/// does not depend on the method: the KKT residual of the QP of the formed
+/// `H`. (The objective of the
+/// least-squares factorisation is no reference here: at cond 1e18 the formed
+/// `H` has lost the small eigenvalues of M'M, so it is another QP.)
+#[test]
+fn ill_conditioned_formed_h_is_set_up_with_a_shift_and_refined() {
+    use rand::Rng;
+    let mut solved = 0;
+    for seed in 0..10u64 {
+        let mut r = rng(100 + seed);
+        let n = 12;
+        let rnd = |r: &mut rand_chacha::ChaCha8Rng, k: usize| {
+            DMatrix::from_fn(k, k, |_, _| r.random_range(-1.0..1.0))
+                .qr()
+                .q()
+        };
+        let u = rnd(&mut r, n + 3);
+        let v = rnd(&mut r, n);
+        let sigma = DMatrix::from_fn(n + 3, n, |i, j| {
+            if i == j {
+                10f64.powf(-9.0 * i as f64 / (n - 1) as f64)
+            } else {
+                0.0
+            }
+        });
+        let m = &u * sigma * v.transpose() * 30.0;
+        let mut p = feasible(&mut r, n, 2 * n, 10.0, Shape::Generic);
+        let h = m.transpose() * &m;
+        p.h = (&h + h.transpose()) * 0.5;
+        let mut a = DenseSolver::new(&p, DenseSettings::default()).unwrap();
+        assert!(a.hessian_shift() > 0.0, "seed {seed}: H passed Cholesky");
+        let ia = a.solve();
+        if ia.status.is_solved() {
+            solved += 1;
+            let k = kkt_residuals(&p, a.solution(), a.multipliers());
+            // 1e-8, not the bench's 1e-9: the subproblems have cond(H + delta I)
+            // ~ 1e12 here (1e11-1e13 shifts), whose round-off (1e-16 * 1e12 *
+            // |x| / |gradient|) reaches 1e-9 on some seeds
+            assert!(k.max() < 1e-8, "seed {seed}: {k:?}");
+        } else {
+            assert_eq!(ia.status, QpStatus::MaxIterations, "seed {seed}");
+        }
+    }
+    assert!(solved >= 5, "{solved} of 10 solved");
+    // an indefinite H is still rejected
+    let mut q = small();
+    q.h = dmatrix![1.0, 2.0; 2.0, 1.0];
+    assert!(matches!(
+        DenseSolver::new(&q, DenseSettings::default()),
+        Err(MpcError::Weight { .. })
+    ));
 }

@@ -40,6 +40,7 @@
 
 mod factor;
 mod iterate;
+mod kernel;
 mod settings;
 
 pub use settings::DenseSettings;
