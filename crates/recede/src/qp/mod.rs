@@ -22,6 +22,7 @@ mod kkt;
 #[cfg(feature = "osqp")]
 pub mod osqp;
 pub mod soft;
+pub mod stagewise;
 
 pub use backend::{make_solver, Backend};
 #[cfg(feature = "clarabel")]

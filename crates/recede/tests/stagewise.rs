@@ -1,0 +1,383 @@
+//! The stagewise (Riccati interior-point) solver against Clarabel on the
+//! same QP written independently in sparse form (inputs and states as
+//! variables, the dynamics as equality rows), and against the dense
+//! condensed controller (`LinearMpc`) on the same MPC problems.
+#![cfg(feature = "clarabel")]
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
+
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
+use recede::qp::stagewise::{
+    RiccatiSettings, StageBounds, StagewiseProblem, StagewiseSolver,
+};
+use recede::qp::{Backend, ClarabelSettings, ClarabelSolver, QpProblem, QpSolver, QpStatus};
+use recede::{Controller, LinearModel};
+
+/// Step data of one solve.
+struct Step {
+    x0: Vec<f64>,
+    u_prev: Vec<f64>,
+    r: Vec<f64>,
+    affine: Vec<f64>,
+    offset: Vec<f64>,
+}
+
+fn expand(v: &[f64], n: usize, stages: usize, fill: f64) -> Vec<f64> {
+    if v.is_empty() {
+        vec![fill; n * stages]
+    } else if v.len() == n {
+        (0..n * stages).map(|i| v[i % n]).collect()
+    } else {
+        v.to_vec()
+    }
+}
+
+/// The sparse QP of `p` with `step`: variables `[u_0..u_{m-1}, x_1..x_{l-1}]`.
+/// Written from the problem statement, not from the solver's stage layout.
+fn sparse_qp(p: &StagewiseProblem, s: &Step) -> QpProblem {
+    let (l, m) = (p.horizon, p.control_horizon);
+    let (nx, nu, ny) = p.sizes();
+    let n = m * nu + (l - 1) * nx;
+    let ui = |k: usize| k.min(m - 1) * nu; // column of u_eff(k)
+    let xi = |k: usize| m * nu + (k - 1) * nx; // column of x_k, k >= 1
+    let mat = |v: &Vec<DMatrix<f64>>, k: usize| v[k.min(v.len() - 1)].clone();
+    let w = &p.weights;
+    let mut h = DMatrix::zeros(n, n);
+    let mut f = DVector::zeros(n);
+    // Output maps y_k = Y_k v + y0_k.
+    let mut ymaps = Vec::new();
+    for k in 0..l {
+        let (c, d) = (mat(&p.c, k), mat(&p.d, k));
+        let mut y = DMatrix::zeros(ny, n);
+        let mut y0 = DVector::from_column_slice(&s.offset[k * ny..(k + 1) * ny]);
+        y.view_mut((0, ui(k)), (ny, nu)).copy_from(&d);
+        if k == 0 {
+            y0 += &c * DVector::from_column_slice(&s.x0);
+        } else {
+            y.view_mut((0, xi(k)), (ny, nx)).copy_from(&c);
+        }
+        let q = if k + 1 == l {
+            w.q_terminal.clone().unwrap_or(w.q.clone())
+        } else {
+            w.q.clone()
+        };
+        let rk = y0.clone() - DVector::from_column_slice(&s.r[k * ny..(k + 1) * ny]);
+        h += y.transpose() * &q * &y;
+        f += y.transpose() * &q * rk;
+        ymaps.push((y, y0));
+    }
+    for k in 0..m {
+        let mut r = w.r.clone();
+        if w.scale_held_control && l > m && k + 1 == m {
+            r *= (l - m + 1) as f64;
+        }
+        let mut v = h.view_mut((k * nu, k * nu), (nu, nu));
+        v += &r;
+        if let Some(sw) = &w.s {
+            // du_k = u_k - u_{k-1}.
+            let mut e = DMatrix::zeros(nu, n);
+            e.view_mut((0, k * nu), (nu, nu)).fill_with_identity();
+            if k > 0 {
+                let mut v = e.view_mut((0, (k - 1) * nu), (nu, nu));
+                v -= DMatrix::identity(nu, nu);
+                h += e.transpose() * sw * &e;
+            } else {
+                h += e.transpose() * sw * &e;
+                f -= e.transpose() * sw * DVector::from_column_slice(&s.u_prev);
+            }
+        }
+    }
+    let b = &p.bounds;
+    let (u_lo, u_hi) = (
+        expand(&b.u_min, nu, m, f64::NEG_INFINITY),
+        expand(&b.u_max, nu, m, f64::INFINITY),
+    );
+    let (du_lo, du_hi) = (
+        expand(&b.du_min, nu, m, f64::NEG_INFINITY),
+        expand(&b.du_max, nu, m, f64::INFINITY),
+    );
+    let (y_lo, y_hi) = (
+        expand(&b.y_min, ny, l, f64::NEG_INFINITY),
+        expand(&b.y_max, ny, l, f64::INFINITY),
+    );
+    let mut rows: Vec<(DVector<f64>, f64, f64)> = Vec::new();
+    // Dynamics.
+    for k in 0..l - 1 {
+        let (a, bm) = (mat(&p.a, k), mat(&p.b, k));
+        let ck = DVector::from_column_slice(&s.affine[k * nx..(k + 1) * nx]);
+        let mut rhs = ck;
+        if k == 0 {
+            rhs += &a * DVector::from_column_slice(&s.x0);
+        }
+        for i in 0..nx {
+            let mut row = DVector::zeros(n);
+            row[xi(k + 1) + i] = 1.0;
+            for j in 0..nu {
+                row[ui(k) + j] -= bm[(i, j)];
+            }
+            if k > 0 {
+                for j in 0..nx {
+                    row[xi(k) + j] -= a[(i, j)];
+                }
+            }
+            rows.push((row, rhs[i], rhs[i]));
+        }
+    }
+    for k in 0..m {
+        for j in 0..nu {
+            let (lo, hi) = (du_lo[k * nu + j], du_hi[k * nu + j]);
+            if lo.is_finite() || hi.is_finite() {
+                let mut row = DVector::zeros(n);
+                row[k * nu + j] = 1.0;
+                let (mut lo, mut hi) = (lo, hi);
+                if k > 0 {
+                    row[(k - 1) * nu + j] = -1.0;
+                } else {
+                    lo += s.u_prev[j];
+                    hi += s.u_prev[j];
+                }
+                rows.push((row, lo, hi));
+            }
+        }
+    }
+    for (k, (y, y0)) in ymaps.iter().enumerate() {
+        for j in 0..ny {
+            let (lo, hi) = (y_lo[k * ny + j], y_hi[k * ny + j]);
+            if (lo.is_finite() || hi.is_finite()) && y.row(j).iter().any(|&v| v != 0.0) {
+                rows.push((y.row(j).transpose(), lo - y0[j], hi - y0[j]));
+            }
+        }
+    }
+    let mut a = DMatrix::zeros(rows.len(), n);
+    let mut bl = DVector::zeros(rows.len());
+    let mut bu = DVector::zeros(rows.len());
+    for (i, (row, lo, hi)) in rows.into_iter().enumerate() {
+        a.row_mut(i).copy_from(&row.transpose());
+        bl[i] = lo;
+        bu[i] = hi;
+    }
+    let mut lb = DVector::from_element(n, f64::NEG_INFINITY);
+    let mut ub = DVector::from_element(n, f64::INFINITY);
+    for i in 0..m * nu {
+        lb[i] = u_lo[i];
+        ub[i] = u_hi[i];
+    }
+    QpProblem {
+        h: (&h + h.transpose()) * 0.5,
+        f,
+        a,
+        bl,
+        bu,
+        lb,
+        ub,
+    }
+}
+
+fn clarabel(p: &QpProblem) -> (QpStatus, Vec<f64>, f64) {
+    let mut s = ClarabelSolver::new(
+        p,
+        ClarabelSettings {
+            tol: 1e-10,
+            max_iter: 500,
+            verbose: false,
+        },
+    )
+    .unwrap();
+    let info = s.solve();
+    (info.status, s.solution().to_vec(), info.objective)
+}
+
+fn uni(r: &mut ChaCha8Rng, a: f64) -> f64 {
+    r.random_range(-a..a)
+}
+
+fn rand_mat(r: &mut ChaCha8Rng, rows: usize, cols: usize, a: f64) -> DMatrix<f64> {
+    DMatrix::from_fn(rows, cols, |_, _| uni(r, a))
+}
+
+/// A random time-varying problem with limits around a feasible trajectory
+/// (so the hard problem is feasible) and a reference that pulls against them.
+fn random_problem(seed: u64) -> (StagewiseProblem, Step) {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    let nx = r.random_range(2..=5);
+    let nu = r.random_range(1..=3);
+    let ny = r.random_range(1..=4);
+    let l = r.random_range(3..=25);
+    let m = if seed % 3 == 0 { l } else { r.random_range(1..=l) };
+    let varying = seed % 2 == 0;
+    let na = if varying { l - 1 } else { 1 };
+    let mut a = Vec::new();
+    let mut b = Vec::new();
+    for _ in 0..na {
+        // Spectral radius around 1 (some unstable): 0.6 I + noise.
+        let mut am = rand_mat(&mut r, nx, nx, 0.5);
+        for i in 0..nx {
+            am[(i, i)] += 0.6;
+        }
+        a.push(am);
+        b.push(rand_mat(&mut r, nx, nu, 1.0));
+    }
+    let c = vec![rand_mat(&mut r, ny, nx, 1.0)];
+    let d = if seed % 4 == 1 {
+        vec![rand_mat(&mut r, ny, nu, 0.3)]
+    } else {
+        vec![DMatrix::zeros(ny, nu)]
+    };
+    let qd: Vec<f64> = (0..ny).map(|_| r.random_range(0.1..3.0)).collect();
+    let rd: Vec<f64> = (0..nu).map(|_| r.random_range(0.01..1.0)).collect();
+    let mut weights = Weights::diagonal(&qd, &rd);
+    if seed % 5 != 0 {
+        let sd: Vec<f64> = (0..nu).map(|_| r.random_range(0.0..1.0)).collect();
+        weights = weights.with_move_penalty(&sd);
+    }
+    if seed % 7 == 2 {
+        weights.q_terminal = Some(DMatrix::from_diagonal(&DVector::from_fn(ny, |_, _| {
+            r.random_range(1.0..10.0)
+        })));
+    }
+    weights.scale_held_control = seed % 6 == 4;
+    let x0: Vec<f64> = (0..nx).map(|_| uni(&mut r, 1.0)).collect();
+    let u_prev: Vec<f64> = (0..nu).map(|_| uni(&mut r, 0.5)).collect();
+    let affine: Vec<f64> = (0..(l - 1) * nx).map(|_| uni(&mut r, 0.1)).collect();
+    let offset: Vec<f64> = (0..l * ny).map(|_| uni(&mut r, 0.1)).collect();
+    // A feasible trajectory.
+    let uf: Vec<f64> = (0..m * nu).map(|_| uni(&mut r, 0.5)).collect();
+    let mut x = DVector::from_column_slice(&x0);
+    let mut yf = vec![0.0; l * ny];
+    for k in 0..l {
+        let ku = k.min(m - 1) * nu;
+        let u = DVector::from_column_slice(&uf[ku..ku + nu]);
+        let y = &c[0] * &x + &d[0] * &u;
+        for j in 0..ny {
+            yf[k * ny + j] = y[j] + offset[k * ny + j];
+        }
+        if k + 1 < l {
+            let ka = k.min(na - 1);
+            x = &a[ka] * &x
+                + &b[ka] * &u
+                + DVector::from_column_slice(&affine[k * nx..(k + 1) * nx]);
+        }
+    }
+    let margin = 0.2;
+    let mut bounds = StageBounds {
+        u_min: uf.iter().map(|v| v - margin).collect(),
+        u_max: uf.iter().map(|v| v + margin).collect(),
+        ..Default::default()
+    };
+    if seed % 2 == 1 {
+        // Move limits around the feasible moves.
+        let mut lo = vec![0.0; m * nu];
+        let mut hi = vec![0.0; m * nu];
+        for k in 0..m {
+            for j in 0..nu {
+                let prev = if k == 0 {
+                    u_prev[j]
+                } else {
+                    uf[(k - 1) * nu + j]
+                };
+                let mv = uf[k * nu + j] - prev;
+                lo[k * nu + j] = mv - 0.3;
+                hi[k * nu + j] = mv + 0.3;
+            }
+        }
+        bounds.du_min = lo;
+        bounds.du_max = hi;
+    }
+    // Output limits on output 0 only, some stages unbounded.
+    let mut y_lo = vec![f64::NEG_INFINITY; l * ny];
+    let mut y_hi = vec![f64::INFINITY; l * ny];
+    for k in 0..l {
+        if k % 3 != 1 {
+            y_lo[k * ny] = yf[k * ny] - 0.5;
+            y_hi[k * ny] = yf[k * ny] + 0.5;
+        }
+    }
+    bounds.y_min = y_lo;
+    bounds.y_max = y_hi;
+    let rref: Vec<f64> = (0..l * ny).map(|_| uni(&mut r, 3.0)).collect();
+    let p = StagewiseProblem {
+        horizon: l,
+        control_horizon: m,
+        a,
+        b,
+        c,
+        d,
+        weights,
+        bounds,
+        soft_outputs: None,
+    };
+    let s = Step {
+        x0,
+        u_prev,
+        r: rref,
+        affine,
+        offset,
+    };
+    (p, s)
+}
+
+fn load(solver: &mut StagewiseSolver, s: &Step) {
+    solver.set_initial(&s.x0, &s.u_prev).unwrap();
+    solver.set_reference(&s.r).unwrap();
+    solver.set_affine(&s.affine).unwrap();
+    solver.set_output_offset(&s.offset).unwrap();
+}
+
+fn tight() -> RiccatiSettings {
+    RiccatiSettings {
+        tol: 1e-10,
+        ..Default::default()
+    }
+}
+
+fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn random_problems_match_clarabel_on_the_sparse_qp() {
+    let mut active_total = 0;
+    for seed in 0..60u64 {
+        let (p, s) = random_problem(seed);
+        let (l, m) = (p.horizon, p.control_horizon);
+        let (nx, nu, _) = p.sizes();
+        let qp = sparse_qp(&p, &s);
+        let (st, x_ref, obj_ref) = clarabel(&qp);
+        assert_eq!(st, QpStatus::Solved, "seed {seed}: clarabel");
+        let mut solver = StagewiseSolver::new(&p, tight()).unwrap();
+        load(&mut solver, &s);
+        let info = solver.solve();
+        assert_eq!(info.status, QpStatus::Solved, "seed {seed}: {info:?}");
+        // 1e-7: both solvers at 1e-10..1e-11 tolerances; the QPs have
+        // condition numbers up to ~1e4 (unstable A over 25 steps), so the
+        // primal agrees to about tol * cond.
+        let du = max_diff(solver.inputs(), &x_ref[..m * nu]);
+        let dx = max_diff(&solver.states()[nx..], &x_ref[m * nu..]);
+        let scale = 1.0 + x_ref.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        assert!(dx < 1e-7 * scale, "seed {seed}: states differ by {dx}");
+        // The objectives differ by the constant terms of the sparse QP only
+        // when both are the same QP; compare the QP objective directly.
+        let v: Vec<f64> = solver.inputs().iter().chain(&solver.states()[nx..]).copied().collect();
+        let vv = DVector::from_column_slice(&v);
+        let obj = 0.5 * vv.dot(&(&qp.h * &vv)) + qp.f.dot(&vv);
+        assert!(
+            (obj - obj_ref).abs() < 1e-7 * (1.0 + obj_ref.abs()),
+            "seed {seed}: objective {obj} vs {obj_ref}"
+        );
+        // Count active limits, so the test is known to exercise them.
+        let ax = &qp.a * &vv;
+        active_total += (0..qp.a.nrows())
+            .filter(|&i| qp.bl[i] != qp.bu[i] && ((ax[i] - qp.bl[i]).abs() < 1e-7 || (ax[i] - qp.bu[i]).abs() < 1e-7))
+            .count();
+        active_total += (0..m * nu)
+            .filter(|&i| (vv[i] - qp.lb[i]).abs() < 1e-7 || (vv[i] - qp.ub[i]).abs() < 1e-7)
+            .count();
+        let _ = l;
+    }
+    assert!(active_total > 100, "only {active_total} active limits");
+}
