@@ -9,9 +9,7 @@ use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
-use recede::qp::stagewise::{
-    RiccatiSettings, StageBounds, StagewiseProblem, StagewiseSolver,
-};
+use recede::qp::stagewise::{RiccatiSettings, StageBounds, StagewiseProblem, StagewiseSolver};
 use recede::qp::{Backend, ClarabelSettings, ClarabelSolver, QpProblem, QpSolver, QpStatus};
 use recede::{Controller, LinearModel};
 
@@ -205,7 +203,11 @@ fn random_problem(seed: u64) -> (StagewiseProblem, Step) {
     let nu = r.random_range(1..=3);
     let ny = r.random_range(1..=4);
     let l = r.random_range(3..=25);
-    let m = if seed % 3 == 0 { l } else { r.random_range(1..=l) };
+    let m = if seed % 3 == 0 {
+        l
+    } else {
+        r.random_range(1..=l)
+    };
     let varying = seed % 2 == 0;
     let na = if varying { l - 1 } else { 1 };
     let mut a = Vec::new();
@@ -357,12 +359,18 @@ fn random_problems_match_clarabel_on_the_sparse_qp() {
         // condition numbers up to ~1e4 (unstable A over 25 steps), so the
         // primal agrees to about tol * cond.
         let du = max_diff(solver.inputs(), &x_ref[..m * nu]);
+        assert!(du < 1e-7, "seed {seed}: inputs differ by {du}");
         let dx = max_diff(&solver.states()[nx..], &x_ref[m * nu..]);
         let scale = 1.0 + x_ref.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         assert!(dx < 1e-7 * scale, "seed {seed}: states differ by {dx}");
         // The objectives differ by the constant terms of the sparse QP only
         // when both are the same QP; compare the QP objective directly.
-        let v: Vec<f64> = solver.inputs().iter().chain(&solver.states()[nx..]).copied().collect();
+        let v: Vec<f64> = solver
+            .inputs()
+            .iter()
+            .chain(&solver.states()[nx..])
+            .copied()
+            .collect();
         let vv = DVector::from_column_slice(&v);
         let obj = 0.5 * vv.dot(&(&qp.h * &vv)) + qp.f.dot(&vv);
         assert!(
@@ -372,7 +380,10 @@ fn random_problems_match_clarabel_on_the_sparse_qp() {
         // Count active limits, so the test is known to exercise them.
         let ax = &qp.a * &vv;
         active_total += (0..qp.a.nrows())
-            .filter(|&i| qp.bl[i] != qp.bu[i] && ((ax[i] - qp.bl[i]).abs() < 1e-7 || (ax[i] - qp.bu[i]).abs() < 1e-7))
+            .filter(|&i| {
+                qp.bl[i] != qp.bu[i]
+                    && ((ax[i] - qp.bl[i]).abs() < 1e-7 || (ax[i] - qp.bu[i]).abs() < 1e-7)
+            })
             .count();
         active_total += (0..m * nu)
             .filter(|&i| (vv[i] - qp.lb[i]).abs() < 1e-7 || (vv[i] - qp.ub[i]).abs() < 1e-7)
@@ -380,4 +391,216 @@ fn random_problems_match_clarabel_on_the_sparse_qp() {
         let _ = l;
     }
     assert!(active_total > 100, "only {active_total} active limits");
+}
+
+/// A double integrator (position and velocity measured), 0.1 s.
+fn double_integrator() -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    (
+        nalgebra::dmatrix![1.0, 0.1; 0.0, 1.0],
+        nalgebra::dmatrix![0.005; 0.1],
+        DMatrix::identity(2, 2),
+        DMatrix::zeros(2, 1),
+    )
+}
+
+/// An unstable 3-state, 2-input plant with a direct feed-through on output 1.
+fn unstable_plant() -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    (
+        nalgebra::dmatrix![1.1, 0.2, 0.0; 0.0, 0.95, 0.1; 0.05, 0.0, 1.02],
+        nalgebra::dmatrix![0.0, 0.1; 0.1, 0.0; 0.05, 0.05],
+        nalgebra::dmatrix![1.0, 0.0, 0.0; 0.0, 0.0, 1.0],
+        nalgebra::dmatrix![0.0, 0.0; 0.2, 0.0],
+    )
+}
+
+/// `LinearMpc` (the condensed path) and the stagewise solver on the same
+/// problem over a closed-loop run: the plans agree to 1e-7.
+fn compare_with_dense(
+    plant: (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>),
+    l: usize,
+    m: usize,
+    weights: Weights,
+    c: Constraints,
+    x0: &[f64],
+    reference: &[f64],
+    backend: Backend,
+    tol_first: f64,
+) -> (usize, usize) {
+    let (a, b, cm, d) = plant;
+    let model = LinearModel::discrete(a.clone(), b.clone(), cm.clone(), d.clone(), 0.1).unwrap();
+    let mut settings = LinearMpcSettings::new(l, weights.clone());
+    settings.control_horizon = m;
+    settings.constraints = Some(Constraints {
+        backend,
+        ..c.clone()
+    });
+    let mut dense = LinearMpc::new(model, settings).unwrap();
+    let mut p = StagewiseProblem::lti(a.clone(), b.clone(), cm, d, l, weights);
+    p.control_horizon = m;
+    p.bounds = StageBounds {
+        u_min: c.u_min.clone(),
+        u_max: c.u_max.clone(),
+        du_min: c.du_min.clone(),
+        du_max: c.du_max.clone(),
+        y_min: c.y_min.clone(),
+        y_max: c.y_max.clone(),
+    };
+    p.soft_outputs = c.soft_outputs;
+    let mut sw = StagewiseSolver::new(&p, tight()).unwrap();
+    let nu = b.ncols();
+    let mut x = DVector::from_column_slice(x0);
+    let mut u_prev = vec![0.0; nu];
+    let (mut relaxed, mut active) = (0, 0);
+    for step in 0..20 {
+        let out = dense.control(0.0, x.as_slice(), reference, &[]).unwrap();
+        let plan = out.plan.to_vec();
+        let dense_status = out.stats.status;
+        let dense_relaxed = out.stats.relaxed;
+        sw.set_initial(x.as_slice(), &u_prev).unwrap();
+        sw.set_reference(reference).unwrap();
+        sw.shift_warm_start(1);
+        let info = sw.solve();
+        assert_eq!(info.status, QpStatus::Solved, "step {step}: {info:?}");
+        assert_eq!(dense_status, QpStatus::Solved, "step {step}: dense");
+        assert_eq!(info.softened, dense_relaxed > 0 || info.softened);
+        let scale = 1.0 + plan.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        // The applied control to 1e-7 (relative to the plan's size): two
+        // different solvers at 1e-10. The rest of the plan to 1e-6: a limit
+        // that is only just active (multiplier ~ 0) is approached by an
+        // interior-point method as sqrt(mu), not mu, and such limits occur
+        // in the plan's middle (seen: 3.6e-7 at u = 1 with the soft penalty).
+        let d0 = max_diff(&plan[..nu], &sw.inputs()[..nu]);
+        assert!(d0 < tol_first * scale, "step {step}: first controls differ by {d0}: {info:?} dense relaxed {dense_relaxed} x {x:?} {plan:?} vs {:?}", sw.inputs());
+        let dd = max_diff(&plan, sw.inputs());
+        assert!(
+            dd < 1e-6 * scale,
+            "step {step}: plans differ by {dd}: {plan:?} vs {:?}",
+            sw.inputs()
+        );
+        relaxed += info.relaxed;
+        active += plan
+            .iter()
+            .enumerate()
+            .filter(|(i, v)| {
+                let j = i % nu;
+                c.u_max.get(j).is_some_and(|h| (*v - h).abs() < 1e-7)
+                    || c.u_min.get(j).is_some_and(|h| (*v - h).abs() < 1e-7)
+            })
+            .count();
+        let u = DVector::from_column_slice(&plan[..nu]);
+        x = &a * &x + &b * &u;
+        u_prev.copy_from_slice(&plan[..nu]);
+        dense.set_previous_control(&u_prev).unwrap();
+    }
+    (relaxed, active)
+}
+
+#[test]
+fn the_condensed_controller_and_the_stagewise_solver_agree() {
+    let inf = f64::INFINITY;
+    // The built-in dual active-set solver: exact at its solution (Clarabel
+    // through `LinearMpc` runs at its default tolerance 1e-8, too loose for
+    // a 1e-7 comparison of plans; it is the reference on the sparse QP above).
+    for backend in [Backend::Builtin] {
+        // Input and output limits, l = m.
+        let c = Constraints {
+            u_min: vec![-0.5],
+            u_max: vec![0.5],
+            y_min: vec![-0.1, -inf],
+            y_max: vec![1.5, 0.6],
+            ..Default::default()
+        };
+        let (_, active) = compare_with_dense(
+            double_integrator(),
+            30,
+            30,
+            Weights::diagonal(&[1.0, 0.5], &[0.2]),
+            c,
+            &[1.0, 0.0],
+            &[0.0, 0.0],
+            backend,
+            1e-7,
+        );
+        assert!(active > 0, "the input limit should bind");
+        // Move blocking m < l, move penalty and limits, terminal weight,
+        // held-control scaling, on an unstable plant with feed-through.
+        let mut w = Weights::diagonal(&[2.0, 1.0], &[0.1, 0.3]).with_move_penalty(&[0.5, 0.2]);
+        w.q_terminal = Some(DMatrix::from_diagonal(&DVector::from_vec(vec![5.0, 3.0])));
+        w.scale_held_control = true;
+        let c = Constraints {
+            u_min: vec![-1.0, -0.8],
+            u_max: vec![1.0, 0.8],
+            du_min: vec![-0.3, -inf],
+            du_max: vec![0.3, 0.25],
+            y_min: vec![-inf, -0.4],
+            y_max: vec![2.0, inf],
+            ..Default::default()
+        };
+        compare_with_dense(
+            unstable_plant(),
+            40,
+            12,
+            w,
+            c,
+            &[0.5, -0.3, 0.2],
+            &[1.0, 0.5],
+            backend,
+            1e-7,
+        );
+    }
+}
+
+#[test]
+fn infeasible_hard_limits_are_a_status_and_soft_limits_match_the_dense_solver() {
+    // From x = [2, 0] the position cannot be back below 1 one step later
+    // with |u| <= 1: the hard problem is infeasible.
+    let (a, b, c, d) = double_integrator();
+    let mut p = StagewiseProblem::lti(a, b, c, d, 20, Weights::diagonal(&[1.0, 0.1], &[0.1]));
+    p.bounds = StageBounds {
+        u_min: vec![-1.0],
+        u_max: vec![1.0],
+        y_min: vec![-1.0, f64::NEG_INFINITY],
+        y_max: vec![1.0, f64::INFINITY],
+        ..Default::default()
+    };
+    let mut hard = StagewiseSolver::new(&p, tight()).unwrap();
+    hard.set_initial(&[2.0, 0.0], &[0.0]).unwrap();
+    hard.set_reference(&[0.0, 0.0]).unwrap();
+    let info = hard.solve();
+    assert_eq!(info.status, QpStatus::Infeasible, "{info:?}");
+    // Soft: the same problem as the dense soft fallback, to 1e-7.
+    let inf = f64::INFINITY;
+    for penalty in [
+        SoftPenalty::default(),
+        SoftPenalty {
+            l1: 2.0,
+            quadratic: 10.0,
+        },
+    ] {
+        for backend in [Backend::Builtin] {
+            let cons = Constraints {
+                u_min: vec![-1.0],
+                u_max: vec![1.0],
+                y_min: vec![-1.0, -inf],
+                y_max: vec![1.0, inf],
+                soft_outputs: Some(penalty),
+                ..Default::default()
+            };
+            let (relaxed, _) = compare_with_dense(
+                double_integrator(),
+                20,
+                20,
+                Weights::diagonal(&[1.0, 0.1], &[0.1]),
+                cons,
+                &[2.0, 0.0],
+                &[0.0, 0.0],
+                backend,
+                // 1e-6: in step 19 the first control sits on its limit with
+                // a multiplier of ~0 (a degenerate active limit), which the
+                // interior point approaches as sqrt(mu): 7e-7 from the limit.
+                1e-6,
+            );
+            assert!(relaxed > 0, "the position limit should be relaxed");
+        }
+    }
 }

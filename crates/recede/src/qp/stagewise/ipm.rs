@@ -432,8 +432,16 @@ impl RiccatiIpm {
             let st = &self.ocp.stages[k];
             let wk = &mut self.work[k];
             for i in 0..st.ng {
-                let zl = if has(st.lg[i]) { wk.ll[i] / wk.tl[i] } else { 0.0 };
-                let zu = if has(st.ug[i]) { wk.lu[i] / wk.tu[i] } else { 0.0 };
+                let zl = if has(st.lg[i]) {
+                    wk.ll[i] / wk.tl[i]
+                } else {
+                    0.0
+                };
+                let zu = if has(st.ug[i]) {
+                    wk.lu[i] / wk.tu[i]
+                } else {
+                    0.0
+                };
                 if soft_on && st.soft[i] {
                     let ws = st.wq[i] + zl + zu + wk.ls[i] / wk.s[i];
                     wk.wsoft[i] = ws;
@@ -669,8 +677,16 @@ impl RiccatiIpm {
                 let dg = kernels::dot(&st.gt[i * nw..(i + 1) * nw], &wk.dw);
                 let soft = soft_on && st.soft[i];
                 let ds = if soft {
-                    let zl = if has(st.lg[i]) { wk.ll[i] / wk.tl[i] } else { 0.0 };
-                    let zu = if has(st.ug[i]) { wk.lu[i] / wk.tu[i] } else { 0.0 };
+                    let zl = if has(st.lg[i]) {
+                        wk.ll[i] / wk.tl[i]
+                    } else {
+                        0.0
+                    };
+                    let zu = if has(st.ug[i]) {
+                        wk.lu[i] / wk.tu[i]
+                    } else {
+                        0.0
+                    };
                     let el = if has(st.lg[i]) {
                         (wk.rcl[i] + wk.ll[i] * wk.rpl[i]) / wk.tl[i]
                     } else {
@@ -918,9 +934,6 @@ impl RiccatiIpm {
             if !res.is_finite() {
                 return self.info(QpStatus::NumericalError, it, res);
             }
-            if std::env::var_os("RICCATI_DEBUG").is_some() {
-                eprintln!("it {it} stat {:.3e} eq {:.3e} ineq {:.3e} mu {:.3e} lmax {:.3e}", r.stat, r.eq, r.ineq, r.mu, r.lambda_max);
-            }
             if res <= s.tol {
                 return self.info(QpStatus::Solved, it, res);
             }
@@ -929,7 +942,6 @@ impl RiccatiIpm {
             }
             self.barrier_weights();
             if self.factorize().is_err() {
-                if std::env::var_os("RICCATI_DEBUG").is_some() { eprintln!("factorize failed"); }
                 return self.info(QpStatus::NumericalError, it, res);
             }
             // Predictor (affine scaling).
@@ -958,9 +970,6 @@ impl RiccatiIpm {
             self.refine();
             let a_max = self.recover();
             let alpha = (s.step_fraction * a_max).min(1.0);
-            if std::env::var_os("RICCATI_DEBUG").is_some() {
-                eprintln!("   a_aff {a_aff:.3e} sigma {sigma:.3e} alpha {alpha:.3e}");
-            }
             if !alpha.is_finite() {
                 return self.info(QpStatus::NumericalError, it, res);
             }

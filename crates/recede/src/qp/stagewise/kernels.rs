@@ -181,17 +181,22 @@ mod tests {
 
     #[test]
     fn cholesky_and_solves_match_nalgebra() {
-        let a = DMatrix::from_fn(5, 5, |i, j| ((i * 7 + j * 3) % 5) as f64 - 2.0 + 0.1 * j as f64);
+        let a = DMatrix::from_fn(5, 5, |i, j| {
+            ((i * 7 + j * 3) % 5) as f64 - 2.0 + 0.1 * j as f64
+        });
         let m = &a * a.transpose() + DMatrix::identity(5, 5);
         let mut f = m.as_slice().to_vec();
-                assert!(matches!(chol_lower(&mut f, 5, 5), Chol::Ok));
+        assert!(matches!(chol_lower(&mut f, 5, 5), Chol::Ok));
         let l = DMatrix::from_fn(5, 5, |i, j| if i >= j { f[i + j * 5] } else { 0.0 });
         assert!((&l * l.transpose() - &m).amax() < 1e-12);
         let b = [1.0, -2.0, 0.5, 3.0, 0.0];
         let mut v = b.to_vec();
         trsv_lower(&f, 5, 5, &mut v);
         trsv_lower_t(&f, 5, 5, &mut v);
-        let x = m.clone().cholesky().map(|c| c.solve(&nalgebra::DVector::from_column_slice(&b)));
+        let x = m
+            .clone()
+            .cholesky()
+            .map(|c| c.solve(&nalgebra::DVector::from_column_slice(&b)));
         let x = x.unwrap_or_else(|| unreachable!("SPD by construction"));
         for i in 0..5 {
             assert!((x[i] - v[i]).abs() < 1e-12);
@@ -202,7 +207,7 @@ mod tests {
     fn semidefinite_tail_gives_a_zero_column() {
         // [[2, 0], [0, 0]]: input pivot 2, state pivot 0.
         let mut f = vec![2.0, 0.0, 0.0, 0.0];
-                assert!(matches!(chol_lower(&mut f, 2, 1), Chol::Ok));
+        assert!(matches!(chol_lower(&mut f, 2, 1), Chol::Ok));
         assert_eq!(f[3], 0.0);
         let mut g = vec![0.0, 0.0, 0.0, 1.0];
         assert!(matches!(chol_lower(&mut g, 2, 1), Chol::NotPositive));

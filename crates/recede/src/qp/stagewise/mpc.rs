@@ -67,6 +67,22 @@ fn expand_into(
     Ok(())
 }
 
+/// `lower <= upper` entry by entry (NaN already excluded); allocates only
+/// for the error.
+fn crossing(what: &str, lower: &[f64], upper: &[f64]) -> Result<()> {
+    for (i, (&l, &u)) in lower.iter().zip(upper).enumerate() {
+        if l > u {
+            return Err(MpcError::Bounds {
+                what: what.into(),
+                index: i,
+                lower: l,
+                upper: u,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// The linear MPC problem over a horizon, stage by stage (plain data):
 ///
 /// ```text
@@ -350,8 +366,12 @@ impl StagewiseSolver {
         // limit or move blocking needs it.
         let aug = w.s.is_some() || bounded_du.iter().any(|&v| v) || m < l;
         let at = |v: &[DMatrix<f64>], k: usize| v[k.min(v.len() - 1)].clone();
-        let a: Vec<DMatrix<f64>> = (0..l.saturating_sub(1)).map(|k| at(&problem.a, k)).collect();
-        let b: Vec<DMatrix<f64>> = (0..l.saturating_sub(1)).map(|k| at(&problem.b, k)).collect();
+        let a: Vec<DMatrix<f64>> = (0..l.saturating_sub(1))
+            .map(|k| at(&problem.a, k))
+            .collect();
+        let b: Vec<DMatrix<f64>> = (0..l.saturating_sub(1))
+            .map(|k| at(&problem.b, k))
+            .collect();
         let mut stages = Vec::with_capacity(l);
         let mut yw = Vec::with_capacity(l);
         let mut yq = Vec::with_capacity(l);
@@ -671,9 +691,9 @@ impl StagewiseSolver {
         expand_into("du_max", &b.du_max, nu, m, inf, &mut self.du_hi)?;
         expand_into("y_min", &b.y_min, ny, l, ninf, &mut self.y_lo)?;
         expand_into("y_max", &b.y_max, ny, l, inf, &mut self.y_hi)?;
-        check::bounds("u bounds", &self.u_lo, &self.u_hi)?;
-        check::bounds("du bounds", &self.du_lo, &self.du_hi)?;
-        check::bounds("y bounds", &self.y_lo, &self.y_hi)?;
+        crossing("u bounds", &self.u_lo, &self.u_hi)?;
+        crossing("du bounds", &self.du_lo, &self.du_hi)?;
+        crossing("y bounds", &self.y_lo, &self.y_hi)?;
         for (what, lo, hi, n, has) in [
             ("u", &self.u_lo, &self.u_hi, nu, &self.bounded_u),
             ("du", &self.du_lo, &self.du_hi, nu, &self.bounded_du),

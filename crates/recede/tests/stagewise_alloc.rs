@@ -1,0 +1,62 @@
+//! A solve of the stagewise solver does not allocate: the step-data setters
+//! and `solve` (hard, infeasible-then-soft, move blocking) under a counting
+//! global allocator.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
+#![allow(unsafe_code)] // the counting GlobalAlloc impl is unsafe by definition
+
+use nalgebra::{dmatrix, DMatrix};
+use recede::linear::{SoftPenalty, Weights};
+use recede::qp::stagewise::{RiccatiSettings, StageBounds, StagewiseProblem, StagewiseSolver};
+use recede::qp::QpStatus;
+
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
+
+#[global_allocator]
+static GLOBAL: counting_alloc::Counting = counting_alloc::Counting;
+
+#[test]
+fn setters_and_solves_do_not_allocate() {
+    // one test in this binary, so no other thread allocates meanwhile
+    let a = dmatrix![1.0, 0.1; 0.0, 1.0];
+    let b = dmatrix![0.005; 0.1];
+    let mut p = StagewiseProblem::lti(
+        a.clone(),
+        b.clone(),
+        DMatrix::identity(2, 2),
+        DMatrix::zeros(2, 1),
+        30,
+        Weights::diagonal(&[1.0, 0.1], &[0.1]).with_move_penalty(&[0.5]),
+    );
+    p.control_horizon = 10;
+    let bounds = StageBounds {
+        u_min: vec![-1.0],
+        u_max: vec![1.0],
+        du_min: vec![-0.5],
+        du_max: vec![0.5],
+        y_min: vec![-1.0, f64::NEG_INFINITY],
+        y_max: vec![1.0, f64::INFINITY],
+    };
+    p.bounds = bounds.clone();
+    p.soft_outputs = Some(SoftPenalty::default());
+    let mut s = StagewiseSolver::new(&p, RiccatiSettings::default()).unwrap();
+    let reference = vec![0.3; 60];
+    let a2 = &a * 1.01;
+    let before = counting_alloc::this_thread();
+    let mut statuses = [QpStatus::NumericalError; 3];
+    let mut softened = false;
+    for (i, x0) in [[0.5, 0.0], [2.0, 0.0], [0.2, -0.3]].iter().enumerate() {
+        s.set_initial(x0, &[0.1]).unwrap();
+        s.set_reference(&reference).unwrap();
+        s.set_bounds(&bounds).unwrap();
+        s.set_dynamics(3, &a2, &b).unwrap();
+        s.shift_warm_start(1);
+        let info = s.solve();
+        statuses[i] = info.status;
+        softened |= info.softened;
+    }
+    let after = counting_alloc::this_thread();
+    assert_eq!(after - before, 0, "allocations during set/solve");
+    assert!(statuses.iter().all(|s| s.is_solved()), "{statuses:?}");
+    assert!(softened, "x0 = [2, 0] needs the soft limits");
+}
