@@ -130,6 +130,7 @@ struct Work {
     rdyn: Vec<f64>,
     tmp: Vec<f64>,
     dw0: Vec<f64>,
+    w_start: Vec<f64>,
     pin0: Vec<f64>,
     rdyn0: Vec<f64>,
     ell0: Vec<f64>,
@@ -175,6 +176,7 @@ impl Work {
             rdyn: v(nx1),
             tmp: v(nx1.max(nw)),
             dw0: v(nw),
+            w_start: v(nw),
             pin0: v(nx1),
             rdyn0: v(nx1),
             ell0: v(nw),
@@ -254,6 +256,26 @@ impl RiccatiIpm {
     /// active upper side).
     pub fn row_multiplier(&self, k: usize, i: usize) -> f64 {
         self.work[k].lu[i] - self.work[k].ll[i]
+    }
+
+    /// The primals of stages `k < j`: `(&mut w_k, &w_j)`.
+    pub fn w_pair(&mut self, k: usize, j: usize) -> (&mut [f64], &[f64]) {
+        let (a, b) = self.work.split_at_mut(j);
+        (&mut a[k].w, &b[0].w)
+    }
+
+    /// Remembers the current primal as the start of a later solve.
+    pub fn save_start(&mut self) {
+        for wk in self.work.iter_mut() {
+            wk.w_start.copy_from_slice(&wk.w);
+        }
+    }
+
+    /// Restores the primal saved by [`RiccatiIpm::save_start`].
+    pub fn restore_start(&mut self) {
+        for wk in self.work.iter_mut() {
+            wk.w.copy_from_slice(&wk.w_start);
+        }
     }
 
     /// Makes the states consistent with the inputs of the current primal:
@@ -425,8 +447,10 @@ impl RiccatiIpm {
         r
     }
 
-    /// `z` (and the soft elimination weights) from the current duals.
-    fn barrier_weights(&mut self) {
+    /// `z` (and the soft elimination weights) from the current duals;
+    /// returns the largest `z`.
+    fn barrier_weights(&mut self) -> f64 {
+        let mut zmax = 0.0f64;
         for k in 0..self.work.len() {
             let soft_on = self.soft_on;
             let st = &self.ocp.stages[k];
@@ -449,8 +473,10 @@ impl RiccatiIpm {
                 } else {
                     wk.z[i] = zl + zu;
                 }
+                zmax = zmax.max(wk.z[i]);
             }
         }
+        zmax
     }
 
     /// Backward Riccati factorisation of the Newton matrix.
@@ -940,7 +966,7 @@ impl RiccatiIpm {
             if r.lambda_max > 1e6 * sd && self.infeasibility_certificate() {
                 return self.info(QpStatus::Infeasible, it, res);
             }
-            self.barrier_weights();
+            let zmax = self.barrier_weights();
             if self.factorize().is_err() {
                 return self.info(QpStatus::NumericalError, it, res);
             }
@@ -967,7 +993,11 @@ impl RiccatiIpm {
             self.complementarity_rhs(Some((sigma * r.mu).max(mu_floor)));
             self.linear_terms();
             self.solve_lq();
-            self.refine();
+            // Refinement only once the barrier weights are large enough to
+            // cost digits (1e8: about half the digits of the factors).
+            if zmax > 1e8 {
+                self.refine();
+            }
             let a_max = self.recover();
             let alpha = (s.step_fraction * a_max).min(1.0);
             if !alpha.is_finite() {

@@ -8,20 +8,20 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     // Four accumulators: independent chains the compiler can vectorise.
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
+    if n < 8 {
+        return a.iter().zip(b).fold(0.0, |s, (x, y)| s + x * y);
+    }
     let mut s = [0.0f64; 4];
-    let chunks = n / 4;
-    for i in 0..chunks {
-        let j = 4 * i;
-        s[0] += a[j] * b[j];
-        s[1] += a[j + 1] * b[j + 1];
-        s[2] += a[j + 2] * b[j + 2];
-        s[3] += a[j + 3] * b[j + 3];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        s[0] += x[0] * y[0];
+        s[1] += x[1] * y[1];
+        s[2] += x[2] * y[2];
+        s[3] += x[3] * y[3];
     }
-    let mut t = (s[0] + s[1]) + (s[2] + s[3]);
-    for j in 4 * chunks..n {
-        t += a[j] * b[j];
-    }
-    t
+    let t = (s[0] + s[1]) + (s[2] + s[3]);
+    ra.iter().zip(rb).fold(t, |s, (x, y)| s + x * y)
 }
 
 /// `y += alpha * x`.

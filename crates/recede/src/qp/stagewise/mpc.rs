@@ -314,6 +314,11 @@ pub struct StagewiseSolver {
     su: Vec<f64>,
     // Warm start and results.
     warm: Vec<f64>,
+    /// The next solve starts from `warm` (inputs, states simulated) instead
+    /// of the stage primal the last solve left.
+    explicit_warm: bool,
+    /// The last solve's primal is a usable start (it was solved).
+    last_ok: bool,
     u_plan: Vec<f64>,
     x_traj: Vec<f64>,
     y_traj: Vec<f64>,
@@ -511,6 +516,8 @@ impl StagewiseSolver {
             yconst: vec![0.0; l * ny],
             su: vec![0.0; nu],
             warm: vec![0.0; m * nu],
+            explicit_warm: false,
+            last_ok: false,
             u_plan: vec![0.0; m * nu],
             x_traj: vec![0.0; l * nx],
             y_traj: vec![0.0; l * ny],
@@ -716,8 +723,9 @@ impl StagewiseSolver {
     }
 
     /// Supplies the input plan (`m·nu`) the next solve starts from; the
-    /// states follow by simulation. Without a call, a solve starts from the
-    /// previous solution (see [`StagewiseSolver::shift_warm_start`]).
+    /// states follow by simulation. For an unstable plant over a long
+    /// horizon the simulated states grow without bound: prefer the default,
+    /// the previous solution shifted by [`StagewiseSolver::shift_warm_start`].
     ///
     /// # Errors
     /// [`MpcError::Dimension`], [`MpcError::NonFinite`].
@@ -725,22 +733,38 @@ impl StagewiseSolver {
         check::len("warm start (m·nu inputs)", u, self.warm.len())?;
         check::finite("warm start (m·nu inputs)", u)?;
         self.warm.copy_from_slice(u);
+        self.explicit_warm = true;
         Ok(())
     }
 
-    /// Shifts the stored warm start by `n` stages, holding the last input
-    /// (the shifted previous plan of 3.43).
+    /// Shifts the previous solution (inputs and states, stage by stage) by
+    /// `n` stages, holding the last stage, as the start of the next solve:
+    /// the shifted warm start of 3.43 on the whole primal, so the dynamics
+    /// hold except at the new initial state and the end. After a solve that
+    /// did not succeed the next one starts cold (zero inputs and states).
     pub fn shift_warm_start(&mut self, n: usize) {
-        let nu = self.nu;
-        let len = self.warm.len();
-        let shift = n * nu;
-        for i in 0..len {
-            let j = if i + shift < len {
-                i + shift
-            } else {
-                len - nu + i % nu
-            };
-            self.warm[i] = self.warm[j];
+        if !self.last_ok {
+            return;
+        }
+        let (l, nx, nu, aug) = (self.l, self.nx, self.nu, self.aug);
+        let np = if aug { nu } else { 0 };
+        for k in 0..l {
+            let j = (k + n).min(l - 1);
+            if j == k {
+                continue;
+            }
+            let (nuk, nuj) = (self.ipm.ocp.stages[k].nu, self.ipm.ocp.stages[j].nu);
+            let (dst, src) = self.ipm.w_pair(k, j);
+            if nuk > 0 {
+                // u_k from u_j, or from the held input p_j (j >= m).
+                let from = if nuj > 0 { 0 } else { nx };
+                if nuj > 0 || aug {
+                    dst[..nu].copy_from_slice(&src[from..from + nu]);
+                }
+            }
+            if k > 0 {
+                dst[nuk..nuk + nx + np].copy_from_slice(&src[nuj..nuj + nx + np]);
+            }
         }
     }
 
@@ -809,14 +833,20 @@ impl StagewiseSolver {
 
     fn start_from_warm(&mut self) {
         let (m, nu) = (self.m, self.nu);
-        for k in 0..self.l {
-            let w = self.ipm.w_mut(k);
-            w.fill(0.0);
-            if k < m {
-                w[..nu].copy_from_slice(&self.warm[k * nu..(k + 1) * nu]);
+        if self.explicit_warm || !self.last_ok {
+            for k in 0..self.l {
+                let w = self.ipm.w_mut(k);
+                w.fill(0.0);
+                if k < m && self.explicit_warm {
+                    w[..nu].copy_from_slice(&self.warm[k * nu..(k + 1) * nu]);
+                }
             }
+            if self.explicit_warm {
+                self.ipm.rollout();
+            }
+            self.explicit_warm = false;
         }
-        self.ipm.rollout();
+        self.ipm.save_start();
     }
 
     /// Solves the problem with the current step data: the hard problem, and
@@ -836,7 +866,7 @@ impl StagewiseSolver {
             softened: false,
         };
         if hard.status == QpStatus::Infeasible && self.soft.is_some() {
-            self.start_from_warm();
+            self.ipm.restore_start();
             self.ipm.soft_on = true;
             let soft: RiccatiInfo = self.ipm.solve();
             info.status = soft.status;
@@ -854,9 +884,7 @@ impl StagewiseSolver {
             }
         }
         self.extract();
-        if info.status.is_solved() {
-            self.warm.copy_from_slice(&self.u_plan);
-        }
+        self.last_ok = info.status.is_solved();
         info
     }
 
