@@ -604,3 +604,85 @@ fn infeasible_hard_limits_are_a_status_and_soft_limits_match_the_dense_solver() 
         }
     }
 }
+
+/// `recede_plants::pendulum::Pendulum::new(Default::default())
+/// .linear_upright().zoh(0.1)` (column-major; recede-plants depends on
+/// recede, so the values are written out). Open-loop unstable (upright).
+#[rustfmt::skip]
+const PEND_A: [f64; 16] = [
+    1.0, 0.0, 0.0, 0.0,
+    0.09567721186711833, 0.9146626850019258, 0.000814619731474187, 0.016164380314996583,
+    -0.052363756339160746, -1.0390463666479808, 1.0401496037016025, 0.8054666531555656,
+    -0.0017454266971482625, -0.05220211253601077, 0.10133092045784185, 1.040024297750582,
+];
+#[rustfmt::skip]
+const PEND_B: [f64; 4] = [
+    0.0043227881328816884, 0.08533731499807432, -0.000814619731474187, -0.016164380314996583,
+];
+
+#[test]
+fn the_unstable_pendulum_solves_at_l_320_without_prestabilisation() {
+    // The plain condensed QP is rank-deficient in double precision from
+    // l = 160 (ARCHITECTURE.md); the stagewise one is not condensed at all.
+    // |x| <= 6 ft, from 30 deg; checked against Clarabel on the sparse QP
+    // (1596 variables) for the first step, then a closed loop of 30 steps.
+    let inf = f64::INFINITY;
+    let l = 320;
+    let a = DMatrix::from_column_slice(4, 4, &PEND_A);
+    let b = DMatrix::from_column_slice(4, 1, &PEND_B);
+    let mut p = StagewiseProblem::lti(
+        a.clone(),
+        b.clone(),
+        DMatrix::identity(4, 4),
+        DMatrix::zeros(4, 1),
+        l,
+        Weights::diagonal(&[1.0; 4], &[1.0]),
+    );
+    p.bounds = StageBounds {
+        y_min: vec![-6.0, -inf, -inf, -inf],
+        y_max: vec![6.0, inf, inf, inf],
+        ..Default::default()
+    };
+    let x0 = vec![0.0, 0.0, 30f64.to_radians(), 0.0];
+    let step = Step {
+        x0: x0.clone(),
+        u_prev: vec![0.0],
+        r: vec![0.0; 4 * l],
+        affine: vec![0.0; 4 * (l - 1)],
+        offset: vec![0.0; 4 * l],
+    };
+    let mut s = StagewiseSolver::new(&p, tight()).unwrap();
+    load(&mut s, &step);
+    let info = s.solve();
+    assert_eq!(info.status, QpStatus::Solved, "{info:?}");
+    let (st, x_ref, _) = clarabel(&sparse_qp(&p, &step));
+    assert_eq!(st, QpStatus::Solved);
+    let scale = 1.0 + x_ref[..l].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let d = max_diff(s.inputs(), &x_ref[..l]);
+    // 1e-7 relative: Clarabel at 1e-10 on a QP whose states grow like
+    // 1.2^k in the open loop (the sparse form is well posed regardless).
+    assert!(d < 1e-7 * scale, "inputs differ by {d}");
+    // The limit binds: the cart has to move to catch the pendulum.
+    let xmax = s
+        .states()
+        .iter()
+        .step_by(4)
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(xmax > 6.0 - 1e-6, "position limit not reached: {xmax}");
+    let mut x = DVector::from_column_slice(&x0);
+    let mut u_prev = [0.0];
+    for k in 0..30 {
+        let u0 = s.inputs()[0];
+        x = &a * &x + &b * DVector::from_element(1, u0);
+        u_prev[0] = u0;
+        s.set_initial(x.as_slice(), &u_prev).unwrap();
+        s.shift_warm_start(1);
+        let info = s.solve();
+        assert_eq!(info.status, QpStatus::Solved, "step {k}: {info:?}");
+        assert!(s.states().iter().step_by(4).all(|v| v.abs() <= 6.0 + 1e-6));
+    }
+    assert!(
+        x[2].abs() < 30f64.to_radians(),
+        "the pendulum is caught: {x:?}"
+    );
+}

@@ -644,9 +644,10 @@ impl RiccatiIpm {
         }
     }
 
-    /// Row corrections `c` and the LQ linear terms `ell = r0 - G' c` from
-    /// the complementarity right-hand sides `rc*`.
-    fn linear_terms(&mut self) {
+    /// The complementarity right-hand sides `rc* = lambda t` plus, for the
+    /// corrector, `dlambda_aff dt_aff - sigma mu`; from them the row
+    /// corrections `c` and the LQ linear terms `ell = r0 - G' c`.
+    fn linear_terms(&mut self, corrector: Option<f64>) {
         for k in 0..self.work.len() {
             let soft_on = self.soft_on;
             let st = &self.ocp.stages[k];
@@ -654,6 +655,29 @@ impl RiccatiIpm {
             let wk = &mut self.work[k];
             wk.ell.copy_from_slice(&wk.r0);
             for i in 0..st.ng {
+                let (add_l, add_u, add_s) = match corrector {
+                    Some(sm) => (
+                        wk.dll[i] * wk.dtl[i] - sm,
+                        wk.dlu[i] * wk.dtu[i] - sm,
+                        wk.dls[i] * wk.ds[i] - sm,
+                    ),
+                    None => (0.0, 0.0, 0.0),
+                };
+                wk.rcl[i] = if has(st.lg[i]) {
+                    wk.ll[i] * wk.tl[i] + add_l
+                } else {
+                    0.0
+                };
+                wk.rcu[i] = if has(st.ug[i]) {
+                    wk.lu[i] * wk.tu[i] + add_u
+                } else {
+                    0.0
+                };
+                wk.rcs[i] = if soft_on && st.soft[i] {
+                    wk.ls[i] * wk.s[i] + add_s
+                } else {
+                    0.0
+                };
                 let (el, zl) = if has(st.lg[i]) {
                     (
                         (wk.rcl[i] + wk.ll[i] * wk.rpl[i]) / wk.tl[i],
@@ -782,41 +806,6 @@ impl RiccatiIpm {
             }
         }
         sum / self.ncomp as f64
-    }
-
-    /// Complementarity right-hand sides: `lambda t` plus, for the corrector,
-    /// `dlambda_aff dt_aff - sigma mu`.
-    fn complementarity_rhs(&mut self, corrector: Option<f64>) {
-        for k in 0..self.work.len() {
-            let soft_on = self.soft_on;
-            let st = &self.ocp.stages[k];
-            let wk = &mut self.work[k];
-            for i in 0..st.ng {
-                let (add_l, add_u, add_s) = match corrector {
-                    Some(sm) => (
-                        wk.dll[i] * wk.dtl[i] - sm,
-                        wk.dlu[i] * wk.dtu[i] - sm,
-                        wk.dls[i] * wk.ds[i] - sm,
-                    ),
-                    None => (0.0, 0.0, 0.0),
-                };
-                wk.rcl[i] = if has(st.lg[i]) {
-                    wk.ll[i] * wk.tl[i] + add_l
-                } else {
-                    0.0
-                };
-                wk.rcu[i] = if has(st.ug[i]) {
-                    wk.lu[i] * wk.tu[i] + add_u
-                } else {
-                    0.0
-                };
-                wk.rcs[i] = if soft_on && st.soft[i] {
-                    wk.ls[i] * wk.s[i] + add_s
-                } else {
-                    0.0
-                };
-            }
-        }
     }
 
     fn take_step(&mut self, alpha: f64) {
@@ -971,8 +960,7 @@ impl RiccatiIpm {
                 return self.info(QpStatus::NumericalError, it, res);
             }
             // Predictor (affine scaling).
-            self.complementarity_rhs(None);
-            self.linear_terms();
+            self.linear_terms(None);
             self.solve_lq();
             let a_aff = self.recover();
             let mu_aff = self.mu_after(a_aff);
@@ -990,8 +978,7 @@ impl RiccatiIpm {
             } else {
                 0.0
             };
-            self.complementarity_rhs(Some((sigma * r.mu).max(mu_floor)));
-            self.linear_terms();
+            self.linear_terms(Some((sigma * r.mu).max(mu_floor)));
             self.solve_lq();
             // Refinement only once the barrier weights are large enough to
             // cost digits (1e8: about half the digits of the factors).

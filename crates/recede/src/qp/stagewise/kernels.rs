@@ -33,6 +33,7 @@ pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 }
 
 /// `y = beta y + A x`, `A` (rows x cols) column-major.
+#[inline]
 pub(crate) fn gemv_n(a: &[f64], rows: usize, cols: usize, x: &[f64], beta: f64, y: &mut [f64]) {
     let y = &mut y[..rows];
     if beta == 0.0 {
@@ -48,6 +49,7 @@ pub(crate) fn gemv_n(a: &[f64], rows: usize, cols: usize, x: &[f64], beta: f64, 
 }
 
 /// `y = beta y + A' x`, `A` (rows x cols) column-major.
+#[inline]
 pub(crate) fn gemv_t(a: &[f64], rows: usize, cols: usize, x: &[f64], beta: f64, y: &mut [f64]) {
     for c in 0..cols {
         let d = dot(&a[c * rows..(c + 1) * rows], &x[..rows]);
@@ -58,6 +60,7 @@ pub(crate) fn gemv_t(a: &[f64], rows: usize, cols: usize, x: &[f64], beta: f64, 
 /// `tt = L' BA` with `L` the lower triangle of the `n x n` block of `fac`
 /// starting at `(off, off)` (leading dimension `ld`) and `BA` (n x nw):
 /// `tt[c, i] = sum_{r >= c} L[r, c] BA[r, i]` (`tt` is n x nw).
+#[inline]
 pub(crate) fn lt_times(
     fac: &[f64],
     ld: usize,
@@ -77,6 +80,7 @@ pub(crate) fn lt_times(
 }
 
 /// `M += tt' tt` on the lower triangle (`tt` is n x nw, `M` nw x nw).
+#[inline]
 pub(crate) fn syrk_lower_add(tt: &[f64], n: usize, nw: usize, m: &mut [f64]) {
     for j in 0..nw {
         let tj = &tt[j * n..(j + 1) * n];
@@ -137,6 +141,7 @@ pub(crate) fn chol_lower(m: &mut [f64], n: usize, nu: usize) -> Chol {
 
 /// Solves `L v = b` in place for the leading `k x k` block of the lower
 /// factor `l` (leading dimension `ld`).
+#[inline]
 pub(crate) fn trsv_lower(l: &[f64], ld: usize, k: usize, v: &mut [f64]) {
     for j in 0..k {
         let vj = v[j] / l[j + j * ld];
@@ -148,6 +153,7 @@ pub(crate) fn trsv_lower(l: &[f64], ld: usize, k: usize, v: &mut [f64]) {
 }
 
 /// Solves `L' v = b` in place for the leading `k x k` block of `l`.
+#[inline]
 pub(crate) fn trsv_lower_t(l: &[f64], ld: usize, k: usize, v: &mut [f64]) {
     for j in (0..k).rev() {
         let s = dot(&l[j + 1 + j * ld..k + j * ld], &v[j + 1..k]);
@@ -156,6 +162,7 @@ pub(crate) fn trsv_lower_t(l: &[f64], ld: usize, k: usize, v: &mut [f64]) {
 }
 
 /// `y = L' x` for the `n x n` lower block of `fac` at `(off, off)`.
+#[inline]
 pub(crate) fn lt_vec(fac: &[f64], ld: usize, off: usize, n: usize, x: &[f64], y: &mut [f64]) {
     for c in 0..n {
         let col = &fac[off + c + (off + c) * ld..off + n + (off + c) * ld];
@@ -164,6 +171,7 @@ pub(crate) fn lt_vec(fac: &[f64], ld: usize, off: usize, n: usize, x: &[f64], y:
 }
 
 /// `y += L x` for the `n x n` lower block of `fac` at `(off, off)`.
+#[inline]
 pub(crate) fn l_vec_add(fac: &[f64], ld: usize, off: usize, n: usize, x: &[f64], y: &mut [f64]) {
     for c in 0..n {
         let xc = x[c];
