@@ -337,7 +337,7 @@ fn horizons(c: &mut Criterion) {
     let only: Option<usize> = std::env::var("HORIZON_L").ok().and_then(|v| v.parse().ok());
     let hs: Vec<usize> = [40, 80, 160, 320, 640, 1280]
         .into_iter()
-        .filter(|l| only.is_none_or(|o| o == *l))
+        .filter(|l| only.map_or(true, |o| o == *l))
         .collect();
     bench_case(c, &helicopter(), &hs, 320);
     // The plain condensed pendulum QP is rank-deficient from l = 160 (see

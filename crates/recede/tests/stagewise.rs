@@ -415,6 +415,7 @@ fn unstable_plant() -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) 
 
 /// `LinearMpc` (the condensed path) and the stagewise solver on the same
 /// problem over a closed-loop run: the plans agree to 1e-7.
+#[allow(clippy::too_many_arguments)]
 fn compare_with_dense(
     plant: (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>),
     l: usize,
@@ -501,7 +502,8 @@ fn the_condensed_controller_and_the_stagewise_solver_agree() {
     // The built-in dual active-set solver: exact at its solution (Clarabel
     // through `LinearMpc` runs at its default tolerance 1e-8, too loose for
     // a 1e-7 comparison of plans; it is the reference on the sparse QP above).
-    for backend in [Backend::Builtin] {
+    {
+        let backend = Backend::Builtin;
         // Input and output limits, l = m.
         let c = Constraints {
             u_min: vec![-0.5],
@@ -577,7 +579,8 @@ fn infeasible_hard_limits_are_a_status_and_soft_limits_match_the_dense_solver() 
             quadratic: 10.0,
         },
     ] {
-        for backend in [Backend::Builtin] {
+        {
+            let backend = Backend::Builtin;
             let cons = Constraints {
                 u_min: vec![-1.0],
                 u_max: vec![1.0],

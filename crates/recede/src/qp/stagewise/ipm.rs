@@ -499,8 +499,8 @@ impl RiccatiIpm {
                     if zb == 0.0 {
                         continue;
                     }
-                    for a in b..nw {
-                        wk.fac[a + b * nw] += zb * g[a];
+                    for (a, ga) in g.iter().enumerate().skip(b) {
+                        wk.fac[a + b * nw] += zb * ga;
                     }
                 }
             }

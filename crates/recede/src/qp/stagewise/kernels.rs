@@ -109,7 +109,7 @@ pub(crate) enum Chol {
 pub(crate) fn chol_lower(m: &mut [f64], n: usize, nu: usize) -> Chol {
     for j in 0..n {
         let d = m[j + j * n];
-        if !(d > 0.0) {
+        if d.is_nan() || d <= 0.0 {
             if j < nu {
                 return Chol::NotPositive;
             }
