@@ -10,7 +10,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
 use recede::qp::stagewise::{RiccatiSettings, StageBounds, StagewiseProblem, StagewiseSolver};
-use recede::qp::{Backend, ClarabelSettings, ClarabelSolver, QpProblem, QpSolver, QpStatus};
+use recede::qp::{
+    kkt_residuals, Backend, ClarabelSettings, ClarabelSolver, QpProblem, QpSolver, QpStatus,
+};
 use recede::{Controller, LinearModel};
 
 /// Step data of one solve.
@@ -171,6 +173,54 @@ fn sparse_qp(p: &StagewiseProblem, s: &Step) -> QpProblem {
         lb,
         ub,
     }
+}
+
+/// The stagewise solver's multipliers in the order of [`sparse_qp`]:
+/// bounds on `u` (n entries, zero on states), then rows.
+fn sparse_multipliers(p: &StagewiseProblem, s: &StagewiseSolver, qp: &QpProblem) -> Vec<f64> {
+    let (l, m) = (p.horizon, p.control_horizon);
+    let (nx, nu, ny) = p.sizes();
+    let n = qp.n();
+    let mut y = vec![0.0; n];
+    let mut buf = vec![0.0; nu.max(ny)];
+    for k in 0..m {
+        s.input_multipliers(k, &mut buf[..nu]);
+        y[k * nu..(k + 1) * nu].copy_from_slice(&buf[..nu]);
+    }
+    for k in 0..l - 1 {
+        y.extend(s.dynamics_multipliers(k).iter().map(|v| -v));
+    }
+    let b = &p.bounds;
+    let (du_lo, du_hi) = (
+        expand(&b.du_min, nu, m, f64::NEG_INFINITY),
+        expand(&b.du_max, nu, m, f64::INFINITY),
+    );
+    for k in 0..m {
+        s.move_multipliers(k, &mut buf[..nu]);
+        for j in 0..nu {
+            if du_lo[k * nu + j].is_finite() || du_hi[k * nu + j].is_finite() {
+                y.push(buf[j]);
+            }
+        }
+    }
+    let (y_lo, y_hi) = (
+        expand(&b.y_min, ny, l, f64::NEG_INFINITY),
+        expand(&b.y_max, ny, l, f64::INFINITY),
+    );
+    for k in 0..l {
+        s.output_multipliers(k, &mut buf[..ny]);
+        let d = &p.d[k.min(p.d.len() - 1)];
+        for j in 0..ny {
+            let bounded = y_lo[k * ny + j].is_finite() || y_hi[k * ny + j].is_finite();
+            let moves = k > 0 || d.row(j).iter().any(|&v| v != 0.0);
+            if bounded && moves {
+                y.push(buf[j]);
+            }
+        }
+    }
+    assert_eq!(y.len(), n + qp.m(), "multiplier count");
+    let _ = nx;
+    y
 }
 
 fn clarabel(p: &QpProblem) -> (QpStatus, Vec<f64>, f64) {
@@ -377,6 +427,13 @@ fn random_problems_match_clarabel_on_the_sparse_qp() {
             (obj - obj_ref).abs() < 1e-7 * (1.0 + obj_ref.abs()),
             "seed {seed}: objective {obj} vs {obj_ref}"
         );
+        // KKT residuals of the stagewise primal-dual pair on the sparse QP,
+        // multipliers mapped in the sparse QP's row order (dynamics rows
+        // `x_{k+1} - A x_k - B u_k = .` carry -pi_k). 1e-8: the solver's
+        // tolerance 1e-10 on its own (scaled) residuals, plus the mapping.
+        let y = sparse_multipliers(&p, &solver, &qp);
+        let kkt = kkt_residuals(&qp, &v, &y);
+        assert!(kkt.max() < 1e-8, "seed {seed}: {kkt:?}");
         // Count active limits, so the test is known to exercise them.
         let ax = &qp.a * &vv;
         active_total += (0..qp.a.nrows())

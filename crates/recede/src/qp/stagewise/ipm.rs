@@ -258,6 +258,11 @@ impl RiccatiIpm {
         self.work[k].lu[i] - self.work[k].ll[i]
     }
 
+    /// The multipliers of the dynamics from stage `k` to `k + 1`.
+    pub fn pi(&self, k: usize) -> &[f64] {
+        &self.work[k].pi
+    }
+
     /// The primals of stages `k < j`: `(&mut w_k, &w_j)`.
     pub fn w_pair(&mut self, k: usize, j: usize) -> (&mut [f64], &[f64]) {
         let (a, b) = self.work.split_at_mut(j);

@@ -923,14 +923,48 @@ impl StagewiseSolver {
         &self.y_traj
     }
 
-    /// The multipliers of the output limits of stage `k`, one per output
-    /// (0 for a component without a row): positive at an active upper
-    /// limit, negative at a lower one, in the units of the objective `J/2`.
+    /// The multipliers of the output limits of stage `k` (`ny` entries, 0
+    /// for a component without a row): positive at an active upper limit,
+    /// negative at a lower one, in the units of the objective `J/2`.
+    ///
+    /// # Panics
+    /// If `k >= l` or `out` is shorter than `ny`.
     pub fn output_multipliers(&self, k: usize, out: &mut [f64]) {
-        out.fill(0.0);
         let rows = &self.rows[k];
-        let first = rows.u.len() + rows.du.len();
-        for (r, &j) in rows.y.iter().enumerate() {
+        self.row_multipliers(k, rows.u.len() + rows.du.len(), &rows.y, out);
+    }
+
+    /// The multipliers of the input limits of stage `k < m` (`nu`
+    /// entries; signs as [`StagewiseSolver::output_multipliers`]).
+    ///
+    /// # Panics
+    /// If `k >= l` or `out` is shorter than `nu`.
+    pub fn input_multipliers(&self, k: usize, out: &mut [f64]) {
+        self.row_multipliers(k, 0, &self.rows[k].u, out);
+    }
+
+    /// The multipliers of the move limits on `u_k - u_{k-1}`, `k < m`.
+    ///
+    /// # Panics
+    /// If `k >= l` or `out` is shorter than `nu`.
+    pub fn move_multipliers(&self, k: usize, out: &mut [f64]) {
+        let rows = &self.rows[k];
+        self.row_multipliers(k, rows.u.len(), &rows.du, out);
+    }
+
+    /// The multipliers of the dynamics `x_{k+1} = A_k x_k + B_k u_k + c_k`
+    /// (`nx` entries, `k < l - 1`): the gradient of the optimal cost to go
+    /// with respect to `x_{k+1}`.
+    ///
+    /// # Panics
+    /// If `k >= l - 1`.
+    pub fn dynamics_multipliers(&self, k: usize) -> &[f64] {
+        &self.ipm.pi(k)[..self.nx]
+    }
+
+    fn row_multipliers(&self, k: usize, first: usize, comps: &[usize], out: &mut [f64]) {
+        out.fill(0.0);
+        for (r, &j) in comps.iter().enumerate() {
             out[j] = self.ipm.row_multiplier(k, first + r);
         }
     }
