@@ -93,36 +93,42 @@ pub struct RiccatiInfo {
     pub residual: f64,
 }
 
+/// Slacks, multipliers, their steps and the per-row terms of one row
+/// (kept together: one allocation per stage, and a row's data in one line).
+#[derive(Debug, Clone, Copy, Default)]
+struct Row {
+    ll: f64,
+    lu: f64,
+    tl: f64,
+    tu: f64,
+    s: f64,
+    ls: f64,
+    dll: f64,
+    dlu: f64,
+    dtl: f64,
+    dtu: f64,
+    ds: f64,
+    dls: f64,
+    z: f64,
+    wsoft: f64,
+    c: f64,
+    gw: f64,
+    rpl: f64,
+    rpu: f64,
+    rs: f64,
+    rcl: f64,
+    rcu: f64,
+    rcs: f64,
+}
+
 #[derive(Debug, Clone)]
 struct Work {
+    rows: Vec<Row>,
     w: Vec<f64>,
     dw: Vec<f64>,
     pi: Vec<f64>,
     pin: Vec<f64>,
-    ll: Vec<f64>,
-    lu: Vec<f64>,
-    tl: Vec<f64>,
-    tu: Vec<f64>,
-    s: Vec<f64>,
-    ls: Vec<f64>,
-    dll: Vec<f64>,
-    dlu: Vec<f64>,
-    dtl: Vec<f64>,
-    dtu: Vec<f64>,
-    ds: Vec<f64>,
-    dls: Vec<f64>,
-    z: Vec<f64>,
-    wsoft: Vec<f64>,
-    c: Vec<f64>,
-    gw: Vec<f64>,
-    rpl: Vec<f64>,
-    rpu: Vec<f64>,
-    rs: Vec<f64>,
-    rcl: Vec<f64>,
-    rcu: Vec<f64>,
-    rcs: Vec<f64>,
     fac: Vec<f64>,
-    tt: Vec<f64>,
     ell: Vec<f64>,
     r0: Vec<f64>,
     vu: Vec<f64>,
@@ -141,34 +147,12 @@ impl Work {
         let nw = nu + nx;
         let v = |n: usize| vec![0.0; n];
         Work {
+            rows: vec![Row::default(); ng],
             w: v(nw),
             dw: v(nw),
             pi: v(nx1),
             pin: v(nx1),
-            ll: v(ng),
-            lu: v(ng),
-            tl: v(ng),
-            tu: v(ng),
-            s: v(ng),
-            ls: v(ng),
-            dll: v(ng),
-            dlu: v(ng),
-            dtl: v(ng),
-            dtu: v(ng),
-            ds: v(ng),
-            dls: v(ng),
-            z: v(ng),
-            wsoft: v(ng),
-            c: v(ng),
-            gw: v(ng),
-            rpl: v(ng),
-            rpu: v(ng),
-            rs: v(ng),
-            rcl: v(ng),
-            rcu: v(ng),
-            rcs: v(ng),
             fac: v(nw * nw),
-            tt: v(nx1 * nw),
             ell: v(nw),
             r0: v(nw),
             vu: v(nu),
@@ -208,6 +192,10 @@ pub(crate) struct RiccatiIpm {
     settings: RiccatiSettings,
     /// Soft rows are relaxed (slacks active) when true.
     pub soft_on: bool,
+    /// Scratch `L' BA` of the factorisation (shared by the stages: a
+    /// smaller working set per stage, which matters once hundreds of
+    /// stages no longer fit in cache).
+    tt: Vec<f64>,
     ncomp: usize,
 }
 
@@ -224,11 +212,13 @@ impl RiccatiIpm {
             .iter()
             .map(|s| Work::new(s.nu, s.nx, s.nx1, s.ng))
             .collect();
+        let tt_len = ocp.stages.iter().map(|s| s.nx1 * s.nw()).max().unwrap_or(0);
         Ok(RiccatiIpm {
             ocp,
             work,
             settings,
             soft_on: false,
+            tt: vec![0.0; tt_len],
             ncomp: 0,
         })
     }
@@ -246,7 +236,7 @@ impl RiccatiIpm {
     /// The slack of soft row `i` of stage `k` (0 outside soft mode).
     pub fn slack(&self, k: usize, i: usize) -> f64 {
         if self.soft_on && self.ocp.stages[k].soft[i] {
-            self.work[k].s[i]
+            self.work[k].rows[i].s
         } else {
             0.0
         }
@@ -255,7 +245,7 @@ impl RiccatiIpm {
     /// Multipliers of the rows of stage `k`: `lu - ll` (positive at an
     /// active upper side).
     pub fn row_multiplier(&self, k: usize, i: usize) -> f64 {
-        self.work[k].lu[i] - self.work[k].ll[i]
+        self.work[k].rows[i].lu - self.work[k].rows[i].ll
     }
 
     /// The multipliers of the dynamics from stage `k` to `k + 1`.
@@ -316,7 +306,7 @@ impl RiccatiIpm {
             }
             for i in 0..st.ng {
                 let g = kernels::dot(&st.gt[i * nw..(i + 1) * nw], &wk.w);
-                wk.gw[i] = g;
+                wk.rows[i].gw = g;
                 let soft = soft_on && st.soft[i];
                 let s = if soft {
                     let mut viol = 0.0f64;
@@ -331,23 +321,23 @@ impl RiccatiIpm {
                 } else {
                     0.0
                 };
-                wk.s[i] = s;
-                wk.ls[i] = if soft { t0 / s } else { 0.0 };
+                wk.rows[i].s = s;
+                wk.rows[i].ls = if soft { t0 / s } else { 0.0 };
                 if has(st.lg[i]) {
-                    wk.tl[i] = (g - st.lg[i] + s).max(t0);
-                    wk.ll[i] = t0 / wk.tl[i];
+                    wk.rows[i].tl = (g - st.lg[i] + s).max(t0);
+                    wk.rows[i].ll = t0 / wk.rows[i].tl;
                     ncomp += 1;
                 } else {
-                    wk.tl[i] = 1.0;
-                    wk.ll[i] = 0.0;
+                    wk.rows[i].tl = 1.0;
+                    wk.rows[i].ll = 0.0;
                 }
                 if has(st.ug[i]) {
-                    wk.tu[i] = (st.ug[i] - g + s).max(t0);
-                    wk.lu[i] = t0 / wk.tu[i];
+                    wk.rows[i].tu = (st.ug[i] - g + s).max(t0);
+                    wk.rows[i].lu = t0 / wk.rows[i].tu;
                     ncomp += 1;
                 } else {
-                    wk.tu[i] = 1.0;
-                    wk.lu[i] = 0.0;
+                    wk.rows[i].tu = 1.0;
+                    wk.rows[i].lu = 0.0;
                 }
             }
         }
@@ -375,8 +365,8 @@ impl RiccatiIpm {
             }
             for i in 0..st.ng {
                 let g = kernels::dot(&st.gt[i * nw..(i + 1) * nw], &wk.w);
-                wk.gw[i] = g;
-                let d = wk.ll[i] - wk.lu[i];
+                wk.rows[i].gw = g;
+                let d = wk.rows[i].ll - wk.rows[i].lu;
                 if d != 0.0 {
                     kernels::axpy(-d, &st.gt[i * nw..(i + 1) * nw], &mut wk.r0);
                     let gmax = st.gt[i * nw..(i + 1) * nw]
@@ -385,29 +375,29 @@ impl RiccatiIpm {
                     r.dual_scale = r.dual_scale.max(d.abs() * gmax);
                 }
                 let soft = soft_on && st.soft[i];
-                let s = if soft { wk.s[i] } else { 0.0 };
+                let s = if soft { wk.rows[i].s } else { 0.0 };
                 if has(st.lg[i]) {
-                    wk.rpl[i] = g - st.lg[i] + s - wk.tl[i];
-                    r.ineq = r.ineq.max(wk.rpl[i].abs());
-                    comp += wk.ll[i] * wk.tl[i];
-                    r.lambda_max = r.lambda_max.max(wk.ll[i]);
+                    wk.rows[i].rpl = g - st.lg[i] + s - wk.rows[i].tl;
+                    r.ineq = r.ineq.max(wk.rows[i].rpl.abs());
+                    comp += wk.rows[i].ll * wk.rows[i].tl;
+                    r.lambda_max = r.lambda_max.max(wk.rows[i].ll);
                 } else {
-                    wk.rpl[i] = 0.0;
+                    wk.rows[i].rpl = 0.0;
                 }
                 if has(st.ug[i]) {
-                    wk.rpu[i] = st.ug[i] - g + s - wk.tu[i];
-                    r.ineq = r.ineq.max(wk.rpu[i].abs());
-                    comp += wk.lu[i] * wk.tu[i];
-                    r.lambda_max = r.lambda_max.max(wk.lu[i]);
+                    wk.rows[i].rpu = st.ug[i] - g + s - wk.rows[i].tu;
+                    r.ineq = r.ineq.max(wk.rows[i].rpu.abs());
+                    comp += wk.rows[i].lu * wk.rows[i].tu;
+                    r.lambda_max = r.lambda_max.max(wk.rows[i].lu);
                 } else {
-                    wk.rpu[i] = 0.0;
+                    wk.rows[i].rpu = 0.0;
                 }
                 if soft {
-                    wk.rs[i] = st.rho[i] + st.wq[i] * s - wk.ll[i] - wk.lu[i] - wk.ls[i];
-                    r.stat = r.stat.max(wk.rs[i].abs());
-                    comp += wk.ls[i] * s;
+                    wk.rows[i].rs = st.rho[i] + st.wq[i] * s - wk.rows[i].ll - wk.rows[i].lu - wk.rows[i].ls;
+                    r.stat = r.stat.max(wk.rows[i].rs.abs());
+                    comp += wk.rows[i].ls * s;
                 } else {
-                    wk.rs[i] = 0.0;
+                    wk.rows[i].rs = 0.0;
                 }
             }
             // Stationarity with the dynamics multipliers:
@@ -462,23 +452,23 @@ impl RiccatiIpm {
             let wk = &mut self.work[k];
             for i in 0..st.ng {
                 let zl = if has(st.lg[i]) {
-                    wk.ll[i] / wk.tl[i]
+                    wk.rows[i].ll / wk.rows[i].tl
                 } else {
                     0.0
                 };
                 let zu = if has(st.ug[i]) {
-                    wk.lu[i] / wk.tu[i]
+                    wk.rows[i].lu / wk.rows[i].tu
                 } else {
                     0.0
                 };
                 if soft_on && st.soft[i] {
-                    let ws = st.wq[i] + zl + zu + wk.ls[i] / wk.s[i];
-                    wk.wsoft[i] = ws;
-                    wk.z[i] = zl + zu - (zl - zu) * (zl - zu) / ws;
+                    let ws = st.wq[i] + zl + zu + wk.rows[i].ls / wk.rows[i].s;
+                    wk.rows[i].wsoft = ws;
+                    wk.rows[i].z = zl + zu - (zl - zu) * (zl - zu) / ws;
                 } else {
-                    wk.z[i] = zl + zu;
+                    wk.rows[i].z = zl + zu;
                 }
-                zmax = zmax.max(wk.z[i]);
+                zmax = zmax.max(wk.rows[i].z);
             }
         }
         zmax
@@ -494,7 +484,7 @@ impl RiccatiIpm {
             let wk = &mut head[k];
             wk.fac.copy_from_slice(&st.hess);
             for i in 0..st.ng {
-                let z = wk.z[i];
+                let z = wk.rows[i].z;
                 if z == 0.0 {
                     continue;
                 }
@@ -513,8 +503,9 @@ impl RiccatiIpm {
                 let next = &tail[0];
                 let nst = &self.ocp.stages[k + 1];
                 let nw1 = nst.nw();
-                kernels::lt_times(&next.fac, nw1, nst.nu, nx1, &st.ba, nw, &mut wk.tt);
-                kernels::syrk_lower_add(&wk.tt, nx1, nw, &mut wk.fac);
+                let tt = &mut self.tt[..nx1 * nw];
+                kernels::lt_times(&next.fac, nw1, nst.nu, nx1, &st.ba, nw, tt);
+                kernels::syrk_lower_add(tt, nx1, nw, &mut wk.fac);
             }
             match kernels::chol_lower(&mut wk.fac, nw, nu) {
                 Chol::Ok => {}
@@ -612,7 +603,7 @@ impl RiccatiIpm {
             let rho = &mut wk.ell;
             kernels::gemv_n(&st.hess, nw, nw, &wk.dw, 1.0, rho);
             for i in 0..st.ng {
-                let z = wk.z[i];
+                let z = wk.rows[i].z;
                 if z != 0.0 {
                     let g = &st.gt[i * nw..(i + 1) * nw];
                     let zg = z * kernels::dot(g, &wk.dw);
@@ -662,51 +653,51 @@ impl RiccatiIpm {
             for i in 0..st.ng {
                 let (add_l, add_u, add_s) = match corrector {
                     Some(sm) => (
-                        wk.dll[i] * wk.dtl[i] - sm,
-                        wk.dlu[i] * wk.dtu[i] - sm,
-                        wk.dls[i] * wk.ds[i] - sm,
+                        wk.rows[i].dll * wk.rows[i].dtl - sm,
+                        wk.rows[i].dlu * wk.rows[i].dtu - sm,
+                        wk.rows[i].dls * wk.rows[i].ds - sm,
                     ),
                     None => (0.0, 0.0, 0.0),
                 };
-                wk.rcl[i] = if has(st.lg[i]) {
-                    wk.ll[i] * wk.tl[i] + add_l
+                wk.rows[i].rcl = if has(st.lg[i]) {
+                    wk.rows[i].ll * wk.rows[i].tl + add_l
                 } else {
                     0.0
                 };
-                wk.rcu[i] = if has(st.ug[i]) {
-                    wk.lu[i] * wk.tu[i] + add_u
+                wk.rows[i].rcu = if has(st.ug[i]) {
+                    wk.rows[i].lu * wk.rows[i].tu + add_u
                 } else {
                     0.0
                 };
-                wk.rcs[i] = if soft_on && st.soft[i] {
-                    wk.ls[i] * wk.s[i] + add_s
+                wk.rows[i].rcs = if soft_on && st.soft[i] {
+                    wk.rows[i].ls * wk.rows[i].s + add_s
                 } else {
                     0.0
                 };
                 let (el, zl) = if has(st.lg[i]) {
                     (
-                        (wk.rcl[i] + wk.ll[i] * wk.rpl[i]) / wk.tl[i],
-                        wk.ll[i] / wk.tl[i],
+                        (wk.rows[i].rcl + wk.rows[i].ll * wk.rows[i].rpl) / wk.rows[i].tl,
+                        wk.rows[i].ll / wk.rows[i].tl,
                     )
                 } else {
                     (0.0, 0.0)
                 };
                 let (eu, zu) = if has(st.ug[i]) {
                     (
-                        (wk.rcu[i] + wk.lu[i] * wk.rpu[i]) / wk.tu[i],
-                        wk.lu[i] / wk.tu[i],
+                        (wk.rows[i].rcu + wk.rows[i].lu * wk.rows[i].rpu) / wk.rows[i].tu,
+                        wk.rows[i].lu / wk.rows[i].tu,
                     )
                 } else {
                     (0.0, 0.0)
                 };
                 let c = if soft_on && st.soft[i] {
-                    let es = wk.rcs[i] / wk.s[i];
-                    let rr = wk.rs[i] + el + eu + es;
-                    (zl - zu) * rr / wk.wsoft[i] - el + eu
+                    let es = wk.rows[i].rcs / wk.rows[i].s;
+                    let rr = wk.rows[i].rs + el + eu + es;
+                    (zl - zu) * rr / wk.rows[i].wsoft - el + eu
                 } else {
                     -el + eu
                 };
-                wk.c[i] = c;
+                wk.rows[i].c = c;
                 if c != 0.0 {
                     kernels::axpy(-c, &st.gt[i * nw..(i + 1) * nw], &mut wk.ell);
                 }
@@ -733,57 +724,57 @@ impl RiccatiIpm {
                 let soft = soft_on && st.soft[i];
                 let ds = if soft {
                     let zl = if has(st.lg[i]) {
-                        wk.ll[i] / wk.tl[i]
+                        wk.rows[i].ll / wk.rows[i].tl
                     } else {
                         0.0
                     };
                     let zu = if has(st.ug[i]) {
-                        wk.lu[i] / wk.tu[i]
+                        wk.rows[i].lu / wk.rows[i].tu
                     } else {
                         0.0
                     };
                     let el = if has(st.lg[i]) {
-                        (wk.rcl[i] + wk.ll[i] * wk.rpl[i]) / wk.tl[i]
+                        (wk.rows[i].rcl + wk.rows[i].ll * wk.rows[i].rpl) / wk.rows[i].tl
                     } else {
                         0.0
                     };
                     let eu = if has(st.ug[i]) {
-                        (wk.rcu[i] + wk.lu[i] * wk.rpu[i]) / wk.tu[i]
+                        (wk.rows[i].rcu + wk.rows[i].lu * wk.rows[i].rpu) / wk.rows[i].tu
                     } else {
                         0.0
                     };
-                    let es = wk.rcs[i] / wk.s[i];
-                    -(wk.rs[i] + el + eu + es + (zl - zu) * dg) / wk.wsoft[i]
+                    let es = wk.rows[i].rcs / wk.rows[i].s;
+                    -(wk.rows[i].rs + el + eu + es + (zl - zu) * dg) / wk.rows[i].wsoft
                 } else {
                     0.0
                 };
-                wk.ds[i] = ds;
+                wk.rows[i].ds = ds;
                 if has(st.lg[i]) {
-                    let dt = dg + ds + wk.rpl[i];
-                    wk.dtl[i] = dt;
-                    wk.dll[i] = -(wk.rcl[i] + wk.ll[i] * dt) / wk.tl[i];
-                    ratio(wk.tl[i], dt, &mut alpha);
-                    ratio(wk.ll[i], wk.dll[i], &mut alpha);
+                    let dt = dg + ds + wk.rows[i].rpl;
+                    wk.rows[i].dtl = dt;
+                    wk.rows[i].dll = -(wk.rows[i].rcl + wk.rows[i].ll * dt) / wk.rows[i].tl;
+                    ratio(wk.rows[i].tl, dt, &mut alpha);
+                    ratio(wk.rows[i].ll, wk.rows[i].dll, &mut alpha);
                 } else {
-                    wk.dtl[i] = 0.0;
-                    wk.dll[i] = 0.0;
+                    wk.rows[i].dtl = 0.0;
+                    wk.rows[i].dll = 0.0;
                 }
                 if has(st.ug[i]) {
-                    let dt = -dg + ds + wk.rpu[i];
-                    wk.dtu[i] = dt;
-                    wk.dlu[i] = -(wk.rcu[i] + wk.lu[i] * dt) / wk.tu[i];
-                    ratio(wk.tu[i], dt, &mut alpha);
-                    ratio(wk.lu[i], wk.dlu[i], &mut alpha);
+                    let dt = -dg + ds + wk.rows[i].rpu;
+                    wk.rows[i].dtu = dt;
+                    wk.rows[i].dlu = -(wk.rows[i].rcu + wk.rows[i].lu * dt) / wk.rows[i].tu;
+                    ratio(wk.rows[i].tu, dt, &mut alpha);
+                    ratio(wk.rows[i].lu, wk.rows[i].dlu, &mut alpha);
                 } else {
-                    wk.dtu[i] = 0.0;
-                    wk.dlu[i] = 0.0;
+                    wk.rows[i].dtu = 0.0;
+                    wk.rows[i].dlu = 0.0;
                 }
                 if soft {
-                    wk.dls[i] = -(wk.rcs[i] + wk.ls[i] * ds) / wk.s[i];
-                    ratio(wk.s[i], ds, &mut alpha);
-                    ratio(wk.ls[i], wk.dls[i], &mut alpha);
+                    wk.rows[i].dls = -(wk.rows[i].rcs + wk.rows[i].ls * ds) / wk.rows[i].s;
+                    ratio(wk.rows[i].s, ds, &mut alpha);
+                    ratio(wk.rows[i].ls, wk.rows[i].dls, &mut alpha);
                 } else {
-                    wk.dls[i] = 0.0;
+                    wk.rows[i].dls = 0.0;
                 }
             }
         }
@@ -800,13 +791,13 @@ impl RiccatiIpm {
             let st = &self.ocp.stages[k];
             for i in 0..st.ng {
                 if has(st.lg[i]) {
-                    sum += (wk.ll[i] + alpha * wk.dll[i]) * (wk.tl[i] + alpha * wk.dtl[i]);
+                    sum += (wk.rows[i].ll + alpha * wk.rows[i].dll) * (wk.rows[i].tl + alpha * wk.rows[i].dtl);
                 }
                 if has(st.ug[i]) {
-                    sum += (wk.lu[i] + alpha * wk.dlu[i]) * (wk.tu[i] + alpha * wk.dtu[i]);
+                    sum += (wk.rows[i].lu + alpha * wk.rows[i].dlu) * (wk.rows[i].tu + alpha * wk.rows[i].dtu);
                 }
                 if self.is_soft(k, i) {
-                    sum += (wk.ls[i] + alpha * wk.dls[i]) * (wk.s[i] + alpha * wk.ds[i]);
+                    sum += (wk.rows[i].ls + alpha * wk.rows[i].dls) * (wk.rows[i].s + alpha * wk.rows[i].ds);
                 }
             }
         }
@@ -824,16 +815,16 @@ impl RiccatiIpm {
             }
             for i in 0..st.ng {
                 if has(st.lg[i]) {
-                    wk.tl[i] += alpha * wk.dtl[i];
-                    wk.ll[i] += alpha * wk.dll[i];
+                    wk.rows[i].tl += alpha * wk.rows[i].dtl;
+                    wk.rows[i].ll += alpha * wk.rows[i].dll;
                 }
                 if has(st.ug[i]) {
-                    wk.tu[i] += alpha * wk.dtu[i];
-                    wk.lu[i] += alpha * wk.dlu[i];
+                    wk.rows[i].tu += alpha * wk.rows[i].dtu;
+                    wk.rows[i].lu += alpha * wk.rows[i].dlu;
                 }
                 if soft_on && st.soft[i] {
-                    wk.s[i] += alpha * wk.ds[i];
-                    wk.ls[i] += alpha * wk.dls[i];
+                    wk.rows[i].s += alpha * wk.rows[i].ds;
+                    wk.rows[i].ls += alpha * wk.rows[i].dls;
                 }
             }
         }
@@ -851,7 +842,7 @@ impl RiccatiIpm {
             }
             for i in 0..st.ng {
                 if self.is_soft(k, i) {
-                    let s = wk.s[i];
+                    let s = wk.rows[i].s;
                     obj += st.rho[i] * s + 0.5 * st.wq[i] * s * s;
                 }
             }
@@ -914,21 +905,21 @@ impl RiccatiIpm {
                 wk.tmp[j] = v;
             }
             for i in 0..st.ng {
-                let d = wk.ll[i] - wk.lu[i];
+                let d = wk.rows[i].ll - wk.rows[i].lu;
                 if d != 0.0 {
                     kernels::axpy(-d, &st.gt[i * nw..(i + 1) * nw], &mut wk.tmp[..nw]);
                 }
                 if has(st.lg[i]) {
-                    phi0 += wk.ll[i] * st.lg[i];
+                    phi0 += wk.rows[i].ll * st.lg[i];
                 }
                 if has(st.ug[i]) {
-                    phi0 -= wk.lu[i] * st.ug[i];
+                    phi0 -= wk.rows[i].lu * st.ug[i];
                 }
                 if soft_on && st.soft[i] {
                     // The slack s >= 0 is a variable too: its coefficient in
                     // c is -(ll + lu + ls), which a certificate needs at 0.
-                    cmax = cmax.max(wk.ll[i] + wk.lu[i]);
-                    wsize += wk.s[i];
+                    cmax = cmax.max(wk.rows[i].ll + wk.rows[i].lu);
+                    wsize += wk.rows[i].s;
                 }
             }
             for j in 0..nx1 {
