@@ -393,7 +393,8 @@ impl RiccatiIpm {
                     wk.rows[i].rpu = 0.0;
                 }
                 if soft {
-                    wk.rows[i].rs = st.rho[i] + st.wq[i] * s - wk.rows[i].ll - wk.rows[i].lu - wk.rows[i].ls;
+                    wk.rows[i].rs =
+                        st.rho[i] + st.wq[i] * s - wk.rows[i].ll - wk.rows[i].lu - wk.rows[i].ls;
                     r.stat = r.stat.max(wk.rows[i].rs.abs());
                     comp += wk.rows[i].ls * s;
                 } else {
@@ -791,13 +792,16 @@ impl RiccatiIpm {
             let st = &self.ocp.stages[k];
             for i in 0..st.ng {
                 if has(st.lg[i]) {
-                    sum += (wk.rows[i].ll + alpha * wk.rows[i].dll) * (wk.rows[i].tl + alpha * wk.rows[i].dtl);
+                    sum += (wk.rows[i].ll + alpha * wk.rows[i].dll)
+                        * (wk.rows[i].tl + alpha * wk.rows[i].dtl);
                 }
                 if has(st.ug[i]) {
-                    sum += (wk.rows[i].lu + alpha * wk.rows[i].dlu) * (wk.rows[i].tu + alpha * wk.rows[i].dtu);
+                    sum += (wk.rows[i].lu + alpha * wk.rows[i].dlu)
+                        * (wk.rows[i].tu + alpha * wk.rows[i].dtu);
                 }
                 if self.is_soft(k, i) {
-                    sum += (wk.rows[i].ls + alpha * wk.rows[i].dls) * (wk.rows[i].s + alpha * wk.rows[i].ds);
+                    sum += (wk.rows[i].ls + alpha * wk.rows[i].dls)
+                        * (wk.rows[i].s + alpha * wk.rows[i].ds);
                 }
             }
         }
