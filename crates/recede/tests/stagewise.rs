@@ -179,7 +179,7 @@ fn sparse_qp(p: &StagewiseProblem, s: &Step) -> QpProblem {
 /// bounds on `u` (n entries, zero on states), then rows.
 fn sparse_multipliers(p: &StagewiseProblem, s: &StagewiseSolver, qp: &QpProblem) -> Vec<f64> {
     let (l, m) = (p.horizon, p.control_horizon);
-    let (nx, nu, ny) = p.sizes();
+    let (_, nu, ny) = p.sizes();
     let n = qp.n();
     let mut y = vec![0.0; n];
     let mut buf = vec![0.0; nu.max(ny)];
@@ -219,7 +219,6 @@ fn sparse_multipliers(p: &StagewiseProblem, s: &StagewiseSolver, qp: &QpProblem)
         }
     }
     assert_eq!(y.len(), n + qp.m(), "multiplier count");
-    let _ = nx;
     y
 }
 
@@ -396,7 +395,7 @@ fn random_problems_match_clarabel_on_the_sparse_qp() {
     let mut active_total = 0;
     for seed in 0..60u64 {
         let (p, s) = random_problem(seed);
-        let (l, m) = (p.horizon, p.control_horizon);
+        let m = p.control_horizon;
         let (nx, nu, _) = p.sizes();
         let qp = sparse_qp(&p, &s);
         let (st, x_ref, obj_ref) = clarabel(&qp);
@@ -445,7 +444,6 @@ fn random_problems_match_clarabel_on_the_sparse_qp() {
         active_total += (0..m * nu)
             .filter(|&i| (vv[i] - qp.lb[i]).abs() < 1e-7 || (vv[i] - qp.ub[i]).abs() < 1e-7)
             .count();
-        let _ = l;
     }
     assert!(active_total > 100, "only {active_total} active limits");
 }

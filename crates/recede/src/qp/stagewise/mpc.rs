@@ -564,7 +564,6 @@ impl StagewiseSolver {
                 }
             }
         }
-        let _ = nx1;
         self.write_affine(k);
     }
 
@@ -770,7 +769,7 @@ impl StagewiseSolver {
 
     /// Writes the per-step linear terms and row bounds into the stages.
     fn load(&mut self) {
-        let (l, m, nx, nu, ny) = (self.l, self.m, self.nx, self.nu, self.ny);
+        let (l, nx, nu, ny) = (self.l, self.nx, self.nu, self.ny);
         // Output constants: e_k, plus C_0 x_0 at stage 0.
         self.yconst.copy_from_slice(&self.offset);
         for r in 0..ny {
@@ -827,7 +826,6 @@ impl StagewiseSolver {
                 st.ug[r] = self.y_hi[k * ny + j] - c;
                 r += 1;
             }
-            let _ = m;
         }
     }
 
