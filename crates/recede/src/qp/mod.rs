@@ -22,6 +22,7 @@ mod kkt;
 #[cfg(feature = "osqp")]
 pub mod osqp;
 pub mod soft;
+pub mod stagewise;
 mod view;
 
 pub use backend::{make_solver, Backend};
