@@ -3,6 +3,7 @@
 //! 9) with its wind profiles and LIDAR wind sensor.
 #![deny(missing_docs)]
 
+pub mod cstr;
 pub mod error;
 pub mod helicopter;
 pub mod lidar;

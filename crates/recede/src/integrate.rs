@@ -15,14 +15,25 @@
 //! dispatches with a `match`. Every integrator allocates its workspace in
 //! `new(nx)` and never allocates in `step`.
 //!
+//! For stiff models (beyond the thesis) there are two L-stable implicit
+//! methods solved by Newton's method with a numerical Jacobian,
+//! [`ImplicitEuler`] (order 1) and [`Radau2`] (two-stage Radau IIA, order 3);
+//! second-order models use them through their first-order form
+//! ([`ImplicitSecondOrder`]). [`Dopri45`] is an adaptive Dormand-Prince 5(4)
+//! [`Integrator`] for plant simulators.
+//!
 //! [`solve_reference`] is an adaptive Dormand-Prince 5(4) solver (the thesis
 //! uses MATLAB's `ode45`) that lands exactly on requested output times.
 
+mod adaptive;
 mod first_order;
+mod implicit;
 mod reference;
 mod second_order;
 
+pub use adaptive::Dopri45;
 pub use first_order::{AnyIntegrator, Euler, Pc4, Rk4};
+pub use implicit::{ImplicitEuler, ImplicitSecondOrder, NewtonSettings, Radau2};
 pub use reference::{solve_reference, ReferenceSettings};
 pub use second_order::{
     AnySecondOrder, Euler2, FirstOrderForm, Pc4Second, Rk4Nystrom, SecondOrder,
@@ -64,8 +75,9 @@ pub trait Integrator {
     ) -> Result<()>;
 }
 
-/// The fixed-step methods, by name: `"euler"`, `"rk4"`, `"pc4"` (serde and
-/// [`FromStr`], case-insensitive). The default is `Rk4`.
+/// The fixed-step methods, by name: `"euler"`, `"rk4"`, `"pc4"`,
+/// `"implicit_euler"`, `"radau2"` (serde and [`FromStr`], case-insensitive;
+/// `FromStr` also takes `-` for `_`). The default is `Rk4`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum IntegratorKind {
@@ -77,13 +89,21 @@ pub enum IntegratorKind {
     /// Adams-Bashforth-Moulton PECE (7.12-7.13); [`Pc4Second`] for
     /// second-order models.
     Pc4,
+    /// Implicit Euler ([`ImplicitEuler`], beyond the thesis): order 1,
+    /// L-stable; second-order models through [`ImplicitSecondOrder`].
+    #[serde(rename = "implicit_euler")]
+    ImplicitEuler,
+    /// Two-stage Radau IIA ([`Radau2`], beyond the thesis): order 3,
+    /// L-stable; second-order models through [`ImplicitSecondOrder`].
+    Radau2,
 }
 
 impl IntegratorKind {
     /// The order of the method.
     pub fn order(self) -> usize {
         match self {
-            IntegratorKind::Euler => 1,
+            IntegratorKind::Euler | IntegratorKind::ImplicitEuler => 1,
+            IntegratorKind::Radau2 => 3,
             IntegratorKind::Rk4 | IntegratorKind::Pc4 => 4,
         }
     }
@@ -100,6 +120,8 @@ impl IntegratorKind {
             IntegratorKind::Euler => AnyIntegrator::Euler(Euler::new(nx)),
             IntegratorKind::Rk4 => AnyIntegrator::Rk4(Rk4::new(nx)),
             IntegratorKind::Pc4 => AnyIntegrator::Pc4(Pc4::new(nx)),
+            IntegratorKind::ImplicitEuler => AnyIntegrator::ImplicitEuler(ImplicitEuler::new(nx)),
+            IntegratorKind::Radau2 => AnyIntegrator::Radau2(Radau2::new(nx)),
         }
     }
 
@@ -115,6 +137,9 @@ impl IntegratorKind {
             IntegratorKind::Euler => AnySecondOrder::Euler2(Euler2::new(nq)),
             IntegratorKind::Rk4 => AnySecondOrder::Rk4Nystrom(Rk4Nystrom::new(nq)),
             IntegratorKind::Pc4 => AnySecondOrder::Pc4Second(Pc4Second::new(nq)),
+            IntegratorKind::ImplicitEuler | IntegratorKind::Radau2 => {
+                AnySecondOrder::Implicit(ImplicitSecondOrder::new(self.build(2 * nq), nq))
+            }
         }
     }
 }
@@ -125,6 +150,8 @@ impl fmt::Display for IntegratorKind {
             IntegratorKind::Euler => "euler",
             IntegratorKind::Rk4 => "rk4",
             IntegratorKind::Pc4 => "pc4",
+            IntegratorKind::ImplicitEuler => "implicit_euler",
+            IntegratorKind::Radau2 => "radau2",
         })
     }
 }
@@ -133,13 +160,17 @@ impl FromStr for IntegratorKind {
     type Err = MpcError;
 
     fn from_str(s: &str) -> Result<Self> {
-        match s.trim().to_ascii_lowercase().as_str() {
+        match s.trim().to_ascii_lowercase().replace('-', "_").as_str() {
             "euler" => Ok(IntegratorKind::Euler),
             "rk4" => Ok(IntegratorKind::Rk4),
             "pc4" => Ok(IntegratorKind::Pc4),
+            "implicit_euler" => Ok(IntegratorKind::ImplicitEuler),
+            "radau2" => Ok(IntegratorKind::Radau2),
             _ => Err(MpcError::setting(
                 "integrator",
-                format!("unknown integrator {s:?}; expected euler, rk4 or pc4"),
+                format!(
+                    "unknown integrator {s:?}; expected euler, rk4, pc4, implicit_euler or radau2"
+                ),
             )),
         }
     }
@@ -228,3 +259,5 @@ fn continues(last: Option<(f64, f64)>, t: f64, dt: f64, x_end: &[f64], x: &[f64]
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod stiff_tests;

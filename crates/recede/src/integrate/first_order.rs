@@ -1,6 +1,6 @@
 //! First-order methods: Euler (7.6), RK4 (7.7-7.11), PC4 (7.12-7.13).
 
-use super::{axpy, check_step, continues, Integrator};
+use super::{axpy, check_step, continues, ImplicitEuler, Integrator, Radau2};
 use crate::error::Result;
 use crate::model::Dynamics;
 
@@ -233,6 +233,10 @@ pub enum AnyIntegrator {
     Rk4(Rk4),
     /// [`Pc4`].
     Pc4(Pc4),
+    /// [`ImplicitEuler`].
+    ImplicitEuler(ImplicitEuler),
+    /// [`Radau2`].
+    Radau2(Radau2),
 }
 
 impl Integrator for AnyIntegrator {
@@ -241,6 +245,8 @@ impl Integrator for AnyIntegrator {
             AnyIntegrator::Euler(i) => i.nx(),
             AnyIntegrator::Rk4(i) => i.nx(),
             AnyIntegrator::Pc4(i) => i.nx(),
+            AnyIntegrator::ImplicitEuler(i) => i.nx(),
+            AnyIntegrator::Radau2(i) => i.nx(),
         }
     }
     fn order(&self) -> usize {
@@ -248,6 +254,8 @@ impl Integrator for AnyIntegrator {
             AnyIntegrator::Euler(i) => i.order(),
             AnyIntegrator::Rk4(i) => i.order(),
             AnyIntegrator::Pc4(i) => i.order(),
+            AnyIntegrator::ImplicitEuler(i) => i.order(),
+            AnyIntegrator::Radau2(i) => i.order(),
         }
     }
     fn reset(&mut self) {
@@ -255,6 +263,8 @@ impl Integrator for AnyIntegrator {
             AnyIntegrator::Euler(i) => i.reset(),
             AnyIntegrator::Rk4(i) => i.reset(),
             AnyIntegrator::Pc4(i) => i.reset(),
+            AnyIntegrator::ImplicitEuler(i) => i.reset(),
+            AnyIntegrator::Radau2(i) => i.reset(),
         }
     }
     fn step<D: Dynamics + ?Sized>(
@@ -270,6 +280,8 @@ impl Integrator for AnyIntegrator {
             AnyIntegrator::Euler(i) => i.step(model, t, dt, x, u, v),
             AnyIntegrator::Rk4(i) => i.step(model, t, dt, x, u, v),
             AnyIntegrator::Pc4(i) => i.step(model, t, dt, x, u, v),
+            AnyIntegrator::ImplicitEuler(i) => i.step(model, t, dt, x, u, v),
+            AnyIntegrator::Radau2(i) => i.step(model, t, dt, x, u, v),
         }
     }
 }

@@ -71,8 +71,8 @@ impl ReferenceSettings {
 }
 
 // Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner, Solving ODEs I, II.5).
-const C: [f64; 7] = [0.0, 0.2, 0.3, 0.8, 8.0 / 9.0, 1.0, 1.0];
-const A: [[f64; 6]; 7] = [
+pub(super) const C: [f64; 7] = [0.0, 0.2, 0.3, 0.8, 8.0 / 9.0, 1.0, 1.0];
+pub(super) const A: [[f64; 6]; 7] = [
     [0.0; 6],
     [0.2, 0.0, 0.0, 0.0, 0.0, 0.0],
     [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
@@ -103,7 +103,7 @@ const A: [[f64; 6]; 7] = [
     ],
 ];
 /// Fifth-order weights minus the embedded fourth-order weights.
-const E: [f64; 7] = [
+pub(super) const E: [f64; 7] = [
     71.0 / 57600.0,
     0.0,
     -71.0 / 16695.0,

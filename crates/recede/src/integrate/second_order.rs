@@ -2,7 +2,7 @@
 //! two-stage Euler (7.61-7.62), two-stage PC4 (7.63-7.66), RK4 Nystrom
 //! (7.67-7.72).
 
-use super::{check_dt, check_lens, continues};
+use super::{check_dt, check_lens, continues, ImplicitSecondOrder};
 use crate::error::{MpcError, Result};
 use crate::model::Dynamics;
 
@@ -388,6 +388,8 @@ pub enum AnySecondOrder {
     Rk4Nystrom(Rk4Nystrom),
     /// [`Pc4Second`].
     Pc4Second(Pc4Second),
+    /// An implicit first-order method on the first-order form.
+    Implicit(ImplicitSecondOrder),
 }
 
 impl SecondOrderIntegrator for AnySecondOrder {
@@ -396,6 +398,7 @@ impl SecondOrderIntegrator for AnySecondOrder {
             AnySecondOrder::Euler2(i) => i.nq(),
             AnySecondOrder::Rk4Nystrom(i) => i.nq(),
             AnySecondOrder::Pc4Second(i) => i.nq(),
+            AnySecondOrder::Implicit(i) => i.nq(),
         }
     }
     fn order(&self) -> usize {
@@ -403,6 +406,7 @@ impl SecondOrderIntegrator for AnySecondOrder {
             AnySecondOrder::Euler2(i) => i.order(),
             AnySecondOrder::Rk4Nystrom(i) => i.order(),
             AnySecondOrder::Pc4Second(i) => i.order(),
+            AnySecondOrder::Implicit(i) => i.order(),
         }
     }
     fn reset(&mut self) {
@@ -410,6 +414,7 @@ impl SecondOrderIntegrator for AnySecondOrder {
             AnySecondOrder::Euler2(i) => i.reset(),
             AnySecondOrder::Rk4Nystrom(i) => i.reset(),
             AnySecondOrder::Pc4Second(i) => i.reset(),
+            AnySecondOrder::Implicit(i) => i.reset(),
         }
     }
     fn step<S: SecondOrder + ?Sized>(
@@ -426,6 +431,7 @@ impl SecondOrderIntegrator for AnySecondOrder {
             AnySecondOrder::Euler2(i) => i.step(model, t, dt, q, qdot, u, v),
             AnySecondOrder::Rk4Nystrom(i) => i.step(model, t, dt, q, qdot, u, v),
             AnySecondOrder::Pc4Second(i) => i.step(model, t, dt, q, qdot, u, v),
+            AnySecondOrder::Implicit(i) => i.step(model, t, dt, q, qdot, u, v),
         }
     }
 }
