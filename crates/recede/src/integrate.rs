@@ -25,6 +25,50 @@
 //! [`solve_reference`] is an adaptive Dormand-Prince 5(4) solver (the thesis
 //! uses MATLAB's `ode45`) that lands exactly on requested output times.
 
+/// `Clone` for a workspace struct whose `clone_from` copies field by field
+/// into the existing buffers: restoring a saved integrator state (a
+/// perturbed trajectory restarted from the nominal) does not allocate.
+macro_rules! clone_in_place {
+    ($t:ident { $($f:ident),* $(,)? }) => {
+        impl Clone for $t {
+            fn clone(&self) -> Self {
+                $t { $($f: self.$f.clone()),* }
+            }
+            fn clone_from(&mut self, o: &Self) {
+                $(self.$f.clone_from(&o.$f);)*
+            }
+        }
+    };
+}
+pub(crate) use clone_in_place;
+
+/// `Clone` for an enum of workspaces: `clone_from` between equal variants
+/// copies in place (no allocation), otherwise it clones.
+macro_rules! clone_enum_in_place {
+    ($t:ident { $($v:ident),* $(,)? }) => {
+        impl Clone for $t {
+            fn clone(&self) -> Self {
+                match self {
+                    $($t::$v(i) => $t::$v(i.clone()),)*
+                }
+            }
+            fn clone_from(&mut self, o: &Self) {
+                let same = match (&mut *self, o) {
+                    $(($t::$v(a), $t::$v(b)) => {
+                        a.clone_from(b);
+                        true
+                    })*
+                    #[allow(unreachable_patterns)]
+                    _ => false,
+                };
+                if !same {
+                    *self = o.clone();
+                }
+            }
+        }
+    };
+}
+
 mod adaptive;
 mod first_order;
 mod implicit;

@@ -5,7 +5,7 @@ use crate::error::Result;
 use crate::model::Dynamics;
 
 /// Forward Euler (7.6): `x(k+1) = x(k) + dt f(x(k), u(k), v(k), t_k)`; order 1.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Euler {
     dx: Vec<f64>,
 }
@@ -52,7 +52,7 @@ impl Integrator for Euler {
 /// `x(k+1) = x(k) + dt/6 (K1 + 2K2 + 2K3 + K4)` with `K1 = f(x, t)`,
 /// `K2 = f(x + dt/2 K1, t + dt/2)`, `K3 = f(x + dt/2 K2, t + dt/2)`,
 /// `K4 = f(x + dt K3, t + dt)`; order 4.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Rk4 {
     k: [Vec<f64>; 4],
     tmp: Vec<f64>,
@@ -134,7 +134,7 @@ impl Integrator for Rk4 {
 /// (next step RK4) unless the call continues the last one: same `dt` (to a
 /// relative 1e-12), `t` where the last step ended (to 1e-9·dt) and `x`
 /// exactly the state it returned. [`Integrator::reset`] restarts explicitly.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Pc4 {
     /// `f(k), f(k-1), f(k-2), f(k-3)`.
     hist: [Vec<f64>; 4],
@@ -225,7 +225,7 @@ impl Integrator for Pc4 {
 
 /// A first-order method chosen at run time (from an
 /// [`IntegratorKind`](super::IntegratorKind)), dispatched statically.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub enum AnyIntegrator {
     /// [`Euler`].
     Euler(Euler),
@@ -285,3 +285,8 @@ impl Integrator for AnyIntegrator {
         }
     }
 }
+
+clone_in_place!(Euler { dx });
+clone_in_place!(Rk4 { k, tmp });
+clone_in_place!(Pc4 { hist, count, rk4, pred, fpred, last, x_end });
+clone_enum_in_place!(AnyIntegrator { Euler, Rk4, Pc4, ImplicitEuler, Radau2 });

@@ -20,7 +20,10 @@
 //! - [`Radau2`]: `s = 2`, `c = (1/3, 1)`, `A = [[5/12, -1/12], [3/4, 1/4]]`,
 //!   order 3 (`2s - 1`), L-stable (Hairer & Wanner, Solving ODEs II, IV.5).
 
-use super::{check_step, AnyIntegrator, FirstOrderForm, Integrator, SecondOrder, SecondOrderIntegrator};
+use super::{
+    check_step, AnyIntegrator, FirstOrderForm, Integrator, SecondOrder,
+    SecondOrderIntegrator,
+};
 use crate::error::{MpcError, Result};
 use crate::model::Dynamics;
 use serde::{Deserialize, Serialize};
@@ -95,7 +98,7 @@ const RADAU_IIA_2: Tableau = Tableau {
 };
 
 /// The Newton workspace of a stiffly accurate implicit Runge-Kutta method.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 struct Stages {
     tab: Tableau,
     newton: NewtonSettings,
@@ -317,8 +320,17 @@ fn lu_solve(a: &mut [f64], piv: &mut [usize], b: &mut [f64], n: usize) -> bool {
 macro_rules! implicit_method {
     ($(#[$doc:meta])* $name:ident, $tab:expr, $example:literal) => {
         $(#[$doc])*
-        #[derive(Debug, Clone, PartialEq)]
+        #[derive(Debug, PartialEq)]
         pub struct $name(Stages);
+
+        impl Clone for $name {
+            fn clone(&self) -> Self {
+                $name(self.0.clone())
+            }
+            fn clone_from(&mut self, o: &Self) {
+                self.0.clone_from(&o.0);
+            }
+        }
 
         impl $name {
             /// Allocates the workspace for `nx` states with the default
@@ -390,7 +402,7 @@ implicit_method!(
 
 /// A first-order method (meant for [`ImplicitEuler`] and [`Radau2`]) applied
 /// to a [`SecondOrder`] model through its [`FirstOrderForm`] `x = [q; qdot]`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct ImplicitSecondOrder {
     integ: AnyIntegrator,
     x: Vec<f64>,
@@ -449,3 +461,6 @@ impl SecondOrderIntegrator for ImplicitSecondOrder {
         Ok(())
     }
 }
+
+clone_in_place!(Stages { tab, newton, nx, z, f, jac, mat, piv, rhs, y, fy, last_iterations });
+clone_in_place!(ImplicitSecondOrder { integ, x });

@@ -125,7 +125,7 @@ fn check_step<S: SecondOrder + ?Sized>(
 /// `qdot(k+1) = qdot(k) + dt f(k)`, then the position with the *new*
 /// velocity (7.62, backward/semi-implicit) `q(k+1) = q(k) + dt qdot(k+1)`;
 /// order 1.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Euler2 {
     acc: Vec<f64>,
 }
@@ -177,7 +177,7 @@ impl SecondOrderIntegrator for Euler2 {
 /// `K4 = f(t + dt, q + dt qdot + dt^2/2 K3, qdot + dt K3)`,
 /// `q(k+1) = q + dt (qdot + dt/6 (K1 + K2 + K3))`,
 /// `qdot(k+1) = qdot + dt/6 (K1 + 2K2 + 2K3 + K4)`; order 4.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Rk4Nystrom {
     k: [Vec<f64>; 4],
     qt: Vec<f64>,
@@ -273,7 +273,7 @@ impl SecondOrderIntegrator for Rk4Nystrom {
 /// (accelerations evaluated at corrected states) is kept and restarted as
 /// for [`Pc4`](super::Pc4): on [`SecondOrderIntegrator::reset`], a change of
 /// `dt`, or a call that does not continue the last one (`t`, `q`, `qdot`).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Pc4Second {
     acc: [Vec<f64>; 4],
     vel: [Vec<f64>; 4],
@@ -377,7 +377,7 @@ impl SecondOrderIntegrator for Pc4Second {
 
 /// A second-order method chosen at run time (from an
 /// [`IntegratorKind`](super::IntegratorKind)), dispatched statically.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 // Built once per predictor and never moved in a hot loop: the size difference
 // between the variants costs nothing, boxing would add an indirection per step.
 #[allow(clippy::large_enum_variant)]
@@ -435,3 +435,8 @@ impl SecondOrderIntegrator for AnySecondOrder {
         }
     }
 }
+
+clone_in_place!(Euler2 { acc });
+clone_in_place!(Rk4Nystrom { k, qt, vt });
+clone_in_place!(Pc4Second { acc, vel, count, start, qp, vp, ap, last, x_end });
+clone_enum_in_place!(AnySecondOrder { Euler2, Rk4Nystrom, Pc4Second, Implicit });

@@ -4,7 +4,7 @@
 
 use crate::error::Result;
 use crate::integrate::{
-    AnyIntegrator, AnySecondOrder, Integrator, IntegratorKind, SecondOrder, SecondOrderIntegrator,
+    clone_in_place, AnyIntegrator, AnySecondOrder, Integrator, IntegratorKind, SecondOrder, SecondOrderIntegrator,
 };
 use crate::model::Dynamics;
 
@@ -16,8 +16,10 @@ use crate::model::Dynamics;
 /// one through [`SecondOrderForm`], integrated by the second-order form of
 /// the method (7.61-7.72).
 pub trait PredictionModel: Sync {
-    /// The integrator workspace of one trajectory.
-    type Stepper: Send;
+    /// The integrator workspace of one trajectory. `clone_from` between two
+    /// steppers of the same model must copy the state in place (without
+    /// allocating): perturbed trajectories restart from a saved nominal state.
+    type Stepper: Send + Sync + Clone;
     /// Number of states.
     fn nx(&self) -> usize;
     /// Number of inputs.
@@ -126,7 +128,7 @@ impl<S: SecondOrder> SecondOrderForm<S> {
 
 /// The workspace of a [`SecondOrderForm`] trajectory: the method and the
 /// split position and velocity vectors.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct SecondOrderStepper {
     integ: AnySecondOrder,
     q: Vec<f64>,
@@ -210,3 +212,5 @@ impl<F: Fn(f64, &[f64], &mut [f64]) + Send + Sync> DisturbancePreview for F {
         self(t, x, v)
     }
 }
+
+clone_in_place!(SecondOrderStepper { integ, q, qdot });

@@ -34,6 +34,11 @@ pub(crate) struct Lane<S> {
     v: Vec<f64>,
     /// The second trajectory of a central difference (l·ny).
     y_minus: Vec<f64>,
+    /// A recording lane (the nominal) saves the state (l·nx) and the
+    /// integrator workspace (l) at the start of every sample, so that
+    /// perturbed trajectories can restart there; empty otherwise.
+    snap_x: Vec<f64>,
+    snap: Vec<S>,
 }
 
 impl<S> Lane<S> {
@@ -50,52 +55,119 @@ impl<S> Lane<S> {
             u: vec![0.0; model.nu()],
             v: vec![0.0; model.nv()],
             y_minus: vec![0.0; if central { horizon * model.ny() } else { 0 }],
+            snap_x: Vec::new(),
+            snap: Vec::new(),
         }
+    }
+}
+
+impl<S: Clone> Lane<S> {
+    /// A lane for the nominal trajectory that records the state at the start
+    /// of every sample (see [`sensitivities_from`]).
+    #[allow(dead_code)] // wired into the controller after the core10 refactor lands
+    pub(crate) fn recording<M: PredictionModel<Stepper = S>>(
+        model: &M,
+        kind: IntegratorKind,
+        horizon: usize,
+    ) -> Self {
+        let mut lane = Lane::new(model, kind, horizon, false);
+        lane.snap_x = vec![0.0; horizon * model.nx()];
+        lane.snap = (0..horizon).map(|_| lane.stepper.clone()).collect();
+        lane
     }
 }
 
 /// Propagates `x0` over the horizon with `u(i) = ubar(i) + eps·dir(i)`
 /// (`dir` m·nu, or none) and writes `y(k), ..., y(k+l-1)` into `y` (l·ny).
-/// After step m-1 the last control is held (7.21).
+/// After step m-1 the last control is held (7.21). A recording lane
+/// propagating the nominal (`dir` none) saves its state at every sample.
 pub(crate) fn propagate<M: PredictionModel, P: DisturbancePreview>(
     sh: &Shared<'_, M, P>,
     lane: &mut Lane<M::Stepper>,
     dir: Option<(&[f64], f64)>,
     y: &mut [f64],
 ) -> Result<()> {
-    let model = sh.model;
-    let (nu, nv, ny) = (model.nu(), model.nv(), model.ny());
-    let h = sh.dt / sh.substeps as f64;
-    model.restart(&mut lane.stepper);
+    sh.model.restart(&mut lane.stepper);
     lane.x.copy_from_slice(sh.x0);
-    for i in 0..sh.horizon {
+    run(sh, lane, dir, 0, y)
+}
+
+/// The trajectory from sample `start` on, from the state and integrator
+/// workspace already in `lane`; writes rows `start..l` of `y`.
+fn run<M: PredictionModel, P: DisturbancePreview>(
+    sh: &Shared<'_, M, P>,
+    lane: &mut Lane<M::Stepper>,
+    dir: Option<(&[f64], f64)>,
+    start: usize,
+    y: &mut [f64],
+) -> Result<()> {
+    let model = sh.model;
+    let (nx, nu, nv, ny) = (model.nx(), model.nu(), model.nv(), model.ny());
+    let h = sh.dt / sh.substeps as f64;
+    let Lane {
+        stepper,
+        x,
+        u,
+        v,
+        snap_x,
+        snap,
+        ..
+    } = lane;
+    let record = dir.is_none() && !snap.is_empty();
+    for i in start..sh.horizon {
+        if record {
+            snap_x[i * nx..(i + 1) * nx].copy_from_slice(x);
+            snap[i].clone_from(stepper);
+        }
         let t = sh.t0 + i as f64 * sh.dt;
         let j = i.min(sh.control_horizon - 1) * nu;
-        lane.u.copy_from_slice(&sh.ubar[j..j + nu]);
-        if let Some((d, eps)) = dir {
-            for (u, d) in lane.u.iter_mut().zip(&d[j..j + nu]) {
-                *u += eps * d;
+        let ubar = &sh.ubar[j..j + nu];
+        // The nominal control is used in place unless this sample is perturbed.
+        let ui: &[f64] = match dir {
+            Some((d, eps)) if d[j..j + nu].iter().any(|&dk| dk != 0.0) => {
+                for ((uk, ub), dk) in u.iter_mut().zip(ubar).zip(&d[j..j + nu]) {
+                    *uk = ub + eps * dk;
+                }
+                u
             }
-        }
-        if sh.v_fixed.is_empty() {
-            sh.preview.disturbance(t, &lane.x, &mut lane.v);
+            _ => ubar,
+        };
+        let vi: &[f64] = if sh.v_fixed.is_empty() {
+            sh.preview.disturbance(t, x, v);
+            v
         } else {
-            lane.v.copy_from_slice(&sh.v_fixed[i * nv..(i + 1) * nv]);
-        }
-        model.output(t, &lane.x, &lane.u, &lane.v, &mut y[i * ny..(i + 1) * ny]);
+            &sh.v_fixed[i * nv..(i + 1) * nv]
+        };
+        model.output(t, x, ui, vi, &mut y[i * ny..(i + 1) * ny]);
         if i + 1 < sh.horizon {
             for s in 0..sh.substeps {
                 let ts = t + s as f64 * h;
-                model.advance(&mut lane.stepper, ts, h, &mut lane.x, &lane.u, &lane.v)?;
+                model.advance(stepper, ts, h, x, ui, vi)?;
             }
         }
     }
     Ok(())
 }
 
+/// The first sample whose control `dir` changes (m·nu, time-major), or
+/// `horizon` if it changes none.
+fn first_changed_sample(dir: &[f64], nu: usize, horizon: usize) -> usize {
+    dir.iter()
+        .position(|&d| d != 0.0)
+        .map_or(horizon, |r| (r / nu).min(horizon))
+}
+
 /// One sensitivity column: `theta_col = dY/d(coefficient h)` along `dir`.
+///
+/// With a recording `nominal` lane, the perturbed trajectory starts at the
+/// first sample `s` that `dir` changes, from the nominal's saved state there:
+/// before `s` the perturbed and nominal trajectories are the same
+/// computation, so rows before `s` are exactly zero and the rest is bit for
+/// bit the column of the full propagation.
+#[allow(clippy::too_many_arguments)]
 fn column<M: PredictionModel, P: DisturbancePreview>(
     sh: &Shared<'_, M, P>,
+    nominal: Option<&Lane<M::Stepper>>,
     lane: &mut Lane<M::Stepper>,
     dir: &[f64],
     eps: f64,
@@ -103,17 +175,27 @@ fn column<M: PredictionModel, P: DisturbancePreview>(
     ybar: &[f64],
     col: &mut [f64],
 ) -> Result<()> {
-    propagate(sh, lane, Some((dir, eps)), col)?;
+    let ny = sh.model.ny();
+    let start = match nominal {
+        Some(nom) if nom.snap.len() == sh.horizon => {
+            first_changed_sample(dir, sh.model.nu(), sh.horizon)
+        }
+        _ => 0,
+    };
+    let rows = start.min(sh.horizon) * ny;
+    col[..rows].fill(0.0);
     match how {
         Sensitivity::Forward => {
-            for (c, yb) in col.iter_mut().zip(ybar) {
+            trajectory(sh, nominal, lane, dir, eps, start, col)?;
+            for (c, yb) in col[rows..].iter_mut().zip(&ybar[rows..]) {
                 *c = (*c - yb) / eps;
             }
         }
         Sensitivity::Central => {
+            trajectory(sh, nominal, lane, dir, eps, start, col)?;
             let mut ym = std::mem::take(&mut lane.y_minus);
-            let r = propagate(sh, lane, Some((dir, -eps)), &mut ym);
-            for (c, m) in col.iter_mut().zip(&ym) {
+            let r = trajectory(sh, nominal, lane, dir, -eps, start, &mut ym);
+            for (c, m) in col[rows..].iter_mut().zip(&ym[rows..]) {
                 *c = (*c - m) / (2.0 * eps);
             }
             lane.y_minus = ym;
@@ -123,6 +205,32 @@ fn column<M: PredictionModel, P: DisturbancePreview>(
     Ok(())
 }
 
+/// The perturbed trajectory `Ubar + eps dir` from sample `start` (from the
+/// nominal's saved state) or from the beginning (`start = 0`).
+fn trajectory<M: PredictionModel, P: DisturbancePreview>(
+    sh: &Shared<'_, M, P>,
+    nominal: Option<&Lane<M::Stepper>>,
+    lane: &mut Lane<M::Stepper>,
+    dir: &[f64],
+    eps: f64,
+    start: usize,
+    y: &mut [f64],
+) -> Result<()> {
+    let nx = sh.model.nx();
+    match nominal {
+        Some(nom) if start > 0 => {
+            if start >= sh.horizon {
+                return Ok(());
+            }
+            lane.x
+                .copy_from_slice(&nom.snap_x[start * nx..(start + 1) * nx]);
+            lane.stepper.clone_from(&nom.snap[start]);
+            run(sh, lane, Some((dir, eps)), start, y)
+        }
+        _ => propagate(sh, lane, Some((dir, eps)), y),
+    }
+}
+
 /// Fills the sensitivity matrix `theta` (l·ny x n) column by column along the
 /// columns of `dirs` (m·nu x n), on the rayon pool when `parallel`.
 /// `lanes` has one lane per column. Does not allocate (the parallel path
@@ -130,6 +238,25 @@ fn column<M: PredictionModel, P: DisturbancePreview>(
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn sensitivities<M: PredictionModel, P: DisturbancePreview>(
     sh: &Shared<'_, M, P>,
+    lanes: &mut [Lane<M::Stepper>],
+    dirs: &DMatrix<f64>,
+    eps: f64,
+    how: Sensitivity,
+    ybar: &[f64],
+    theta: &mut DMatrix<f64>,
+    parallel: bool,
+) -> Result<()> {
+    sensitivities_from(sh, None, lanes, dirs, eps, how, ybar, theta, parallel)
+}
+
+/// [`sensitivities`] with the perturbed trajectories restarted from the
+/// `nominal` lane's recording (which must be the last propagation of the
+/// nominal `sh.ubar` from `sh.x0`) at the first sample each direction
+/// changes: for unit pulses about half the integration steps.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn sensitivities_from<M: PredictionModel, P: DisturbancePreview>(
+    sh: &Shared<'_, M, P>,
+    nominal: Option<&Lane<M::Stepper>>,
     lanes: &mut [Lane<M::Stepper>],
     dirs: &DMatrix<f64>,
     eps: f64,
@@ -151,12 +278,14 @@ pub(crate) fn sensitivities<M: PredictionModel, P: DisturbancePreview>(
             .zip(lanes.par_iter_mut())
             .enumerate()
             .try_for_each(|(h, (col, lane))| {
-                column(sh, lane, &d[h * dlen..(h + 1) * dlen], eps, how, ybar, col)
+                let dir = &d[h * dlen..(h + 1) * dlen];
+                column(sh, nominal, lane, dir, eps, how, ybar, col)
             })
     } else {
         let cols = theta.as_mut_slice().chunks_mut(rows);
         for (h, (col, lane)) in cols.zip(lanes.iter_mut()).enumerate() {
-            column(sh, lane, &d[h * dlen..(h + 1) * dlen], eps, how, ybar, col)?;
+            let dir = &d[h * dlen..(h + 1) * dlen];
+            column(sh, nominal, lane, dir, eps, how, ybar, col)?;
         }
         Ok(())
     }
@@ -170,5 +299,148 @@ pub(crate) fn finite(what: &str, v: &[f64]) -> Result<()> {
             what: what.into(),
             index: format!("[{i}]"),
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrate::SecondOrder;
+    use crate::model::Dynamics;
+    use crate::nonlinear::SecondOrderForm;
+
+    /// A cart-pendulum-like second-order model, `q'' = [u - 0.1 q0', -sin q1 - cos q1 u]`.
+    struct Cart;
+    impl SecondOrder for Cart {
+        fn nq(&self) -> usize {
+            2
+        }
+        fn nu(&self) -> usize {
+            1
+        }
+        fn accel(&self, _t: f64, q: &[f64], qd: &[f64], u: &[f64], _v: &[f64], a: &mut [f64]) {
+            a[0] = u[0] - 0.1 * qd[0];
+            a[1] = -q[1].sin() - q[1].cos() * u[0];
+        }
+    }
+
+    /// Two inputs and a disturbance, with an output that feeds `u` through.
+    struct TwoInputs;
+    impl Dynamics for TwoInputs {
+        fn nx(&self) -> usize {
+            2
+        }
+        fn nu(&self) -> usize {
+            2
+        }
+        fn nv(&self) -> usize {
+            1
+        }
+        fn ny(&self) -> usize {
+            3
+        }
+        fn rhs(&self, _t: f64, x: &[f64], u: &[f64], v: &[f64], dx: &mut [f64]) {
+            dx[0] = x[1] + u[0] * x[1].cos();
+            dx[1] = -x[0].powi(3) + u[1] + v[0];
+        }
+        fn output(&self, _t: f64, x: &[f64], u: &[f64], _v: &[f64], y: &mut [f64]) {
+            y[0] = x[0];
+            y[1] = x[1];
+            y[2] = x[0] * u[1];
+        }
+    }
+
+    /// Directions: pulses, then blocks, then a dense column (m·nu x n).
+    fn directions(m: usize, nu: usize) -> DMatrix<f64> {
+        let n = m * nu;
+        let mut d = DMatrix::zeros(n, n + 3);
+        for h in 0..n {
+            d[(h, h)] = 1.0;
+        }
+        for r in nu * 3..nu * 7 {
+            d[(r, n)] = 0.5;
+        }
+        for r in n - nu..n {
+            d[(r, n + 1)] = 1.0;
+        }
+        for r in 0..n {
+            d[(r, n + 2)] = (r as f64 * 0.7).sin();
+        }
+        d
+    }
+
+    fn check<M: PredictionModel, P: DisturbancePreview>(model: &M, preview: &P, kind: IntegratorKind) {
+        let (l, m, nu) = (12, 9, model.nu());
+        let x0: Vec<f64> = (0..model.nx()).map(|i| 0.3 + 0.2 * i as f64).collect();
+        let ubar: Vec<f64> = (0..m * nu).map(|i| (i as f64 * 0.37).cos()).collect();
+        let dirs = directions(m, nu);
+        for how in [Sensitivity::Forward, Sensitivity::Central] {
+            for substeps in [1, 3] {
+                for parallel in [false, true] {
+                    let sh = Shared {
+                        model,
+                        preview,
+                        t0: 0.4,
+                        dt: 0.1,
+                        substeps,
+                        horizon: l,
+                        control_horizon: m,
+                        x0: &x0,
+                        ubar: &ubar,
+                        v_fixed: &[],
+                    };
+                    let central = how == Sensitivity::Central;
+                    let mut nominal = Lane::recording(model, kind, l);
+                    let mut ybar = vec![0.0; l * model.ny()];
+                    propagate(&sh, &mut nominal, None, &mut ybar).unwrap();
+                    let mut lanes: Vec<_> = (0..dirs.ncols())
+                        .map(|_| Lane::new(model, kind, l, central))
+                        .collect();
+                    let mut full = DMatrix::zeros(l * model.ny(), dirs.ncols());
+                    let mut fast = full.clone();
+                    sensitivities(&sh, &mut lanes, &dirs, 0.01, how, &ybar, &mut full, parallel)
+                        .unwrap();
+                    sensitivities_from(
+                        &sh,
+                        Some(&nominal),
+                        &mut lanes,
+                        &dirs,
+                        0.01,
+                        how,
+                        &ybar,
+                        &mut fast,
+                        parallel,
+                    )
+                    .unwrap();
+                    // The restarted trajectories are the same floating-point
+                    // computation: equal bit for bit (up to the sign of zero).
+                    assert_eq!(full, fast, "{kind} {how:?} substeps {substeps}");
+                    assert!(full.iter().any(|&g| g != 0.0));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn restarted_perturbed_trajectories_give_the_full_columns() {
+        let wind = |t: f64, x: &[f64], v: &mut [f64]| v[0] = 0.1 * (t + x[0]).sin();
+        for kind in [IntegratorKind::Pc4, IntegratorKind::Rk4, IntegratorKind::Radau2] {
+            check(&SecondOrderForm::interleaved(Cart), &NoPreviewForTest, kind);
+            check(&TwoInputs, &wind, kind);
+        }
+    }
+
+    struct NoPreviewForTest;
+    impl DisturbancePreview for NoPreviewForTest {
+        fn disturbance(&self, _t: f64, _x: &[f64], v: &mut [f64]) {
+            v.fill(0.0);
+        }
+    }
+
+    #[test]
+    fn first_changed_sample_of_a_direction() {
+        assert_eq!(first_changed_sample(&[0.0, 0.0, 1.0, 0.0], 1, 4), 2);
+        assert_eq!(first_changed_sample(&[0.0, 0.0, 0.0, 1.0], 2, 4), 1);
+        assert_eq!(first_changed_sample(&[0.0; 4], 1, 6), 6);
     }
 }
