@@ -124,3 +124,69 @@ impl<D: Dynamics + Send> Plant for SimulatedPlant<D> {
         Ok(())
     }
 }
+
+/// A plant simulated from a [`Dynamics`] model by adaptive Dormand-Prince
+/// 5(4) ([`recede::integrate::Dopri45`]): the internal steps follow the
+/// error control (relative `rtol`, absolute `atol`) instead of a fixed fine
+/// grid, so a stiff-ish plant such as the CSTR needs a handful of steps per
+/// sample where fixed-step RK4 needs a hundred.
+#[derive(Debug, Clone)]
+pub struct AdaptivePlant<D> {
+    model: D,
+    x: Vec<f64>,
+    dopri: recede::integrate::Dopri45,
+}
+
+impl<D: Dynamics + Send> AdaptivePlant<D> {
+    /// A plant at state `x0` with tolerances `rtol`, `atol` and at most
+    /// `max_steps` internal steps per `advance`.
+    ///
+    /// # Errors
+    /// [`MpcError::Dimension`] / [`MpcError::NonFinite`] for `x0`,
+    /// [`MpcError::Setting`] for invalid tolerances.
+    pub fn new(model: D, x0: &[f64], rtol: f64, atol: f64, max_steps: usize) -> recede::Result<Self> {
+        let nx = model.nx();
+        check::len("initial state", x0, nx)?;
+        check::finite("initial state", x0)?;
+        let settings = recede::integrate::ReferenceSettings {
+            rtol,
+            atol,
+            max_step: f64::INFINITY,
+            max_steps,
+        };
+        Ok(AdaptivePlant {
+            model,
+            x: x0.to_vec(),
+            dopri: recede::integrate::Dopri45::with_settings(nx, settings)?,
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &D {
+        &self.model
+    }
+
+    /// Accepted and rejected internal steps of the last `advance`.
+    pub fn last_steps(&self) -> (usize, usize) {
+        self.dopri.last_steps()
+    }
+}
+
+impl<D: Dynamics + Send> Plant for AdaptivePlant<D> {
+    fn nx(&self) -> usize {
+        self.model.nx()
+    }
+    fn nu(&self) -> usize {
+        self.model.nu()
+    }
+    fn state(&self) -> &[f64] {
+        &self.x
+    }
+    fn set_state(&mut self, x: &[f64]) {
+        self.x.copy_from_slice(x);
+        self.dopri.reset();
+    }
+    fn advance(&mut self, t: f64, dt: f64, u: &[f64]) -> recede::Result<()> {
+        self.dopri.step(&self.model, t, dt, &mut self.x, u, &[])
+    }
+}

@@ -156,6 +156,8 @@ fn label(kind: IntegratorKind) -> &'static str {
         IntegratorKind::Euler => "Euler",
         IntegratorKind::Pc4 => "PC4",
         IntegratorKind::Rk4 => "RK4",
+        IntegratorKind::ImplicitEuler => "implicit Euler",
+        IntegratorKind::Radau2 => "Radau IIA",
     }
 }
 
