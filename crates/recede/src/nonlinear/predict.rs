@@ -34,9 +34,10 @@ pub(crate) struct Lane<S> {
     v: Vec<f64>,
     /// The second trajectory of a central difference (l·ny).
     y_minus: Vec<f64>,
-    /// A recording lane (the nominal) saves the state (l·nx) and the
-    /// integrator workspace (l) at the start of every sample, so that
-    /// perturbed trajectories can restart there; empty otherwise.
+    /// The state (l·nx) and the integrator workspace (l) saved at the start
+    /// of the samples of a recorded trajectory (the nominal, or a perturbed
+    /// one before its perturbation starts), so that perturbed trajectories
+    /// can restart there.
     snap_x: Vec<f64>,
     snap: Vec<S>,
 }
@@ -55,32 +56,16 @@ impl<S> Lane<S> {
             u: vec![0.0; model.nu()],
             v: vec![0.0; model.nv()],
             y_minus: vec![0.0; if central { horizon * model.ny() } else { 0 }],
-            snap_x: Vec::new(),
-            snap: Vec::new(),
+            snap_x: vec![0.0; horizon * model.nx()],
+            snap: (0..horizon).map(|_| model.stepper(kind)).collect(),
         }
-    }
-}
-
-impl<S: Clone> Lane<S> {
-    /// A lane for the nominal trajectory that records the state at the start
-    /// of every sample (see [`sensitivities_from`]).
-    #[allow(dead_code)] // wired into the controller after the core10 refactor lands
-    pub(crate) fn recording<M: PredictionModel<Stepper = S>>(
-        model: &M,
-        kind: IntegratorKind,
-        horizon: usize,
-    ) -> Self {
-        let mut lane = Lane::new(model, kind, horizon, false);
-        lane.snap_x = vec![0.0; horizon * model.nx()];
-        lane.snap = (0..horizon).map(|_| lane.stepper.clone()).collect();
-        lane
     }
 }
 
 /// Propagates `x0` over the horizon with `u(i) = ubar(i) + eps·dir(i)`
 /// (`dir` m·nu, or none) and writes `y(k), ..., y(k+l-1)` into `y` (l·ny).
-/// After step m-1 the last control is held (7.21). A recording lane
-/// propagating the nominal (`dir` none) saves its state at every sample.
+/// After step m-1 the last control is held (7.21). The nominal (`dir` none)
+/// saves its state at every sample.
 pub(crate) fn propagate<M: PredictionModel, P: DisturbancePreview>(
     sh: &Shared<'_, M, P>,
     lane: &mut Lane<M::Stepper>,
@@ -89,16 +74,19 @@ pub(crate) fn propagate<M: PredictionModel, P: DisturbancePreview>(
 ) -> Result<()> {
     sh.model.restart(&mut lane.stepper);
     lane.x.copy_from_slice(sh.x0);
-    run(sh, lane, dir, 0, y)
+    let record = if dir.is_none() { sh.horizon } else { 0 };
+    run(sh, lane, dir, 0, record, y)
 }
 
 /// The trajectory from sample `start` on, from the state and integrator
-/// workspace already in `lane`; writes rows `start..l` of `y`.
+/// workspace already in `lane`; writes rows `start..l` of `y` and saves the
+/// state at the start of the samples before `record`.
 fn run<M: PredictionModel, P: DisturbancePreview>(
     sh: &Shared<'_, M, P>,
     lane: &mut Lane<M::Stepper>,
     dir: Option<(&[f64], f64)>,
     start: usize,
+    record: usize,
     y: &mut [f64],
 ) -> Result<()> {
     let model = sh.model;
@@ -113,9 +101,8 @@ fn run<M: PredictionModel, P: DisturbancePreview>(
         snap,
         ..
     } = lane;
-    let record = dir.is_none() && !snap.is_empty();
     for i in start..sh.horizon {
-        if record {
+        if i < record {
             snap_x[i * nx..(i + 1) * nx].copy_from_slice(x);
             snap[i].clone_from(stepper);
         }
@@ -177,10 +164,8 @@ fn column<M: PredictionModel, P: DisturbancePreview>(
 ) -> Result<()> {
     let ny = sh.model.ny();
     let start = match nominal {
-        Some(nom) if nom.snap.len() == sh.horizon => {
-            first_changed_sample(dir, sh.model.nu(), sh.horizon)
-        }
-        _ => 0,
+        Some(_) => first_changed_sample(dir, sh.model.nu(), sh.horizon),
+        None => 0,
     };
     let rows = start.min(sh.horizon) * ny;
     col[..rows].fill(0.0);
@@ -225,7 +210,7 @@ fn trajectory<M: PredictionModel, P: DisturbancePreview>(
             lane.x
                 .copy_from_slice(&nom.snap_x[start * nx..(start + 1) * nx]);
             lane.stepper.clone_from(&nom.snap[start]);
-            run(sh, lane, Some((dir, eps)), start, y)
+            run(sh, lane, Some((dir, eps)), start, 0, y)
         }
         _ => propagate(sh, lane, Some((dir, eps)), y),
     }
@@ -235,6 +220,11 @@ fn trajectory<M: PredictionModel, P: DisturbancePreview>(
 /// columns of `dirs` (m·nu x n), on the rayon pool when `parallel`.
 /// `lanes` has one lane per column. Does not allocate (the parallel path
 /// allocates nothing of its own; rayon's scheduler may).
+///
+/// The perturbed trajectories restart at the first sample their direction
+/// changes (for unit pulses, about half the integration steps): from the
+/// saved states of the column that starts last, which runs first from the
+/// beginning and records the (still nominal) states up to its start.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn sensitivities<M: PredictionModel, P: DisturbancePreview>(
     sh: &Shared<'_, M, P>,
@@ -246,13 +236,107 @@ pub(crate) fn sensitivities<M: PredictionModel, P: DisturbancePreview>(
     theta: &mut DMatrix<f64>,
     parallel: bool,
 ) -> Result<()> {
-    sensitivities_from(sh, None, lanes, dirs, eps, how, ybar, theta, parallel)
+    let rows = theta.nrows();
+    let dlen = dirs.nrows();
+    let d = dirs.as_slice();
+    if rows == 0 || dirs.ncols() == 0 {
+        return Ok(());
+    }
+    let nu = sh.model.nu();
+    let (mut last, mut latest) = (0, 0);
+    for h in 0..dirs.ncols() {
+        let s = first_changed_sample(&d[h * dlen..(h + 1) * dlen], nu, sh.horizon);
+        if s < sh.horizon && s > latest {
+            (last, latest) = (h, s);
+        }
+    }
+    if latest == 0 {
+        return sensitivities_from(sh, None, lanes, dirs, eps, how, ybar, theta, parallel);
+    }
+    // The recorder: column `last`, from the beginning, saving samples 0..=latest.
+    let (lanes_before, rest) = lanes.split_at_mut(last);
+    let (recorder, lanes_after) = rest
+        .split_first_mut()
+        .ok_or_else(|| MpcError::dim("perturbation lanes", dirs.ncols(), last))?;
+    let (cols_before, rest) = theta.as_mut_slice().split_at_mut(last * rows);
+    let (col_last, cols_after) = rest.split_at_mut(rows);
+    let dir_last = &d[last * dlen..(last + 1) * dlen];
+    sh.model.restart(&mut recorder.stepper);
+    recorder.x.copy_from_slice(sh.x0);
+    run(sh, recorder, Some((dir_last, eps)), 0, latest + 1, col_last)?;
+    finish_column(recorder, sh, Some(dir_last), eps, how, ybar, col_last, latest)?;
+    let recorder = &*recorder;
+    let one = |h: usize, col: &mut [f64], lane: &mut Lane<M::Stepper>| {
+        let dir = &d[h * dlen..(h + 1) * dlen];
+        column(sh, Some(recorder), lane, dir, eps, how, ybar, col)
+    };
+    if parallel {
+        cols_before
+            .par_chunks_mut(rows)
+            .zip(lanes_before.par_iter_mut())
+            .enumerate()
+            .chain(
+                cols_after
+                    .par_chunks_mut(rows)
+                    .zip(lanes_after.par_iter_mut())
+                    .enumerate()
+                    .map(|(h, c)| (h + last + 1, c)),
+            )
+            .try_for_each(|(h, (col, lane))| one(h, col, lane))
+    } else {
+        for (h, (col, lane)) in cols_before.chunks_mut(rows).zip(lanes_before).enumerate() {
+            one(h, col, lane)?;
+        }
+        for (h, (col, lane)) in cols_after.chunks_mut(rows).zip(lanes_after).enumerate() {
+            one(h + last + 1, col, lane)?;
+        }
+        Ok(())
+    }
+}
+
+/// The rest of the recorder's column: the difference quotient of the `+eps`
+/// trajectory already in `col` (rows from `start`), with the `-eps`
+/// trajectory (restarted from its own recording) for central differences.
+#[allow(clippy::too_many_arguments)]
+fn finish_column<M: PredictionModel, P: DisturbancePreview>(
+    lane: &mut Lane<M::Stepper>,
+    sh: &Shared<'_, M, P>,
+    dir: Option<&[f64]>,
+    eps: f64,
+    how: Sensitivity,
+    ybar: &[f64],
+    col: &mut [f64],
+    start: usize,
+) -> Result<()> {
+    let (nx, ny) = (sh.model.nx(), sh.model.ny());
+    let rows = start * ny;
+    col[..rows].fill(0.0);
+    match how {
+        Sensitivity::Forward => {
+            for (c, yb) in col[rows..].iter_mut().zip(&ybar[rows..]) {
+                *c = (*c - yb) / eps;
+            }
+        }
+        Sensitivity::Central => {
+            let mut ym = std::mem::take(&mut lane.y_minus);
+            lane.x.copy_from_slice(&lane.snap_x[start * nx..(start + 1) * nx]);
+            let Lane { stepper, snap, .. } = &mut *lane;
+            stepper.clone_from(&snap[start]);
+            let r = run(sh, lane, dir.map(|d| (d, -eps)), start, 0, &mut ym);
+            for (c, m) in col[rows..].iter_mut().zip(&ym[rows..]) {
+                *c = (*c - m) / (2.0 * eps);
+            }
+            lane.y_minus = ym;
+            r?;
+        }
+    }
+    Ok(())
 }
 
 /// [`sensitivities`] with the perturbed trajectories restarted from the
 /// `nominal` lane's recording (which must be the last propagation of the
 /// nominal `sh.ubar` from `sh.x0`) at the first sample each direction
-/// changes: for unit pulses about half the integration steps.
+/// changes, or all from the beginning (`nominal` none).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn sensitivities_from<M: PredictionModel, P: DisturbancePreview>(
     sh: &Shared<'_, M, P>,
@@ -390,7 +474,7 @@ mod tests {
                         v_fixed: &[],
                     };
                     let central = how == Sensitivity::Central;
-                    let mut nominal = Lane::recording(model, kind, l);
+                    let mut nominal = Lane::new(model, kind, l, false);
                     let mut ybar = vec![0.0; l * model.ny()];
                     propagate(&sh, &mut nominal, None, &mut ybar).unwrap();
                     let mut lanes: Vec<_> = (0..dirs.ncols())
@@ -398,7 +482,12 @@ mod tests {
                         .collect();
                     let mut full = DMatrix::zeros(l * model.ny(), dirs.ncols());
                     let mut fast = full.clone();
-                    sensitivities(&sh, &mut lanes, &dirs, 0.01, how, &ybar, &mut full, parallel)
+                    let mut chained = full.clone();
+                    sensitivities_from(
+                        &sh, None, &mut lanes, &dirs, 0.01, how, &ybar, &mut full, parallel,
+                    )
+                    .unwrap();
+                    sensitivities(&sh, &mut lanes, &dirs, 0.01, how, &ybar, &mut chained, parallel)
                         .unwrap();
                     sensitivities_from(
                         &sh,
@@ -415,6 +504,7 @@ mod tests {
                     // The restarted trajectories are the same floating-point
                     // computation: equal bit for bit (up to the sign of zero).
                     assert_eq!(full, fast, "{kind} {how:?} substeps {substeps}");
+                    assert_eq!(full, chained, "{kind} {how:?} substeps {substeps}");
                     assert!(full.iter().any(|&g| g != 0.0));
                 }
             }
