@@ -202,3 +202,24 @@ fn swingup_controls_are_unchanged() {
         }
     }
 }
+
+/// Not a test: 1000 control steps of the swing-up bench case (fixed
+/// mid-swing state, unit pulses, sequential), for instruction counts under
+/// `valgrind --tool=callgrind <test binary> --ignored --exact profile_swingup_steps`
+/// (load-independent, unlike the criterion bench on a shared machine).
+#[test]
+#[ignore]
+fn profile_swingup_steps() {
+    let pendulum = Pendulum::new(Default::default()).unwrap();
+    let settings = NonlinearMpcSettings {
+        parallel: Parallelism::Sequential,
+        ..swingup_settings()
+    };
+    let mut mpc = NonlinearMpc::new(SecondOrderForm::interleaved(pendulum), settings).unwrap();
+    let x = [0.5, 1.0, 2.5, -1.0];
+    let mut acc = 0.0;
+    for _ in 0..1000 {
+        acc += mpc.control(0.0, std::hint::black_box(&x), &[0.0; 4], &[]).unwrap().u[0];
+    }
+    assert!(acc.is_finite());
+}

@@ -41,38 +41,49 @@ impl LeastSquares {
         let (rows, cols) = m.shape();
         self.qr.copy_from(m);
         self.rhs.copy_from(b);
-        let a = &mut self.qr;
+        // Column-major storage: column k is `a[k*rows..(k+1)*rows]`; the loops
+        // run over contiguous slices (no index arithmetic or bounds checks in
+        // the inner loops; about 60% of a swing-up step's instructions went
+        // to the indexed version).
+        let a = self.qr.as_mut_slice();
+        let rhs = self.rhs.as_mut_slice();
         // Householder: column k is reflected onto -sign(a_kk)·||a_k:|| e_k.
         for k in 0..cols {
-            let norm = a.view((k, k), (rows - k, 1)).norm();
+            let (head, tail) = a.split_at_mut((k + 1) * rows);
+            let vk = &mut head[k * rows + k..];
+            let norm = vk.iter().map(|x| x * x).sum::<f64>().sqrt();
             if norm == 0.0 {
                 self.diag[k] = 0.0;
                 continue;
             }
-            let alpha = if a[(k, k)] > 0.0 { -norm } else { norm };
+            let alpha = if vk[0] > 0.0 { -norm } else { norm };
             // v = a_k: - alpha e_k, stored in place; v'v = 2 norm (norm + |a_kk|).
-            a[(k, k)] -= alpha;
-            let vtv = a.view((k, k), (rows - k, 1)).norm_squared();
-            for j in k + 1..cols {
+            vk[0] -= alpha;
+            let vk = &*vk;
+            let vtv = vk.iter().map(|x| x * x).sum::<f64>();
+            for col in tail.chunks_exact_mut(rows) {
+                let aj = &mut col[k..];
                 let mut s = 0.0;
-                for i in k..rows {
-                    s += a[(i, k)] * a[(i, j)];
+                for (v, x) in vk.iter().zip(aj.iter()) {
+                    s += v * x;
                 }
                 let f = 2.0 * s / vtv;
-                for i in k..rows {
-                    a[(i, j)] -= f * a[(i, k)];
+                for (x, v) in aj.iter_mut().zip(vk) {
+                    *x -= f * v;
                 }
             }
+            let r = &mut rhs[k..];
             let mut s = 0.0;
-            for i in k..rows {
-                s += a[(i, k)] * self.rhs[i];
+            for (v, x) in vk.iter().zip(r.iter()) {
+                s += v * x;
             }
             let f = 2.0 * s / vtv;
-            for i in k..rows {
-                self.rhs[i] -= f * a[(i, k)];
+            for (x, v) in r.iter_mut().zip(vk) {
+                *x -= f * v;
             }
             self.diag[k] = alpha;
         }
+        let a = &self.qr;
         let dmax = self.diag.amax();
         let tol = rows.max(cols) as f64 * f64::EPSILON * dmax;
         if dmax == 0.0 || self.diag.iter().any(|d| d.abs() <= tol) {
