@@ -281,6 +281,8 @@ impl Dynamics for Cstr {
         let (ca, t, tc) = (x[0], x[1], u[0]);
         let r = self.rate(t) * ca;
         dx[0] = self.dilution * (self.p.feed_concentration - ca) - r;
-        dx[1] = self.dilution * (self.p.feed_temperature - t) + self.heating * r + self.cooling * (tc - t);
+        dx[1] = self.dilution * (self.p.feed_temperature - t)
+            + self.heating * r
+            + self.cooling * (tc - t);
     }
 }

@@ -16,8 +16,14 @@ const FSOLVE: &[(f64, &[(f64, f64, bool)])] = &[
             (2.087613796145558e-01, 3.697049134225605e+02, false),
         ],
     ),
-    (290.0, &[(9.519412326460580e-01, 3.126562088872762e+02, true)]),
-    (310.0, &[(9.914137566775862e-02, 3.838875929859433e+02, true)]),
+    (
+        290.0,
+        &[(9.519412326460580e-01, 3.126562088872762e+02, true)],
+    ),
+    (
+        310.0,
+        &[(9.914137566775862e-02, 3.838875929859433e+02, true)],
+    ),
 ];
 
 #[test]
@@ -30,8 +36,16 @@ fn steady_states_match_fsolve() {
             // Both solvers converge to the root in double precision; the
             // root's conditioning (|dg/dT| ~ 0.05..1 per K against residuals
             // of 1e-13) allows 1e-11 relative. Checked at 1e-10.
-            assert!((g.temperature - t).abs() <= 1e-10 * t, "Tc = {tc}: T {} vs {t}", g.temperature);
-            assert!((g.concentration - ca).abs() <= 1e-10, "Tc = {tc}: CA {} vs {ca}", g.concentration);
+            assert!(
+                (g.temperature - t).abs() <= 1e-10 * t,
+                "Tc = {tc}: T {} vs {t}",
+                g.temperature
+            );
+            assert!(
+                (g.concentration - ca).abs() <= 1e-10,
+                "Tc = {tc}: CA {} vs {ca}",
+                g.concentration
+            );
             assert_eq!(g.stable, stable, "Tc = {tc}, T = {t}");
             // And the state is an equilibrium of the model itself.
             let mut dx = [0.0; 2];

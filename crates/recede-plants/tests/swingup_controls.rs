@@ -52,7 +52,10 @@ fn variants() -> Vec<(&'static str, NonlinearMpcSettings)> {
         (
             "blocking",
             NonlinearMpcSettings {
-                basis: Some(BasisSpec::new(BasisKind::MoveBlocking(vec![2, 3, 5, 10]), 4)),
+                basis: Some(BasisSpec::new(
+                    BasisKind::MoveBlocking(vec![2, 3, 5, 10]),
+                    4,
+                )),
                 ..swingup_settings()
             },
         ),
@@ -219,7 +222,10 @@ fn profile_swingup_steps() {
     let x = [0.5, 1.0, 2.5, -1.0];
     let mut acc = 0.0;
     for _ in 0..1000 {
-        acc += mpc.control(0.0, std::hint::black_box(&x), &[0.0; 4], &[]).unwrap().u[0];
+        acc += mpc
+            .control(0.0, std::hint::black_box(&x), &[0.0; 4], &[])
+            .unwrap()
+            .u[0];
     }
     assert!(acc.is_finite());
 }

@@ -144,7 +144,13 @@ impl<D: Dynamics + Send> AdaptivePlant<D> {
     /// # Errors
     /// [`MpcError::Dimension`] / [`MpcError::NonFinite`] for `x0`,
     /// [`MpcError::Setting`] for invalid tolerances.
-    pub fn new(model: D, x0: &[f64], rtol: f64, atol: f64, max_steps: usize) -> recede::Result<Self> {
+    pub fn new(
+        model: D,
+        x0: &[f64],
+        rtol: f64,
+        atol: f64,
+        max_steps: usize,
+    ) -> recede::Result<Self> {
         let nx = model.nx();
         check::len("initial state", x0, nx)?;
         check::finite("initial state", x0)?;

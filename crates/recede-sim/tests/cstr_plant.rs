@@ -18,8 +18,16 @@ fn adaptive_cstr_plant_matches_the_reference_with_few_steps() {
     let n = 60;
     let mut plant = AdaptivePlant::new(cstr, &x0, 1e-8, 1e-10, 10_000).unwrap();
     let t_out: Vec<f64> = (1..=n).map(|k| k as f64 * ts).collect();
-    let reference =
-        solve_reference(&cstr, 0.0, &x0, &tc, &[], &t_out, ReferenceSettings::default()).unwrap();
+    let reference = solve_reference(
+        &cstr,
+        0.0,
+        &x0,
+        &tc,
+        &[],
+        &t_out,
+        ReferenceSettings::default(),
+    )
+    .unwrap();
     let (mut worst, mut most, mut most_ignited) = (0.0f64, 0, 0);
     for (k, want) in reference.iter().enumerate() {
         plant.advance(k as f64 * ts, ts, &tc).unwrap();
@@ -43,7 +51,10 @@ fn adaptive_cstr_plant_matches_the_reference_with_few_steps() {
     // During the runaway to 469 K, k(T) reaches 500/min and the explicit
     // method is stability-limited (|h lambda| < 3.3): measured 99 steps in
     // the worst sample. Bound 150 (a regression guard, not a virtue).
-    assert!(most_ignited <= 150, "{most_ignited} internal steps while ignited");
+    assert!(
+        most_ignited <= 150,
+        "{most_ignited} internal steps while ignited"
+    );
     // It did ignite: well above the low state.
     assert!(plant.state()[1] > 360.0, "{:?}", plant.state());
 }

@@ -302,6 +302,6 @@ fn continues(last: Option<(f64, f64)>, t: f64, dt: f64, x_end: &[f64], x: &[f64]
 }
 
 #[cfg(test)]
-mod tests;
-#[cfg(test)]
 mod stiff_tests;
+#[cfg(test)]
+mod tests;

@@ -128,7 +128,10 @@ impl Integrator for Dopri45 {
                 d0 += (x[i] / sc).powi(2);
                 d1 += (self.k[0][i] / sc).powi(2);
             }
-            let (d0, d1) = ((d0 / nx.max(1) as f64).sqrt(), (d1 / nx.max(1) as f64).sqrt());
+            let (d0, d1) = (
+                (d0 / nx.max(1) as f64).sqrt(),
+                (d1 / nx.max(1) as f64).sqrt(),
+            );
             self.h = if d0 > 1e-5 && d1 > 1e-5 {
                 0.01 * d0 / d1
             } else {

@@ -288,5 +288,19 @@ impl Integrator for AnyIntegrator {
 
 clone_in_place!(Euler { dx });
 clone_in_place!(Rk4 { k, tmp });
-clone_in_place!(Pc4 { hist, count, rk4, pred, fpred, last, x_end });
-clone_enum_in_place!(AnyIntegrator { Euler, Rk4, Pc4, ImplicitEuler, Radau2 });
+clone_in_place!(Pc4 {
+    hist,
+    count,
+    rk4,
+    pred,
+    fpred,
+    last,
+    x_end
+});
+clone_enum_in_place!(AnyIntegrator {
+    Euler,
+    Rk4,
+    Pc4,
+    ImplicitEuler,
+    Radau2
+});

@@ -21,8 +21,7 @@
 //!   order 3 (`2s - 1`), L-stable (Hairer & Wanner, Solving ODEs II, IV.5).
 
 use super::{
-    check_step, AnyIntegrator, FirstOrderForm, Integrator, SecondOrder,
-    SecondOrderIntegrator,
+    check_step, AnyIntegrator, FirstOrderForm, Integrator, SecondOrder, SecondOrderIntegrator,
 };
 use crate::error::{MpcError, Result};
 use crate::model::Dynamics;
@@ -140,7 +139,15 @@ impl Stages {
     }
 
     /// `F_i = f(t + c_i dt, x + Z_i)` for every stage.
-    fn eval<D: Dynamics + ?Sized>(&mut self, model: &D, t: f64, dt: f64, x: &[f64], u: &[f64], v: &[f64]) {
+    fn eval<D: Dynamics + ?Sized>(
+        &mut self,
+        model: &D,
+        t: f64,
+        dt: f64,
+        x: &[f64],
+        u: &[f64],
+        v: &[f64],
+    ) {
         let nx = self.nx;
         for i in 0..self.tab.stages {
             for r in 0..nx {
@@ -158,7 +165,15 @@ impl Stages {
 
     /// `df/dx` at every stage by forward differences, step
     /// `sqrt(eps)·max(1, |y_j|)` (about half the digits of `f`).
-    fn jacobian<D: Dynamics + ?Sized>(&mut self, model: &D, t: f64, dt: f64, x: &[f64], u: &[f64], v: &[f64]) {
+    fn jacobian<D: Dynamics + ?Sized>(
+        &mut self,
+        model: &D,
+        t: f64,
+        dt: f64,
+        x: &[f64],
+        u: &[f64],
+        v: &[f64],
+    ) {
         let nx = self.nx;
         let sqrt_eps = f64::EPSILON.sqrt();
         for i in 0..self.tab.stages {
@@ -462,5 +477,18 @@ impl SecondOrderIntegrator for ImplicitSecondOrder {
     }
 }
 
-clone_in_place!(Stages { tab, newton, nx, z, f, jac, mat, piv, rhs, y, fy, last_iterations });
+clone_in_place!(Stages {
+    tab,
+    newton,
+    nx,
+    z,
+    f,
+    jac,
+    mat,
+    piv,
+    rhs,
+    y,
+    fy,
+    last_iterations
+});
 clone_in_place!(ImplicitSecondOrder { integ, x });

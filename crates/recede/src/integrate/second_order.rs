@@ -438,5 +438,20 @@ impl SecondOrderIntegrator for AnySecondOrder {
 
 clone_in_place!(Euler2 { acc });
 clone_in_place!(Rk4Nystrom { k, qt, vt });
-clone_in_place!(Pc4Second { acc, vel, count, start, qp, vp, ap, last, x_end });
-clone_enum_in_place!(AnySecondOrder { Euler2, Rk4Nystrom, Pc4Second, Implicit });
+clone_in_place!(Pc4Second {
+    acc,
+    vel,
+    count,
+    start,
+    qp,
+    vp,
+    ap,
+    last,
+    x_end
+});
+clone_enum_in_place!(AnySecondOrder {
+    Euler2,
+    Rk4Nystrom,
+    Pc4Second,
+    Implicit
+});

@@ -78,7 +78,10 @@ fn logistic_error(kind: IntegratorKind, dt: f64) -> f64 {
 
 #[test]
 fn implicit_methods_converge_at_their_order() {
-    for (kind, order) in [(IntegratorKind::ImplicitEuler, 1.0), (IntegratorKind::Radau2, 3.0)] {
+    for (kind, order) in [
+        (IntegratorKind::ImplicitEuler, 1.0),
+        (IntegratorKind::Radau2, 3.0),
+    ] {
         assert_eq!(kind.order() as f64, order);
         let e: Vec<f64> = [0.1, 0.05, 0.025]
             .iter()
@@ -124,7 +127,10 @@ fn prothero_robinson_is_tracked_at_large_steps() {
     // of the smooth part: Radau IIA's stage order 2 gives about h^2/|lambda|
     // (measured 1.1e-7 at h = 0.1); bound 1e-5. Implicit Euler: h/|lambda|
     // times |y''| (measured 5e-6); bound 1e-4.
-    for (kind, tol) in [(IntegratorKind::Radau2, 1e-5), (IntegratorKind::ImplicitEuler, 1e-4)] {
+    for (kind, tol) in [
+        (IntegratorKind::Radau2, 1e-5),
+        (IntegratorKind::ImplicitEuler, 1e-4),
+    ] {
         let mut integ = kind.build(1);
         let mut x = [0.0];
         let mut worst = 0.0f64;
@@ -177,7 +183,10 @@ fn radau_and_dopri_agree_with_the_adaptive_reference_on_van_der_pol() {
     assert!(er < 1e-5, "Radau IIA vs reference: {er}");
     assert!(ed < 1e-8, "Dopri45 vs reference: {ed}");
     let (acc, rej) = dopri.last_steps();
-    assert!(acc >= 1 && acc + rej < 100, "{acc} accepted, {rej} rejected");
+    assert!(
+        acc >= 1 && acc + rej < 100,
+        "{acc} accepted, {rej} rejected"
+    );
 }
 
 #[test]

@@ -4,7 +4,8 @@
 
 use crate::error::Result;
 use crate::integrate::{
-    clone_in_place, AnyIntegrator, AnySecondOrder, Integrator, IntegratorKind, SecondOrder, SecondOrderIntegrator,
+    clone_in_place, AnyIntegrator, AnySecondOrder, Integrator, IntegratorKind, SecondOrder,
+    SecondOrderIntegrator,
 };
 use crate::model::Dynamics;
 
@@ -190,8 +191,10 @@ impl<S: SecondOrder + Sync> PredictionModel for SecondOrderForm<S> {
 
 /// A measured-disturbance preview as a function of time and of the
 /// predicted state, e.g. the wind at the predicted altitude. Evaluated at
-/// the start of every prediction step of every trajectory (nominal and
-/// perturbed), and held over the step.
+/// the start of every prediction step that is computed, and held over the
+/// step. It must be a pure function of `(t, x)`: a perturbed trajectory
+/// shares the nominal's steps before its first perturbed sample and restarts
+/// from the nominal's state there, so those steps are not evaluated again.
 pub trait DisturbancePreview: Send + Sync {
     /// Writes `v(t, x)` (nv entries).
     fn disturbance(&self, t: f64, x: &[f64], v: &mut [f64]);

@@ -217,14 +217,10 @@ fn trajectory<M: PredictionModel, P: DisturbancePreview>(
 }
 
 /// Fills the sensitivity matrix `theta` (l·ny x n) column by column along the
-/// columns of `dirs` (m·nu x n), on the rayon pool when `parallel`.
-/// `lanes` has one lane per column. Does not allocate (the parallel path
-/// allocates nothing of its own; rayon's scheduler may).
-///
-/// The perturbed trajectories restart at the first sample their direction
-/// changes (for unit pulses, about half the integration steps): from the
-/// saved states of the column that starts last, which runs first from the
-/// beginning and records the (still nominal) states up to its start.
+/// columns of `dirs` (m·nu x n), on the rayon pool when `parallel`, every
+/// perturbed trajectory from the beginning. `lanes` has one lane per column.
+/// Does not allocate (the parallel path allocates nothing of its own;
+/// rayon's scheduler may).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn sensitivities<M: PredictionModel, P: DisturbancePreview>(
     sh: &Shared<'_, M, P>,
@@ -236,107 +232,18 @@ pub(crate) fn sensitivities<M: PredictionModel, P: DisturbancePreview>(
     theta: &mut DMatrix<f64>,
     parallel: bool,
 ) -> Result<()> {
-    let rows = theta.nrows();
-    let dlen = dirs.nrows();
-    let d = dirs.as_slice();
-    if rows == 0 || dirs.ncols() == 0 {
-        return Ok(());
-    }
-    let nu = sh.model.nu();
-    let (mut last, mut latest) = (0, 0);
-    for h in 0..dirs.ncols() {
-        let s = first_changed_sample(&d[h * dlen..(h + 1) * dlen], nu, sh.horizon);
-        if s < sh.horizon && s > latest {
-            (last, latest) = (h, s);
-        }
-    }
-    if latest == 0 {
-        return sensitivities_from(sh, None, lanes, dirs, eps, how, ybar, theta, parallel);
-    }
-    // The recorder: column `last`, from the beginning, saving samples 0..=latest.
-    let (lanes_before, rest) = lanes.split_at_mut(last);
-    let (recorder, lanes_after) = rest
-        .split_first_mut()
-        .ok_or_else(|| MpcError::dim("perturbation lanes", dirs.ncols(), last))?;
-    let (cols_before, rest) = theta.as_mut_slice().split_at_mut(last * rows);
-    let (col_last, cols_after) = rest.split_at_mut(rows);
-    let dir_last = &d[last * dlen..(last + 1) * dlen];
-    sh.model.restart(&mut recorder.stepper);
-    recorder.x.copy_from_slice(sh.x0);
-    run(sh, recorder, Some((dir_last, eps)), 0, latest + 1, col_last)?;
-    finish_column(recorder, sh, Some(dir_last), eps, how, ybar, col_last, latest)?;
-    let recorder = &*recorder;
-    let one = |h: usize, col: &mut [f64], lane: &mut Lane<M::Stepper>| {
-        let dir = &d[h * dlen..(h + 1) * dlen];
-        column(sh, Some(recorder), lane, dir, eps, how, ybar, col)
-    };
-    if parallel {
-        cols_before
-            .par_chunks_mut(rows)
-            .zip(lanes_before.par_iter_mut())
-            .enumerate()
-            .chain(
-                cols_after
-                    .par_chunks_mut(rows)
-                    .zip(lanes_after.par_iter_mut())
-                    .enumerate()
-                    .map(|(h, c)| (h + last + 1, c)),
-            )
-            .try_for_each(|(h, (col, lane))| one(h, col, lane))
-    } else {
-        for (h, (col, lane)) in cols_before.chunks_mut(rows).zip(lanes_before).enumerate() {
-            one(h, col, lane)?;
-        }
-        for (h, (col, lane)) in cols_after.chunks_mut(rows).zip(lanes_after).enumerate() {
-            one(h + last + 1, col, lane)?;
-        }
-        Ok(())
-    }
-}
-
-/// The rest of the recorder's column: the difference quotient of the `+eps`
-/// trajectory already in `col` (rows from `start`), with the `-eps`
-/// trajectory (restarted from its own recording) for central differences.
-#[allow(clippy::too_many_arguments)]
-fn finish_column<M: PredictionModel, P: DisturbancePreview>(
-    lane: &mut Lane<M::Stepper>,
-    sh: &Shared<'_, M, P>,
-    dir: Option<&[f64]>,
-    eps: f64,
-    how: Sensitivity,
-    ybar: &[f64],
-    col: &mut [f64],
-    start: usize,
-) -> Result<()> {
-    let (nx, ny) = (sh.model.nx(), sh.model.ny());
-    let rows = start * ny;
-    col[..rows].fill(0.0);
-    match how {
-        Sensitivity::Forward => {
-            for (c, yb) in col[rows..].iter_mut().zip(&ybar[rows..]) {
-                *c = (*c - yb) / eps;
-            }
-        }
-        Sensitivity::Central => {
-            let mut ym = std::mem::take(&mut lane.y_minus);
-            lane.x.copy_from_slice(&lane.snap_x[start * nx..(start + 1) * nx]);
-            let Lane { stepper, snap, .. } = &mut *lane;
-            stepper.clone_from(&snap[start]);
-            let r = run(sh, lane, dir.map(|d| (d, -eps)), start, 0, &mut ym);
-            for (c, m) in col[rows..].iter_mut().zip(&ym[rows..]) {
-                *c = (*c - m) / (2.0 * eps);
-            }
-            lane.y_minus = ym;
-            r?;
-        }
-    }
-    Ok(())
+    sensitivities_from(sh, None, lanes, dirs, eps, how, ybar, theta, parallel)
 }
 
 /// [`sensitivities`] with the perturbed trajectories restarted from the
 /// `nominal` lane's recording (which must be the last propagation of the
 /// nominal `sh.ubar` from `sh.x0`) at the first sample each direction
-/// changes, or all from the beginning (`nominal` none).
+/// changes (for unit pulses about half the integration steps), or all from
+/// the beginning (`nominal` none).
+///
+/// Not yet called with a nominal by the controller: that is a one-line
+/// change in `nonlinear/controller.rs` (pass `Some(&self.nominal)`), held back
+/// while that file is being refactored (issue 18 notes).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn sensitivities_from<M: PredictionModel, P: DisturbancePreview>(
     sh: &Shared<'_, M, P>,
@@ -453,7 +360,11 @@ mod tests {
         d
     }
 
-    fn check<M: PredictionModel, P: DisturbancePreview>(model: &M, preview: &P, kind: IntegratorKind) {
+    fn check<M: PredictionModel, P: DisturbancePreview>(
+        model: &M,
+        preview: &P,
+        kind: IntegratorKind,
+    ) {
         let (l, m, nu) = (12, 9, model.nu());
         let x0: Vec<f64> = (0..model.nx()).map(|i| 0.3 + 0.2 * i as f64).collect();
         let ubar: Vec<f64> = (0..m * nu).map(|i| (i as f64 * 0.37).cos()).collect();
@@ -482,13 +393,10 @@ mod tests {
                         .collect();
                     let mut full = DMatrix::zeros(l * model.ny(), dirs.ncols());
                     let mut fast = full.clone();
-                    let mut chained = full.clone();
-                    sensitivities_from(
-                        &sh, None, &mut lanes, &dirs, 0.01, how, &ybar, &mut full, parallel,
+                    sensitivities(
+                        &sh, &mut lanes, &dirs, 0.01, how, &ybar, &mut full, parallel,
                     )
                     .unwrap();
-                    sensitivities(&sh, &mut lanes, &dirs, 0.01, how, &ybar, &mut chained, parallel)
-                        .unwrap();
                     sensitivities_from(
                         &sh,
                         Some(&nominal),
@@ -504,7 +412,6 @@ mod tests {
                     // The restarted trajectories are the same floating-point
                     // computation: equal bit for bit (up to the sign of zero).
                     assert_eq!(full, fast, "{kind} {how:?} substeps {substeps}");
-                    assert_eq!(full, chained, "{kind} {how:?} substeps {substeps}");
                     assert!(full.iter().any(|&g| g != 0.0));
                 }
             }
@@ -514,7 +421,11 @@ mod tests {
     #[test]
     fn restarted_perturbed_trajectories_give_the_full_columns() {
         let wind = |t: f64, x: &[f64], v: &mut [f64]| v[0] = 0.1 * (t + x[0]).sin();
-        for kind in [IntegratorKind::Pc4, IntegratorKind::Rk4, IntegratorKind::Radau2] {
+        for kind in [
+            IntegratorKind::Pc4,
+            IntegratorKind::Rk4,
+            IntegratorKind::Radau2,
+        ] {
             check(&SecondOrderForm::interleaved(Cart), &NoPreviewForTest, kind);
             check(&TwoInputs, &wind, kind);
         }
