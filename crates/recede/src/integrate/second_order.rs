@@ -2,7 +2,7 @@
 //! two-stage Euler (7.61-7.62), two-stage PC4 (7.63-7.66), RK4 Nystrom
 //! (7.67-7.72).
 
-use super::{check_dt, check_lens, continues};
+use super::{check_dt, check_lens, continues, ImplicitSecondOrder};
 use crate::error::{MpcError, Result};
 use crate::model::Dynamics;
 
@@ -125,7 +125,7 @@ fn check_step<S: SecondOrder + ?Sized>(
 /// `qdot(k+1) = qdot(k) + dt f(k)`, then the position with the *new*
 /// velocity (7.62, backward/semi-implicit) `q(k+1) = q(k) + dt qdot(k+1)`;
 /// order 1.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Euler2 {
     acc: Vec<f64>,
 }
@@ -177,7 +177,7 @@ impl SecondOrderIntegrator for Euler2 {
 /// `K4 = f(t + dt, q + dt qdot + dt^2/2 K3, qdot + dt K3)`,
 /// `q(k+1) = q + dt (qdot + dt/6 (K1 + K2 + K3))`,
 /// `qdot(k+1) = qdot + dt/6 (K1 + 2K2 + 2K3 + K4)`; order 4.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Rk4Nystrom {
     k: [Vec<f64>; 4],
     qt: Vec<f64>,
@@ -273,7 +273,7 @@ impl SecondOrderIntegrator for Rk4Nystrom {
 /// (accelerations evaluated at corrected states) is kept and restarted as
 /// for [`Pc4`](super::Pc4): on [`SecondOrderIntegrator::reset`], a change of
 /// `dt`, or a call that does not continue the last one (`t`, `q`, `qdot`).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Pc4Second {
     acc: [Vec<f64>; 4],
     vel: [Vec<f64>; 4],
@@ -377,7 +377,7 @@ impl SecondOrderIntegrator for Pc4Second {
 
 /// A second-order method chosen at run time (from an
 /// [`IntegratorKind`](super::IntegratorKind)), dispatched statically.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 // Built once per predictor and never moved in a hot loop: the size difference
 // between the variants costs nothing, boxing would add an indirection per step.
 #[allow(clippy::large_enum_variant)]
@@ -388,6 +388,8 @@ pub enum AnySecondOrder {
     Rk4Nystrom(Rk4Nystrom),
     /// [`Pc4Second`].
     Pc4Second(Pc4Second),
+    /// An implicit first-order method on the first-order form.
+    Implicit(ImplicitSecondOrder),
 }
 
 impl SecondOrderIntegrator for AnySecondOrder {
@@ -396,6 +398,7 @@ impl SecondOrderIntegrator for AnySecondOrder {
             AnySecondOrder::Euler2(i) => i.nq(),
             AnySecondOrder::Rk4Nystrom(i) => i.nq(),
             AnySecondOrder::Pc4Second(i) => i.nq(),
+            AnySecondOrder::Implicit(i) => i.nq(),
         }
     }
     fn order(&self) -> usize {
@@ -403,6 +406,7 @@ impl SecondOrderIntegrator for AnySecondOrder {
             AnySecondOrder::Euler2(i) => i.order(),
             AnySecondOrder::Rk4Nystrom(i) => i.order(),
             AnySecondOrder::Pc4Second(i) => i.order(),
+            AnySecondOrder::Implicit(i) => i.order(),
         }
     }
     fn reset(&mut self) {
@@ -410,6 +414,7 @@ impl SecondOrderIntegrator for AnySecondOrder {
             AnySecondOrder::Euler2(i) => i.reset(),
             AnySecondOrder::Rk4Nystrom(i) => i.reset(),
             AnySecondOrder::Pc4Second(i) => i.reset(),
+            AnySecondOrder::Implicit(i) => i.reset(),
         }
     }
     fn step<S: SecondOrder + ?Sized>(
@@ -426,6 +431,27 @@ impl SecondOrderIntegrator for AnySecondOrder {
             AnySecondOrder::Euler2(i) => i.step(model, t, dt, q, qdot, u, v),
             AnySecondOrder::Rk4Nystrom(i) => i.step(model, t, dt, q, qdot, u, v),
             AnySecondOrder::Pc4Second(i) => i.step(model, t, dt, q, qdot, u, v),
+            AnySecondOrder::Implicit(i) => i.step(model, t, dt, q, qdot, u, v),
         }
     }
 }
+
+clone_in_place!(Euler2 { acc });
+clone_in_place!(Rk4Nystrom { k, qt, vt });
+clone_in_place!(Pc4Second {
+    acc,
+    vel,
+    count,
+    start,
+    qp,
+    vp,
+    ap,
+    last,
+    x_end
+});
+clone_enum_in_place!(AnySecondOrder {
+    Euler2,
+    Rk4Nystrom,
+    Pc4Second,
+    Implicit
+});

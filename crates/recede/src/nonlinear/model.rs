@@ -4,7 +4,8 @@
 
 use crate::error::Result;
 use crate::integrate::{
-    AnyIntegrator, AnySecondOrder, Integrator, IntegratorKind, SecondOrder, SecondOrderIntegrator,
+    clone_in_place, AnyIntegrator, AnySecondOrder, Integrator, IntegratorKind, SecondOrder,
+    SecondOrderIntegrator,
 };
 use crate::model::Dynamics;
 
@@ -16,8 +17,10 @@ use crate::model::Dynamics;
 /// one through [`SecondOrderForm`], integrated by the second-order form of
 /// the method (7.61-7.72).
 pub trait PredictionModel: Sync {
-    /// The integrator workspace of one trajectory.
-    type Stepper: Send;
+    /// The integrator workspace of one trajectory. `clone_from` between two
+    /// steppers of the same model must copy the state in place (without
+    /// allocating): perturbed trajectories restart from a saved nominal state.
+    type Stepper: Send + Sync + Clone;
     /// Number of states.
     fn nx(&self) -> usize;
     /// Number of inputs.
@@ -126,7 +129,7 @@ impl<S: SecondOrder> SecondOrderForm<S> {
 
 /// The workspace of a [`SecondOrderForm`] trajectory: the method and the
 /// split position and velocity vectors.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct SecondOrderStepper {
     integ: AnySecondOrder,
     q: Vec<f64>,
@@ -188,8 +191,10 @@ impl<S: SecondOrder + Sync> PredictionModel for SecondOrderForm<S> {
 
 /// A measured-disturbance preview as a function of time and of the
 /// predicted state, e.g. the wind at the predicted altitude. Evaluated at
-/// the start of every prediction step of every trajectory (nominal and
-/// perturbed), and held over the step.
+/// the start of every prediction step that is computed, and held over the
+/// step. It must be a pure function of `(t, x)`: a perturbed trajectory
+/// shares the nominal's steps before its first perturbed sample and restarts
+/// from the nominal's state there, so those steps are not evaluated again.
 pub trait DisturbancePreview: Send + Sync {
     /// Writes `v(t, x)` (nv entries).
     fn disturbance(&self, t: f64, x: &[f64], v: &mut [f64]);
@@ -210,3 +215,5 @@ impl<F: Fn(f64, &[f64], &mut [f64]) + Send + Sync> DisturbancePreview for F {
         self(t, x, v)
     }
 }
+
+clone_in_place!(SecondOrderStepper { integ, q, qdot });
