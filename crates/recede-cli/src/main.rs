@@ -179,7 +179,7 @@ fn run_command(cli: Cli) -> Result<()> {
                 },
         } => bench::qp(&problems, &backend, repeat, solutions.as_deref(), json),
         Command::Reproduce { only, out } => {
-            let exps = recede_thesis::experiments::run(&only, |id| eprintln!("running {id} ..."))?;
+            let exps = reproduce(&only)?;
             recede_thesis::report::write_report(&out, &exps)
                 .with_context(|| format!("writing the report to {}", out.display()))?;
             println!(
@@ -267,4 +267,39 @@ mod tests {
             "writing the report\n  caused by: /tmp/r: gone"
         );
     }
+}
+
+/// Runs the selected thesis experiments (all when `only` is empty) in
+/// registry order, printing `[k/n] id ... t s` for each and the total.
+fn reproduce(only: &[String]) -> Result<Vec<recede_thesis::report::Experiment>> {
+    use std::io::Write as _;
+    let all = recede_thesis::experiments::ids();
+    if let Some(bad) = only.iter().find(|id| !all.contains(&id.as_str())) {
+        return Err(recede_thesis::ThesisError::UnknownExperiment {
+            id: bad.clone(),
+            known: all.join(", "),
+        }
+        .into());
+    }
+    let selected: Vec<&str> = all
+        .iter()
+        .copied()
+        .filter(|id| only.is_empty() || only.iter().any(|o| o == id))
+        .collect();
+    let n = selected.len();
+    let clock = std::time::Instant::now();
+    let mut exps = Vec::with_capacity(n);
+    for (k, id) in selected.iter().enumerate() {
+        eprint!("[{}/{n}] {id} ... ", k + 1);
+        let _ = std::io::stderr().flush();
+        let start = std::time::Instant::now();
+        let mut e = recede_thesis::experiments::run(&[id.to_string()], |_| {})?;
+        eprintln!("{:.1} s", start.elapsed().as_secs_f64());
+        exps.append(&mut e);
+    }
+    eprintln!(
+        "{n} experiment(s) in {:.1} s",
+        clock.elapsed().as_secs_f64()
+    );
+    Ok(exps)
 }

@@ -32,6 +32,10 @@ use serde::{Deserialize, Serialize};
 use crate::error::Result;
 
 mod svg;
+mod ticks;
+
+pub use svg::{FigureLayout, PanelLayout, Rect};
+pub use ticks::{text_width, Tick};
 
 /// How a series is drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -250,7 +254,13 @@ impl Figure {
     /// Draws the figure and writes it as an SVG file at `path`.
     ///
     /// The figure is about 900 px wide (wider with more than two columns)
-    /// with 320 px per panel row.
+    /// with 320 px per panel row. The same rules lay out every figure:
+    /// ticks at round values (1-2-5 steps; decades or 1-2-5 on log axes,
+    /// log axes widened to the enclosing labelled ticks) written without
+    /// floating-point noise and thinned until their measured labels do not
+    /// touch; the legend inside the plot only where it covers no data,
+    /// otherwise in a strip above it; one colour per series label across
+    /// the figure; marker labels flipped left at the right edge.
     ///
     /// # Errors
     /// [`SimError::Plot`](crate::SimError::Plot) if the figure's name is not
@@ -258,6 +268,20 @@ impl Figure {
     /// [`SimError::Io`](crate::SimError::Io) if the file cannot be written.
     pub fn write_svg(&self, path: &Path) -> Result<()> {
         svg::write_svg(self, path)
+    }
+
+    /// The pixel layout the SVG writer draws: plot boxes, ticks, legend
+    /// and text boxes of every panel (see the rules in [`Figure::write_svg`]).
+    ///
+    /// ```
+    /// use recede_sim::plot::{Figure, Panel};
+    /// let fig = Figure::new("f", "F").panel(Panel::new("p", "x", "y").line("a", vec![0.0, 1.0], vec![0.0, 1.0]));
+    /// let lay = fig.layout();
+    /// assert_eq!(lay.panels.len(), 1);
+    /// assert!(lay.panels[0].legend.is_some());
+    /// ```
+    pub fn layout(&self) -> FigureLayout {
+        svg::layout(self)
     }
 
     /// Draws the figure and returns the SVG document as a string.

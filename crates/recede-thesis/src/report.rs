@@ -52,6 +52,10 @@ use recede_sim::plot::Figure;
 
 mod html;
 mod store;
+mod value_table;
+mod verdict;
+
+pub use verdict::{Check, Ours, Tolerance, Verdict, VerdictKind};
 
 /// A free-form table shown in an experiment's section.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -83,6 +87,10 @@ pub struct Experiment {
     pub tables: Vec<Table>,
     /// Remarks: decisions, discrepancies.
     pub notes: Vec<String>,
+    /// The declared comparisons with the thesis; their verdicts are
+    /// computed when the report is written (see [`Experiment::verdicts`]).
+    #[serde(default)]
+    pub checks: Vec<Check>,
 }
 
 impl Experiment {
@@ -134,6 +142,34 @@ impl Experiment {
     pub fn note(mut self, text: impl Into<String>) -> Self {
         self.notes.push(text.into());
         self
+    }
+
+    /// Declares a comparison with the thesis.
+    pub fn check(mut self, check: Check) -> Self {
+        self.checks.push(check);
+        self
+    }
+
+    /// The verdict of every check, in declaration order, computed from our
+    /// values, the thesis values and the tolerances.
+    ///
+    /// # Errors
+    /// [`ThesisError::Experiment`] for a check whose pointer names no
+    /// value, whose two sides have different shapes, or whose key is used
+    /// twice.
+    pub fn verdicts(&self) -> Result<Vec<(String, Verdict)>> {
+        let err = |reason: String| ThesisError::Experiment {
+            id: self.id.clone(),
+            reason,
+        };
+        let mut out: Vec<(String, Verdict)> = Vec::with_capacity(self.checks.len());
+        for c in &self.checks {
+            if out.iter().any(|(k, _)| *k == c.key) {
+                return Err(err(format!("check key {:?} declared twice", c.key)));
+            }
+            out.push((c.key.clone(), c.verdict(&self.values).map_err(err)?));
+        }
+        Ok(out)
     }
 }
 
@@ -196,7 +232,7 @@ pub fn write_report(dir: &Path, experiments: &[Experiment]) -> Result<()> {
                 reason: "passed twice to write_report".into(),
             });
         }
-        let page = store::Page::from(e);
+        let page = store::Page::new(e, e.verdicts()?);
         match pages.iter_mut().find(|p| p.id == e.id) {
             Some(old) => *old = page,
             None => pages.push(page),

@@ -5,7 +5,7 @@
 //! - `table-4.3-basis` is in [`super::basis_timing`].
 
 use crate::error::Result;
-use crate::report::{num, nums, Experiment, Table};
+use crate::report::{num, nums, Check, Experiment, Table, Tolerance};
 use nalgebra::DMatrix;
 use recede::basis::{cost_ratio_stats, BasisKind, CostRatioExperiment, RatioStats};
 use recede_sim::plot::{Figure, Panel};
@@ -140,6 +140,7 @@ fn ratio_table(id: &str, title: &str, m: usize, thesis_rows: &[[f64; 3]; 5]) -> 
     );
     let xs: Vec<f64> = FRACTIONS.to_vec();
     let mut raw_hermite = Vec::new();
+    let mut checks = Vec::new();
     for ((kind, key), want) in FAMILIES.iter().zip(thesis_rows) {
         let cells: Vec<Cell> = FRACTIONS
             .iter()
@@ -154,6 +155,21 @@ fn ratio_table(id: &str, title: &str, m: usize, thesis_rows: &[[f64; 3]; 5]) -> 
         values.insert(format!("{key}_std_error_500"), nums(&se));
         values.insert(format!("{key}_raw_columns"), nums(&raw));
         thesis.insert((*key).into(), nums(want));
+        let tol = 3.0 * se.iter().copied().fold(0.0, f64::max) + 5e-4;
+        checks.push(
+            Check::at(
+                format!("{key}: J_c*/J_U*"),
+                format!("/{key}_100000_draws"),
+                nums(want),
+                Tolerance::abs(tol),
+                format!(
+                    "Monte Carlo standard error: the thesis entries are {DRAWS}-draw means; 3 standard \
+                     errors of such a mean (the largest over n) plus 5e-4 for the OCR's three decimals; \
+                     ours is the {BIG_DRAWS}-draw mean"
+                ),
+            )
+            .labels(counts.iter().map(|n| format!("n = {n}"))),
+        );
         if *kind == BasisKind::Hermite {
             raw_hermite = raw.clone();
         }
@@ -285,6 +301,7 @@ fn ratio_table(id: &str, title: &str, m: usize, thesis_rows: &[[f64; 3]; 5]) -> 
             rows,
         }],
         notes,
+        checks,
     })
 }
 

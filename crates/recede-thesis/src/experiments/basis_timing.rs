@@ -4,7 +4,7 @@
 
 use super::common::*;
 use crate::error::Result;
-use crate::report::{nums, Experiment, Table};
+use crate::report::{nums, Check, Experiment, Table, Tolerance};
 use recede::basis::{BasisKind, BasisSpec};
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
 use recede::Controller;
@@ -373,5 +373,44 @@ pub fn table_4_3_basis() -> Result<Experiment> {
              bounds (O(n l ny) per step), so it falls more slowly than the QP alone as n shrinks."
                 .into(),
         ],
+        checks: {
+            // n = 40, 20, 10 are SIZES[0], SIZES[2], SIZES[4]; the thesis sizes in the same order.
+            let ours = nums(&[mean_t[0], mean_t[2], mean_t[4]]);
+            let thesis_desc = nums(&THESIS_QUADPROG_MEAN.iter().rev().copied().collect::<Vec<_>>());
+            let labels = ["n = 40", "n = 20", "n = 10"];
+            vec![
+                Check::derived(
+                    "mean solve time (s) at n = 40 / 20 / 10",
+                    ours.clone(),
+                    thesis_desc.clone(),
+                    Tolerance::Trend,
+                    "qualitative: trend only; the time falls with the number of unknowns (thesis Table 4.3, \
+                     quadprog at sizes 40 / 20 / 10)",
+                )
+                .labels(labels),
+                Check::derived(
+                    "mean solve time (s) against quadprog",
+                    ours,
+                    thesis_desc,
+                    Tolerance::NotComparable,
+                    "not comparable: the thesis times are MATLAB quadprog on a 550 MHz Pentium III (2004)",
+                )
+                .labels(labels),
+                Check::at(
+                    "first-step cost ratio as n shrinks",
+                    "/first_step_cost_ratio",
+                    "increasing",
+                    Tolerance::Trend,
+                    "qualitative: trend only; the cost ratio grows as n/m falls (thesis Tables 4.1, 4.2)",
+                )
+                .labels(SIZES.iter().map(|n| format!("n = {n}"))),
+                Check::beyond(
+                    "closed-loop cost ratio",
+                    "/closed_loop_cost_ratio",
+                    "the thesis gives no closed-loop cost with a basis",
+                )
+                .labels(SIZES.iter().map(|n| format!("n = {n}"))),
+            ]
+        },
     })
 }

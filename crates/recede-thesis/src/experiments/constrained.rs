@@ -3,7 +3,7 @@
 
 use super::common::*;
 use crate::error::Result;
-use crate::report::{num, nums, Experiment, Table};
+use crate::report::{num, nums, Check, Experiment, Table, Tolerance};
 use recede::analysis::dlqr;
 use recede::linear::cost::condition_number;
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
@@ -185,7 +185,68 @@ pub fn fig_3_13_15() -> Result<Experiment> {
             "Violations are measured on the nonlinear plant at the samples; the controller predicts with the \
              linear model A.17, so a small violation from model mismatch is possible even when every QP \
              satisfied the limit exactly.",
+        )
+        .check(
+            Check::at(
+                "max violation of |x| <= limit (ft)",
+                "/max_violation_ft",
+                nums(&[0.0; 4]),
+                Tolerance::abs(0.05),
+                "the thesis: the controller still satisfies the constraints (Figs 3-13..3-15, plots only); \
+                 0.05 ft is below what its 20 ft position axis resolves",
+            )
+            .labels(limits.iter().map(|l| format!("|x| <= {l} ft"))),
+        )
+        .check(
+            Check::derived(
+                "peak |u| (lbf): |x| <= 12 ft, then 6 ft",
+                nums(&[peak_u[0], peak_u[3]]),
+                "increasing",
+                Tolerance::Trend,
+                "qualitative: trend only; the thesis: a large change in the control input at |x| <= 6 ft (3.5.3)",
+            )
+            .labels(["12 ft", "6 ft"]),
         ))
+}
+
+/// The first `n` entries of the list at `pointer` in `values` (empty when
+/// there is none, which makes a check on it fail loudly).
+fn head(values: &serde_json::Map<String, Value>, pointer: &str, n: usize) -> Value {
+    let root = Value::Object(values.clone());
+    Value::Array(
+        root.pointer(pointer)
+            .and_then(Value::as_array)
+            .map(|a| a.iter().take(n).cloned().collect())
+            .unwrap_or_default(),
+    )
+}
+
+/// The Table 4.3 checks of a set of values: the growth of the built-in
+/// solver's mean time with the size of U (10, 20, 40) against the thesis
+/// quadprog times, as a trend and as numbers.
+fn timing_checks(e: Experiment, pointer: &str) -> Experiment {
+    let ours = head(&e.values, pointer, 3);
+    let sizes = ["size 10", "size 20", "size 40"];
+    e.check(
+        Check::derived(
+            "mean time per step, built-in solver, size 10 / 20 / 40",
+            ours.clone(),
+            nums(&QUADPROG.map(|q| q.0)),
+            Tolerance::Trend,
+            "qualitative: trend only; the time grows with the size of U (thesis: MATLAB quadprog)",
+        )
+        .labels(sizes),
+    )
+    .check(
+        Check::derived(
+            "mean time per step (s), built-in solver against quadprog",
+            ours,
+            nums(&QUADPROG.map(|q| q.0)),
+            Tolerance::NotComparable,
+            "not comparable: the thesis times are MATLAB quadprog on a 550 MHz Pentium III (2004)",
+        )
+        .labels(sizes),
+    )
 }
 
 /// Sizes of U in Table 4.3 (the thesis stops at 40).
@@ -445,6 +506,14 @@ pub fn table_4_3() -> Result<Experiment> {
              solver's simple-bound path is not used there; it is used for the plain predictions.",
         );
     e.values.extend(values);
+    let e = timing_checks(e, "/builtin/mean_s").check(
+        Check::beyond(
+            "cond(H), pre-stabilised",
+            "/cond_h_prestabilized",
+            "the thesis does not give the conditioning of H",
+        )
+        .labels(s.cond.iter().map(|c| format!("l = {}", c.0))),
+    );
     Ok(e)
 }
 
@@ -528,5 +597,5 @@ pub fn fig_4_1() -> Result<Experiment> {
         )
         .value("size", json!(TABLE_4_3_SIZES));
     e.values.extend(values);
-    Ok(e)
+    Ok(timing_checks(e, "/builtin_mean_s"))
 }

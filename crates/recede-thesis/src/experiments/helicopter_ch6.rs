@@ -3,7 +3,7 @@
 
 use super::common::DEG;
 use crate::error::Result;
-use crate::report::{num, nums, Experiment, Table};
+use crate::report::{num, nums, Check, Experiment, Table, Tolerance};
 use recede::basis::{BasisKind, BasisSpec};
 use recede_sim::helicopter::{ch6_mpc, Ch6Settings, HelicopterPlant, Run};
 use recede_sim::plot::{Figure, Panel};
@@ -138,6 +138,7 @@ fn flight_experiment(
              the yaw RMS is dominated by that; the thesis printed no RMS for Q2."
         ));
     }
+    e = flight_checks(e, thesis, settings.roll_limit_deg);
     let fig = flight_figure(id, title, &f, settings.roll_limit_deg);
     Ok(e.figure(fig).note(
         "RMS errors of the sensed (encoder) angles against the reference over [10, 100] s, \
@@ -145,6 +146,72 @@ fn flight_experiment(
          of the thesis's hand-given steps; the controller previews them over its horizon. \
          Compute times are this machine's, measured inside the controller (not the 500 MHz PC).",
     ))
+}
+
+/// Why the thesis's helicopter RMS errors are not comparable with ours.
+const RIG_RMS: &str = "not comparable: the thesis measured the real rig (sensor noise, disturbances, \
+                       asymmetries); ours is the idealised reconstructed model (docs/models.md \u{a7}2)";
+/// Why the thesis's computation times are not comparable with ours.
+const RIG_TIME: &str = "not comparable: the thesis timed MATLAB/WinCon on a 500 MHz PC; ours is \
+                        compiled Rust on this machine";
+
+/// The checks of one flight: RMS errors and the largest compute time
+/// against the thesis (not comparable: real rig, other hardware), and,
+/// with a roll limit, the slight violation the thesis reports (6.4.2).
+fn flight_checks(mut e: Experiment, thesis: &[(&str, Value)], roll_limit: Option<f64>) -> Experiment {
+    let axes = ["pitch", "yaw", "roll"];
+    let rms = thesis.iter().find(|(k, _)| *k == "rms_deg").map(|(_, v)| v.clone());
+    match rms.as_ref().and_then(Value::as_array) {
+        Some(t) if t.len() == 3 => {
+            e = e.check(
+                Check::at("RMS error (deg)", "/rms_deg", Value::Array(t.clone()), Tolerance::NotComparable, RIG_RMS)
+                    .labels(axes),
+            );
+        }
+        Some(t) => {
+            // The thesis prints fewer axes (Q1: pitch and yaw); compare each one it prints.
+            for (i, v) in t.iter().enumerate() {
+                e = e.check(Check::at(
+                    format!("RMS error, {} (deg)", axes[i.min(2)]),
+                    format!("/rms_deg/{i}"),
+                    v.clone(),
+                    Tolerance::NotComparable,
+                    RIG_RMS,
+                ));
+            }
+        }
+        None => {
+            e = e.check(
+                Check::beyond("RMS error (deg)", "/rms_deg", "the thesis prints no RMS error for this run")
+                    .labels(axes),
+            );
+        }
+    }
+    if let Some((_, t)) = thesis.iter().find(|(k, _)| *k == "compute_max_s") {
+        e = e.check(Check::at(
+            "largest compute time per step (s)",
+            "/compute_max_s",
+            t.clone(),
+            Tolerance::NotComparable,
+            RIG_TIME,
+        ));
+    }
+    if roll_limit.is_some() {
+        let violated = e
+            .values
+            .get("roll_violation_deg")
+            .and_then(Value::as_f64)
+            .is_some_and(|v| v > 0.0);
+        e = e.check(Check::derived(
+            "roll limit slightly violated",
+            Value::Bool(violated),
+            true,
+            Tolerance::abs(0.0),
+            "qualitative: the thesis reports that the roll constraint is slightly violated (6.4.2); \
+             the size of our violation is in the values below",
+        ));
+    }
+    e
 }
 
 fn settings(roll: Option<f64>) -> Ch6Settings {
@@ -340,8 +407,21 @@ pub fn table_6_1() -> Result<Experiment> {
         row("Basis functions (ours, Q(psidot) = 5)", &q3b.rms_deg),
         row("Basis functions (thesis)", &[1.34, 13.69, 2.26]),
         row("Q1 pitch steps (ours)", &q1.rms_deg),
-        row("Q1 pitch steps (thesis)", &[2.77, 2.42]),
+        {
+            let mut r = row("Q1 pitch steps (thesis)", &[2.77, 2.42]);
+            r.push("not printed".into());
+            r
+        },
     ];
+    // Does the basis lower each RMS error? -1 where it does, +1 where not.
+    let lower = |a: &[f64], b: &[f64]| -> Value {
+        Value::Array(
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| Value::from(if x < y { -1 } else { 1 }))
+                .collect(),
+        )
+    };
     Ok(Experiment::new("table-6.1", "Table 6.1: RMS error (deg)")
         .summary(
             "RMS errors of the sensed pitch, yaw and roll against the reference over \
@@ -373,7 +453,28 @@ pub fn table_6_1() -> Result<Experiment> {
              Q1's yaw and roll are 0 here: the model is symmetric and noise-free, so \
              pitch steps excite neither (the rig's 2.42 deg yaw error came from \
              disturbances and asymmetries that docs/models.md §2 does not model).",
-        ))
+        )
+        .check(
+            Check::at("RMS error, no basis (deg)", "/no_basis", nums(&[1.46, 14.99, 2.61]), Tolerance::NotComparable, RIG_RMS)
+                .labels(["pitch", "yaw", "roll"]),
+        )
+        .check(
+            Check::at("RMS error, basis (deg)", "/basis", nums(&[1.34, 13.69, 2.26]), Tolerance::NotComparable, RIG_RMS)
+                .labels(["pitch", "yaw", "roll"]),
+        )
+        .check(
+            Check::derived(
+                "the basis lowers the RMS error (-1 yes, +1 no)",
+                lower(&q3b.rms_deg, &q3.rms_deg),
+                lower(&[1.34, 13.69, 2.26], &[1.46, 14.99, 2.61]),
+                Tolerance::abs(0.0),
+                "qualitative: the thesis's longer prediction with the basis has the smaller RMS error on \
+                 every axis (Table 6.1)",
+            )
+            .labels(["pitch", "yaw", "roll"]),
+        )
+        .check(Check::at("Q1 RMS error, pitch (deg)", "/q1/0", 2.77, Tolerance::NotComparable, RIG_RMS))
+        .check(Check::at("Q1 RMS error, yaw (deg)", "/q1/1", 2.42, Tolerance::NotComparable, RIG_RMS)))
 }
 
 /// Table 6.2: prediction length, prediction time and compute time per step.
@@ -457,5 +558,23 @@ pub fn table_6_2() -> Result<Experiment> {
     .note(
         "The maximum is a single worst step on a shared, loaded 2-core machine; the \
              mean is the typical cost. Both are far below the 25 ms period.",
+    )
+    .check(Check::at("largest time per step, no basis (s)", "/no_basis_max_s", 0.013, Tolerance::NotComparable, RIG_TIME))
+    .check(Check::at("largest time per step, basis (s)", "/basis_max_s", 0.015, Tolerance::NotComparable, RIG_TIME))
+    .check(Check::derived(
+        "largest time per step, basis over no basis",
+        num(max_b / max),
+        0.015 / 0.013,
+        Tolerance::rel(0.5),
+        "qualitative: with the basis the 50 % longer prediction costs a similar largest time (6.5); \
+         within 50 % counts as similar",
     ))
+    .check(Check::derived(
+        "mean time per step, basis over no basis",
+        num(mean_b / mean),
+        0.015 / 0.013,
+        Tolerance::rel(0.5),
+        "qualitative, as above, with our mean (the thesis had no mean time): a single worst step on a \
+         shared machine is noisy",
+    )))
 }

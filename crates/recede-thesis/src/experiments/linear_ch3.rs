@@ -2,7 +2,7 @@
 
 use super::common::*;
 use crate::error::Result;
-use crate::report::{complex_json, num, nums, Experiment, Table};
+use crate::report::{complex_json, num, nums, Check, Experiment, Table, Tolerance};
 use recede::analysis::{self, FreqGrid, SisoDiscrete};
 use recede_sim::plant::Plant;
 use recede_sim::plot::{Figure, Panel};
@@ -116,7 +116,7 @@ pub fn table_3_1() -> Result<Experiment> {
              (the l of the chapter's scenarios), so that is the horizon used."
         ),
         values,
-        thesis,
+        thesis: thesis.clone(),
         figures: vec![fig],
         tables: vec![Table {
             caption: "Closed-loop pole mismatch against the thesis, by horizon".into(),
@@ -127,6 +127,44 @@ pub fn table_3_1() -> Result<Experiment> {
             "Gain margin: {} gain-reduction crossing(s) found; the reported value is the one closest to 0 dB.",
             m.gain_margins.len()
         )],
+        checks: vec![
+            Check::at(
+                "horizon l",
+                "/horizon_l",
+                40,
+                Tolerance::abs(0.0),
+                "the l of the chapter's scenarios (3.5.2); ours is the l of the sweep whose poles are nearest the printed ones",
+            ),
+            Check::at(
+                "open-loop poles",
+                "/open_loop_poles",
+                thesis.get("open_loop_poles").cloned().unwrap_or_default(),
+                Tolerance::abs(5e-4),
+                "OCR rounding: the thesis prints three decimals",
+            ),
+            Check::at(
+                "closed-loop poles",
+                "/closed_loop_poles",
+                thesis.get("closed_loop_poles").cloned().unwrap_or_default(),
+                Tolerance::abs(5e-4),
+                "OCR rounding: the thesis prints three decimals",
+            ),
+            Check::at(
+                "gain margin (dB)",
+                "/gain_margin_db",
+                -5.6,
+                Tolerance::abs(0.05),
+                "OCR rounding: the thesis prints one decimal (3.5.3)",
+            ),
+            Check::at(
+                "phase margin (deg)",
+                "/phase_margin_deg",
+                43.4,
+                Tolerance::abs(0.05),
+                "OCR rounding: the thesis prints one decimal (3.5.3)",
+            ),
+            Check::beyond("K0 Psi", "/k0_psi", "the thesis does not print the gain"),
+        ],
     })
 }
 
@@ -203,6 +241,15 @@ fn sweep_experiment(
         figures: vec![fig],
         tables: vec![],
         notes: vec![],
+        checks: vec![Check::at(
+            "peak |x| as the sweep goes on",
+            "/peak_abs_x_ft",
+            "decreasing",
+            Tolerance::Trend,
+            "qualitative: trend only; the thesis shows plots and states that performance improves as Ts \
+             decreases (Fig 3-3) and as l increases (Fig 3-4), 3.5.2",
+        )
+        .labels(cases.iter().map(|&(ts, l)| label(ts, l)))],
     })
 }
 
@@ -266,6 +313,22 @@ pub fn fig_3_7() -> Result<Experiment> {
         figures: vec![fig],
         tables: vec![],
         notes: vec![],
+        checks: vec![
+            Check::at(
+                "gain margin (dB)",
+                "/gain_margin_db",
+                -5.6,
+                Tolerance::abs(0.05),
+                "OCR rounding: the thesis prints one decimal (3.5.3)",
+            ),
+            Check::at(
+                "phase margin (deg)",
+                "/phase_margin_deg",
+                43.4,
+                Tolerance::abs(0.05),
+                "OCR rounding: the thesis prints one decimal (3.5.3)",
+            ),
+        ],
     })
 }
 
@@ -334,6 +397,16 @@ pub fn fig_3_8() -> Result<Experiment> {
         figures: vec![fig],
         tables: vec![],
         notes: vec![],
+        checks: vec![
+            Check::at(
+                "|K0 Psi - K_dlqr| / |K_dlqr| as l grows",
+                "/relative_difference",
+                "decreasing",
+                Tolerance::Trend,
+                "qualitative: trend only; the thesis plots the gain approaching dlqr as l increases (Fig 3-8)",
+            ),
+            Check::beyond("dlqr gain", "/dlqr_gain", "the thesis shows the gains as plots only"),
+        ],
     })
 }
 
@@ -400,6 +473,17 @@ pub fn fig_3_9() -> Result<Experiment> {
         figures: vec![fig],
         tables: vec![],
         notes: vec![],
+        checks: vec![
+            Check::at(
+                "|K0 Psi - K_lqr| / |K_lqr| as Ts shrinks",
+                "/relative_difference",
+                "decreasing",
+                Tolerance::Trend,
+                "qualitative: trend only; the thesis plots the gain approaching lqr as Ts decreases (Fig 3-9)",
+            )
+            .labels(tss.iter().map(|t| format!("Ts = {t}"))),
+            Check::beyond("lqr gain", "/lqr_gain", "the thesis shows the gains as plots only"),
+        ],
     })
 }
 
@@ -488,5 +572,25 @@ pub fn fig_3_10_12() -> Result<Experiment> {
         figures: vec![fig],
         tables: vec![],
         notes: vec![],
+        checks: vec![
+            Check::at(
+                "QP with infinite bounds against the gain: max |du| (lbf)",
+                "/max_u_difference_infinite_bounds_lbf",
+                0.0,
+                Tolerance::abs(1e-6),
+                "the thesis: the two discrete responses lie on top of each other; 1e-6 lbf is the QP solver's tolerance",
+            ),
+            Check::derived(
+                "peak |x| (ft): ZOH, then continuous",
+                nums(&[
+                    peak(&SimResult::column(&zoh.x, 0)),
+                    peak(&SimResult::column(&cont.x, 0)),
+                ]),
+                "increasing",
+                Tolerance::Trend,
+                "qualitative: trend only; the thesis: performance is reduced slightly without the zero-order hold (3.5.3)",
+            )
+            .labels(["ZOH", "continuous"]),
+        ],
     })
 }

@@ -3,7 +3,7 @@
 
 use super::common::*;
 use crate::error::Result;
-use crate::report::{num, nums, Experiment, Table};
+use crate::report::{num, nums, Check, Experiment, Table, Tolerance};
 use recede::basis::{BasisKind, BasisSpec};
 use recede::integrate::{
     solve_reference, IntegratorKind, ReferenceSettings, SecondOrderIntegrator,
@@ -148,6 +148,33 @@ pub fn fig_7_2_4() -> Result<Experiment> {
             rows,
         }],
         notes: vec![],
+        checks: vec![
+            Check::at(
+                "PC4 max error as Ts shrinks",
+                "/pc4_max_error_deg",
+                "decreasing",
+                Tolerance::Trend,
+                "qualitative: trend only; the thesis: PC4 at Ts = 0.25 s is poor in places, at 0.1 s almost \
+                 indistinguishable from the actual response (7.4)",
+            )
+            .labels(SAMPLE_TIMES.iter().map(|t| format!("Ts = {t}"))),
+            Check::at(
+                "PC4 max error at Ts = 0.1 s (deg)",
+                "/pc4_max_error_deg/1",
+                0.0,
+                Tolerance::abs(1.0),
+                "the thesis: almost indistinguishable from the actual response (7.4); 1 deg is below what \
+                 its plot resolves",
+            ),
+            Check::at(
+                "Euler max error as Ts shrinks",
+                "/euler_max_error_deg",
+                "decreasing",
+                Tolerance::Trend,
+                "qualitative: trend only; Euler needs a small Ts (Fig 7-2)",
+            )
+            .labels(SAMPLE_TIMES.iter().map(|t| format!("Ts = {t}"))),
+        ],
     })
 }
 
@@ -306,6 +333,23 @@ pub fn fig_7_6_8() -> Result<Experiment> {
              give no further numbers."
                 .into(),
         ],
+        checks: vec![
+            Check::at(
+                "settle time (s)",
+                "/settle_time_s",
+                10.0,
+                Tolerance::rel(0.25),
+                "read from the text: inverted 'within about 10 s' (one significant digit)",
+            ),
+            Check::at(
+                "QP with infinite bounds against least squares: max |du| (lbf)",
+                "/max_u_difference",
+                0.0,
+                Tolerance::abs(1e-6),
+                "the thesis: the constrained and unconstrained controllers give the same response; 1e-6 lbf \
+                 is the QP solver's tolerance",
+            ),
+        ],
     })
 }
 
@@ -372,6 +416,25 @@ pub fn fig_7_9_11() -> Result<Experiment> {
         figures: vec![fig],
         tables: vec![],
         notes: vec![],
+        checks: vec![
+            Check::at(
+                "max violation of |x| <= limit (ft)",
+                "/max_violation_ft",
+                nums(&[0.0; 4]),
+                Tolerance::abs(0.05),
+                "the thesis shows the cart within its limits (Fig 7-10, plots only); 0.05 ft is below what \
+                 its plot resolves",
+            )
+            .labels(limits.iter().map(|l| format!("|x| <= {l} ft"))),
+            Check::at(
+                "settle time as the limit tightens",
+                "/settle_time_s",
+                "increasing",
+                Tolerance::Trend,
+                "qualitative: trend only; the thesis: a tighter limit needs more time to swing up (7.5)",
+            )
+            .labels(limits.iter().map(|l| format!("|x| <= {l} ft"))),
+        ],
     })
 }
 
@@ -568,5 +631,17 @@ pub fn table_7_timing() -> Result<Experiment> {
             },
         ],
         notes: vec![],
+        checks: vec![
+            Check::beyond(
+                "mean time per step, 20 pulses (ms)",
+                "/pulses_mean_ms",
+                "the thesis gives no timing for the nonlinear controller",
+            ),
+            Check::beyond(
+                "mean time per step, Legendre 10 (ms)",
+                "/legendre_mean_ms",
+                "the thesis gives no timing for the nonlinear controller",
+            ),
+        ],
     })
 }

@@ -3,7 +3,7 @@
 //! [`super::parafoil_studies`].
 
 use crate::error::Result;
-use crate::report::{num, nums, Experiment, Table};
+use crate::report::{num, nums, Check, Experiment, Table, Tolerance};
 use recede::integrate::{solve_reference, Integrator, IntegratorKind, ReferenceSettings};
 use recede_plants::lidar::LidarSettings;
 use recede_plants::parafoil::{Parafoil, ParafoilParams, PSI, X, Y};
@@ -78,6 +78,7 @@ pub fn fig_9_4_6() -> Result<Experiment> {
             json!("Euler goes unstable at Ts = 1 s and needs much smaller steps; PC4 much better; RK4 best at every Ts"),
         );
     let mut rows = Vec::new();
+    let mut max_by_method: Vec<Vec<f64>> = Vec::new();
     for (kind, fig_name, title) in [
         (IntegratorKind::Euler, "fig-9-4", "Fig 9-4: Euler's method"),
         (
@@ -126,6 +127,10 @@ pub fn fig_9_4_6() -> Result<Experiment> {
             ]);
             finals.push(fin);
             maxes.push(max_err);
+            if max_by_method.len() <= k_method(kind) {
+                max_by_method.resize(k_method(kind) + 1, Vec::new());
+            }
+            max_by_method[k_method(kind)].push(max_err);
             panel = panel.dashed(format!("Ts = {ts} s"), es, ns);
         }
         e = e
@@ -133,7 +138,7 @@ pub fn fig_9_4_6() -> Result<Experiment> {
             .value(format!("{kind}_max_error_ft"), nums(&maxes))
             .figure(Figure::new(fig_name, title).panel(panel));
     }
-    Ok(e
+    e = e
         .value("ts_s", nums(&[1.0, 0.5, 0.1]))
         .table(Table {
             caption: "Error against the reference".into(),
@@ -151,7 +156,31 @@ pub fn fig_9_4_6() -> Result<Experiment> {
              pole lambda = -2.29 rad/s, i.e. for Ts > 0.87 s, hence the divergence at Ts = 1 s. \
              Reference end point: north {:.1} ft, east {:.1} ft.",
             end[X], end[Y]
-        )))
+        ));
+    // RK4 best, PC4 next, Euler worst at every Ts: max errors of [Euler, PC4, RK4] decreasing.
+    for (i, ts) in [1.0f64, 0.5, 0.1].iter().enumerate() {
+        let at: Vec<f64> = max_by_method.iter().map(|m| m.get(i).copied().unwrap_or(f64::NAN)).collect();
+        e = e.check(
+            Check::derived(
+                format!("max position error at Ts = {ts} s: Euler, PC4, RK4"),
+                nums(&at),
+                "decreasing",
+                Tolerance::Trend,
+                "qualitative: trend only; the thesis: PC4 much better than Euler, RK4 best at every Ts (9.3)",
+            )
+            .labels(["Euler", "PC4", "RK4"]),
+        );
+    }
+    Ok(e)
+}
+
+/// The row of an integrator in the per-method lists of [`fig_9_4_6`].
+fn k_method(kind: IntegratorKind) -> usize {
+    match kind {
+        IntegratorKind::Euler => 0,
+        IntegratorKind::Pc4 => 1,
+        IntegratorKind::Rk4 => 2,
+    }
 }
 
 /// Figs 9-7..9-9: the tail-wind drops (3000 ft south, 1000 ft, heading
@@ -249,7 +278,11 @@ pub fn fig_9_7_9() -> Result<Experiment> {
                 "max solve (us)".into(),
             ],
             rows,
-        }))
+        })
+        .check(
+            Check::beyond("miss distance (ft)", "/miss_ft", "the thesis prints no miss for these two drops")
+                .labels(["10 ft/s", "20 ft/s"]),
+        ))
 }
 
 pub(super) fn base_spec(
@@ -353,6 +386,7 @@ pub fn fig_9_11_14() -> Result<Experiment> {
         "constant wind speed (ft/s)",
         "mean miss (ft)",
     );
+    let mut means: Vec<(f64, bool, Vec<f64>)> = Vec::new();
     for la in LOOK_AHEADS {
         for lidar in [false, true] {
             let m: Vec<f64> = speeds
@@ -360,6 +394,7 @@ pub fn fig_9_11_14() -> Result<Experiment> {
                 .map(|s| mean_miss(&rows, &format!("const {s} ft/s"), la, lidar))
                 .collect();
             let key = format!("{}_L{la}", if lidar { "lidar" } else { "no_lidar" });
+            means.push((la, lidar, m.clone()));
             e = e.value(key, nums(&m));
             let label = format!("{la} ft {}", if lidar { "LIDAR" } else { "no LIDAR" });
             if lidar {
@@ -386,5 +421,56 @@ pub fn fig_9_11_14() -> Result<Experiment> {
         .figure(scatter)
         .figure(Figure::new("fig-9-13-14", "Figs 9-13, 9-14: mean miss against constant wind speed").panel(no).panel(yes))
         .table(summary_table("Mean miss by wind, look-ahead and LIDAR", &rows))
-        .note("The thesis prints Figs 9-13 and 9-14 as plots only (the OCR keeps no readable values), so the comparison is with the stated findings."))
+        .note("The thesis prints Figs 9-13 and 9-14 as plots only (the OCR keeps no readable values), so the comparison is with the stated findings.")
+        .check(
+            Check::derived(
+                "mean miss over the winds without LIDAR (ft), by L",
+                nums(&over_winds(&means, false, |_| true)),
+                "increasing",
+                Tolerance::Trend,
+                "qualitative: trend only; the thesis: without LIDAR a longer look-ahead is worse, 300 ft the \
+                 worst (Fig 9-13)",
+            )
+            .labels(LOOK_AHEADS.iter().map(|l| format!("L = {l} ft"))),
+        )
+        .check(
+            Check::derived(
+                "mean miss over the winds with LIDAR (ft), L = 200 then 300 ft",
+                nums(&over_winds(&means, true, |_| true)[1..]),
+                "decreasing",
+                Tolerance::Trend,
+                "qualitative: trend only; the thesis: with LIDAR 300 ft is slightly better than 200 ft (Fig 9-14)",
+            )
+            .labels(["L = 200 ft", "L = 300 ft"]),
+        )
+        .check(
+            Check::derived(
+                "LIDAR advantage (ft, mean over L): winds up to 15 ft/s, then above",
+                {
+                    let gain = |keep: fn(usize) -> bool| {
+                        let no = over_winds(&means, false, keep);
+                        let yes = over_winds(&means, true, keep);
+                        no.iter().zip(&yes).map(|(a, b)| a - b).sum::<f64>() / no.len().max(1) as f64
+                    };
+                    nums(&[gain(|i| i <= 3), gain(|i| i > 3)])
+                },
+                "increasing",
+                Tolerance::Trend,
+                "qualitative: trend only; the thesis: LIDAR helps most above 15 ft/s (9.4)",
+            )
+            .labels(["<= 15 ft/s", "> 15 ft/s"]),
+        ))
+}
+
+/// The mean over the wind speeds `keep(i)` of the mean misses of every L
+/// with (`lidar`) or without LIDAR, in the order of [`LOOK_AHEADS`].
+fn over_winds(means: &[(f64, bool, Vec<f64>)], lidar: bool, keep: fn(usize) -> bool) -> Vec<f64> {
+    means
+        .iter()
+        .filter(|(_, l, _)| *l == lidar)
+        .map(|(_, _, m)| {
+            let v: Vec<f64> = m.iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, x)| *x).collect();
+            v.iter().sum::<f64>() / v.len().max(1) as f64
+        })
+        .collect()
 }

@@ -7,7 +7,7 @@ use super::parafoil_ch9::{
     THESIS_NO_LIDAR,
 };
 use crate::error::Result;
-use crate::report::{num, nums, Experiment, Table};
+use crate::report::{num, nums, Check, Experiment, Table, Tolerance};
 use recede_plants::wind::synthetic::SyntheticWind;
 use recede_sim::parafoil::outputs::touchdown_figure;
 use recede_sim::parafoil::study::{
@@ -16,7 +16,7 @@ use recede_sim::parafoil::study::{
 };
 use recede_sim::parafoil::{GuidanceSpec, NmpcGuidanceSettings};
 use recede_sim::plot::{Figure, Panel};
-use serde_json::json;
+use serde_json::{json, Value};
 
 fn realistic_spec(name: &str, winds: WindsSpec) -> StudySpec {
     base_spec(
@@ -164,6 +164,88 @@ pub fn table_9_1() -> Result<Experiment> {
     if let Some(t) = assignment {
         e = e.table(t);
     }
+    let la_labels = || LOOK_AHEADS.iter().map(|l| format!("L = {l} ft"));
+    for (suffix, set) in [("_scaled", "measured profiles scaled to 7.1 ft/s"), ("_synthetic", "synthetic profiles")] {
+        for (key, want, what) in [
+            ("lidar", THESIS_LIDAR, "with LIDAR the miss falls as L grows"),
+            ("no_lidar", THESIS_NO_LIDAR, "without LIDAR the miss grows with L"),
+        ] {
+            e = e.check(
+                Check::at(
+                    format!("{key}{suffix}: mean miss against L"),
+                    format!("/{key}{suffix}"),
+                    nums(&want),
+                    Tolerance::Trend,
+                    format!("qualitative: trend only ({set}); the thesis: {what} (Table 9.1)"),
+                )
+                .labels(la_labels()),
+            );
+        }
+    }
+    let adv = |suffix: &str| -> Value {
+        let get = |k: String| {
+            e.values
+                .get(&k)
+                .and_then(Value::as_array)
+                .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect::<Vec<_>>())
+                .unwrap_or_default()
+        };
+        let (yes, no) = (get(format!("lidar{suffix}")), get(format!("no_lidar{suffix}")));
+        Value::Array(
+            yes.iter()
+                .zip(&no)
+                .map(|(a, b)| Value::from(if a < b { -1 } else { 1 }))
+                .collect(),
+        )
+    };
+    let thesis_adv: Vec<i32> = THESIS_LIDAR
+        .iter()
+        .zip(&THESIS_NO_LIDAR)
+        .map(|(a, b)| if a < b { -1 } else { 1 })
+        .collect();
+    let adv_scaled = adv("_scaled");
+    e = e
+        .check(
+            Check::derived(
+                "LIDAR lowers the mean miss (-1 yes, +1 no), scaled profiles",
+                adv_scaled,
+                Value::from(thesis_adv),
+                Tolerance::abs(0.0),
+                "qualitative: the thesis's LIDAR miss is below the no-LIDAR miss at every L (Table 9.1)",
+            )
+            .labels(la_labels()),
+        )
+        .check(
+            Check::at(
+                "mean miss with LIDAR (ft), scaled profiles",
+                "/lidar_scaled",
+                nums(&THESIS_LIDAR),
+                Tolerance::NotComparable,
+                "not comparable: the thesis's Vandenberg Jimsphere profiles are not public; ours are ARM \
+                 radiosondes scaled to the same 7.1 ft/s mean",
+            )
+            .labels(la_labels()),
+        )
+        .check(
+            Check::at(
+                "mean miss without LIDAR (ft), scaled profiles",
+                "/no_lidar_scaled",
+                nums(&THESIS_NO_LIDAR),
+                Tolerance::NotComparable,
+                "not comparable: as above",
+            )
+            .labels(la_labels()),
+        )
+        .check(
+            Check::at(
+                "mean miss with LIDAR (ft), measured profiles as they are",
+                "/lidar",
+                nums(&THESIS_LIDAR),
+                Tolerance::NotComparable,
+                "not comparable: the ARM profiles average 18 ft/s against the thesis's 7.1 ft/s",
+            )
+            .labels(la_labels()),
+        );
     Ok(e.note(
         "The thesis's Vandenberg AFB Jimsphere profiles are not public; the measured profiles are ARM \
          radiosondes (Darwin, Oklahoma, Alabama; see data/winds/SOURCES.md). Only 20 profiles exist for \
@@ -239,7 +321,15 @@ pub fn lidar_errors() -> Result<Experiment> {
         .value("mean_miss_no_lidar_ft", num(none))
         .figure(Figure::new("lidar-errors", "LIDAR errors").panel(panel))
         .table(summary_table("Mean miss by error level", &rows))
-        .note("The thesis assumed a perfect sensor and names these errors as future work (10.1); there are no thesis values."))
+        .note("The thesis assumed a perfect sensor and names these errors as future work (10.1); there are no thesis values.")
+        .check(
+            Check::beyond("mean miss with a per-drop LIDAR bias (ft)", "/mean_miss_bias_ft", "future work of the thesis (10.1)")
+                .labels(levels.iter().map(|s| format!("s = {s} ft/s"))),
+        )
+        .check(
+            Check::beyond("mean miss with per-sample LIDAR noise (ft)", "/mean_miss_noise_ft", "future work of the thesis (10.1)")
+                .labels(levels.iter().map(|s| format!("s = {s} ft/s"))),
+        ))
 }
 
 /// Sensitivity to the basis size (docs/models.md §3: the divisor of round(l/?) is
@@ -326,5 +416,34 @@ pub fn parafoil_basis() -> Result<Experiment> {
         )
         .figure(fig)
         .table(summary_table("Miss by basis, look-ahead and LIDAR (20 ft/s)", &rows_all))
-        .note("Means over 32 drops are sensitive to single outliers (a drop that misses its final turn lands 500-1200 ft away); the medians are given beside them."))
+        .note("Means over 32 drops are sensitive to single outliers (a drop that misses its final turn lands 500-1200 ft away); the medians are given beside them.")
+        .check(Check::at(
+            "no LIDAR, pulses: mean miss against L",
+            "/no_lidar_pulses",
+            "increasing",
+            Tolerance::Trend,
+            "qualitative: trend only; the thesis: without LIDAR a longer look-ahead is worse (9.4)",
+        ).labels(LOOK_AHEADS.iter().map(|l| format!("L = {l} ft"))))
+        .check(Check::at(
+            "no LIDAR, Legendre round(l/2) (default): mean miss against L",
+            "/no_lidar_legendre_l2",
+            "increasing",
+            Tolerance::Trend,
+            "qualitative: trend only; as above",
+        ).labels(LOOK_AHEADS.iter().map(|l| format!("L = {l} ft"))))
+        .check(Check::at(
+            "no LIDAR, Legendre round(l/4): mean miss against L",
+            "/no_lidar_legendre_l4",
+            "increasing",
+            Tolerance::Trend,
+            "qualitative: trend only; as above",
+        ).labels(LOOK_AHEADS.iter().map(|l| format!("L = {l} ft"))))
+        .check(Check::at(
+            "LIDAR, Legendre round(l/2) (default): mean miss against L",
+            "/lidar_legendre_l2",
+            "decreasing",
+            Tolerance::Trend,
+            "qualitative: trend only; the thesis: with LIDAR a longer look-ahead is not worse, 300 ft \
+             slightly better (9.4, Table 9.1)",
+        ).labels(LOOK_AHEADS.iter().map(|l| format!("L = {l} ft")))))
 }

@@ -7,7 +7,7 @@
 use super::common::DEG;
 use super::helicopter_ch6::{metrics, BASIS_Q_PSIDOT};
 use crate::error::Result;
-use crate::report::{num, Experiment, Table};
+use crate::report::{num, Check, Experiment, Table, Tolerance};
 use recede::basis::{BasisKind, BasisSpec};
 use recede_sim::helicopter::{ch6_mpc, Ch6Settings, HelicopterPlant, Run, CH6_Q};
 use recede_sim::plot::{Figure, Panel};
@@ -258,5 +258,37 @@ pub fn realtime() -> Result<Experiment> {
         "Measured on a shared 2-core machine with other builds running: treat the \
          timings as upper bounds of what the code needs, not as properties of the code.",
     );
-    Ok(e.value("period_40hz_s", num(PERIOD_40HZ)))
+    let e = e
+        .value("period_40hz_s", num(PERIOD_40HZ))
+        .check(Check::at(
+            "longest 40 Hz horizon, pulses",
+            "/longest_horizon_40hz",
+            10,
+            Tolerance::NotComparable,
+            "not comparable: the thesis's limit was its 500 MHz PC under MATLAB/WinCon; ours is this \
+             machine with compiled Rust",
+        ))
+        .check(Check::at(
+            "longest 40 Hz horizon, basis",
+            "/longest_horizon_40hz_basis",
+            15,
+            Tolerance::NotComparable,
+            "not comparable: as above (ours may stop at the search cap, see the values)",
+        ))
+        .check(
+            Check::derived(
+                "longest 40 Hz horizon: pulses, then basis",
+                Value::from(vec![plain.longest, basis.longest]),
+                Value::from(vec![10, 15]),
+                Tolerance::Trend,
+                "qualitative: trend only; the basis allows a longer prediction in the same period (6.5)",
+            )
+            .labels(["pulses", "basis"]),
+        )
+        .check(Check::beyond(
+            "deadline misses at 1 kHz",
+            "/rate_1000hz/deadline_misses",
+            "the thesis ran at 40 Hz only",
+        ));
+    Ok(e)
 }

@@ -5,6 +5,8 @@ use std::fmt::Write as _;
 use serde_json::Value;
 
 use super::store::Page;
+use super::value_table::value_html;
+use super::{Tolerance, Verdict, VerdictKind};
 use recede_sim::numfmt::sig;
 
 /// Significant digits of numbers in the page.
@@ -15,17 +17,37 @@ const MAX_ITEMS: usize = 12;
 const NONE: &str = "\u{2014}";
 
 const CSS: &str = "
-body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; max-width: 1000px;
+body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; max-width: 1100px;
        margin: 2em auto; padding: 0 1em; color: #222; line-height: 1.45; }
 h1 { font-size: 1.7em; border-bottom: 2px solid #ccc; padding-bottom: .3em; }
 h2 { margin-top: 2.2em; border-bottom: 1px solid #ddd; padding-bottom: .2em; }
 h2 .id { font-family: ui-monospace, monospace; color: #666; font-size: .8em; }
-nav ol { columns: 2; }
+h2 a.top { float: right; font-size: .6em; font-weight: normal; color: #06c; text-decoration: none; }
+ol.toc { display: grid; grid-template-columns: repeat(auto-fill, minmax(26em, 1fr)); gap: .25em 2em;
+         list-style: none; padding: 0; margin: 0; }
+ol.toc li { display: flex; gap: .5em; align-items: baseline; min-width: 0; }
+ol.toc .n { color: #888; min-width: 1.8em; text-align: right; flex: none; }
+ol.toc a { font-family: ui-monospace, monospace; flex: none; }
+ol.toc .t { color: #444; overflow-wrap: anywhere; }
 table { border-collapse: collapse; margin: 1em 0; font-size: .92em; }
 caption { text-align: left; font-weight: 600; padding-bottom: .3em; }
 th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: left; vertical-align: top; }
 th { background: #f3f3f3; }
 td.num { font-family: ui-monospace, monospace; }
+table.val { margin: 0; font-size: 1em; }
+table.val th { font-weight: normal; color: #555; font-family: system-ui, sans-serif; font-size: .85em; }
+table.val th, table.val td { padding: .1em .45em; }
+td.reason { color: #555; font-size: .9em; max-width: 26em; }
+.v { display: inline-block; padding: .05em .5em; border-radius: .8em; font-size: .9em;
+     white-space: nowrap; border: 1px solid; }
+.v.reproduced { background: #d4edda; color: #155724; border-color: #a3d3ae; }
+.v.differs { background: #f8d7da; color: #721c24; border-color: #e6a4ab; }
+.v.not_reproducible { background: #fff3cd; color: #6b5000; border-color: #e8d08a; }
+.v.beyond_thesis { background: #d9e8f6; color: #0c3c60; border-color: #a9c8e6; }
+.v.none { background: #eee; color: #555; border-color: #ccc; }
+.dist { color: #555; font-size: .85em; white-space: nowrap; }
+.counts .v { font-size: 1em; margin-right: .5em; }
+.thesis-says { border-left: 3px solid #bbb; padding-left: .8em; color: #444; }
 figure { margin: 1.5em 0; }
 figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
 figcaption { color: #555; font-size: .9em; }
@@ -49,7 +71,7 @@ pub(super) fn escape(text: &str) -> String {
 }
 
 /// Whether the values under `key` are complex numbers (`[re, im]` pairs).
-fn is_complex_key(key: &str) -> bool {
+pub(super) fn is_complex_key(key: &str) -> bool {
     let k = key.to_ascii_lowercase();
     ["pole", "eig", "zeros", "complex"]
         .iter()
@@ -117,29 +139,182 @@ pub(super) fn value_text(v: &Value, complex: bool) -> String {
     }
 }
 
-fn cell(v: Option<&Value>, key: &str) -> String {
-    v.map_or_else(
-        || NONE.to_string(),
-        |v| escape(&value_text(v, is_complex_key(key))),
-    )
+/// The verdict badge, with the measured distance beside it.
+fn badge(v: &Verdict) -> String {
+    let k = v.verdict;
+    let dist = distance_text(v);
+    if dist.is_empty() {
+        format!("<span class=\"v {}\">{}</span>", k.key(), k.text())
+    } else {
+        format!(
+            "<span class=\"v {}\">{}</span> <span class=\"dist\">{}</span>",
+            k.key(),
+            k.text(),
+            escape(&dist)
+        )
+    }
 }
 
-fn comparison(out: &mut String, page: &Page) {
-    if page.values.is_empty() && page.thesis.is_empty() {
+/// The measured distance in the tolerance's terms, e.g. `by 0.0145`,
+/// `6.6 %`, `1 of 2 steps`; empty when nothing was measured.
+pub(super) fn distance_text(v: &Verdict) -> String {
+    let Some(d) = v.distance else {
+        return String::new();
+    };
+    match v.tolerance {
+        Tolerance::Absolute { .. } | Tolerance::NotComparable => {
+            format!("|\u{394}| = {}", sig(d, 3))
+        }
+        Tolerance::Relative { .. } => format!("|\u{394}| = {} %", sig(100.0 * d, 3)),
+        Tolerance::Trend => {
+            let steps = count_values(&v.ours).saturating_sub(1);
+            format!("{} of {steps} steps disagree", d as usize)
+        }
+        Tolerance::Beyond => String::new(),
+    }
+}
+
+/// The number of scalar entries of a value (a list's length, or 1).
+fn count_values(v: &Value) -> usize {
+    match v {
+        Value::Array(a) => a.len(),
+        _ => 1,
+    }
+}
+
+/// Whether a verdict's value is a list to be shown element by element.
+fn is_list(v: &Value, complex: bool) -> bool {
+    matches!(v, Value::Array(a) if !(complex && a.len() == 2 && a.iter().all(Value::is_number)))
+}
+
+/// The two sides of a verdict: one cell each for scalars, or one cell
+/// spanning both with a table of thesis and recede under the element labels.
+fn sides(out: &mut String, key: &str, v: &Verdict) {
+    let complex = is_complex_key(key);
+    let list = is_list(&v.ours, complex);
+    if !list {
+        let thesis = if v.thesis.is_null() {
+            NONE.to_string()
+        } else {
+            value_html(&v.thesis, complex)
+        };
+        let _ = write!(
+            out,
+            "<td class=\"num\">{thesis}</td><td class=\"num\">{}</td>",
+            value_html(&v.ours, complex)
+        );
+        return;
+    }
+    let ours: &[Value] = v.ours.as_array().map_or(&[], Vec::as_slice);
+    let n = ours.len();
+    let labels: Vec<String> = if v.labels.len() == n {
+        v.labels.clone()
+    } else {
+        (0..n).map(|i| i.to_string()).collect()
+    };
+    out.push_str("<td colspan=\"2\"><table class=\"val\"><tbody><tr><th></th>");
+    for l in &labels {
+        let _ = write!(out, "<th>{}</th>", escape(l));
+    }
+    out.push_str("</tr><tr><th>thesis</th>");
+    match &v.thesis {
+        Value::Array(t) if t.len() == n => {
+            for x in t {
+                let _ = write!(out, "<td class=\"num\">{}</td>", value_html(x, complex));
+            }
+        }
+        Value::Null => {
+            let _ = write!(out, "<td colspan=\"{n}\">{NONE}</td>");
+        }
+        other => {
+            let _ = write!(
+                out,
+                "<td colspan=\"{n}\">{}</td>",
+                escape(&value_text(other, complex))
+            );
+        }
+    }
+    out.push_str("</tr><tr><th>recede</th>");
+    for x in ours {
+        let _ = write!(out, "<td class=\"num\">{}</td>", value_html(x, complex));
+    }
+    out.push_str("</tr></tbody></table></td>");
+}
+
+fn verdict_table(out: &mut String, page: &Page) {
+    if page.verdicts.is_empty() {
+        out.push_str(
+            "<p><span class=\"v none\">no verdict</span> This experiment declares no comparison.</p>\n",
+        );
         return;
     }
     out.push_str(
-        "<table class=\"cmp\"><caption>Comparison with the thesis</caption>\n\
-         <thead><tr><th>quantity</th><th>recede</th><th>thesis</th></tr></thead><tbody>\n",
+        "<table class=\"verdicts\"><caption>Verdicts</caption>\n<thead><tr><th>quantity</th>\
+         <th>thesis</th><th>recede</th><th>tolerance</th><th>verdict</th><th>reason</th></tr></thead><tbody>\n",
     );
-    let thesis_only = page.thesis.keys().filter(|k| !page.values.contains_key(*k));
-    for key in page.values.keys().chain(thesis_only) {
+    for (key, v) in &page.verdicts {
+        let _ = write!(out, "<tr><td>{}</td>", escape(key));
+        sides(out, key, v);
         let _ = writeln!(
             out,
-            "<tr><td>{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td></tr>",
-            escape(key),
-            cell(page.values.get(key), key),
-            cell(page.thesis.get(key), key),
+            "<td>{}</td><td>{}</td><td class=\"reason\">{}</td></tr>",
+            escape(&v.tolerance.text()),
+            badge(v),
+            escape(&v.reason)
+        );
+    }
+    out.push_str("</tbody></table>\n");
+}
+
+/// Our values, key by key, as tables of numbers.
+fn values_table(out: &mut String, page: &Page) {
+    if page.values.is_empty() {
+        return;
+    }
+    out.push_str(
+        "<table class=\"values\"><caption>Values (as in results.json)</caption>\n<tbody>\n",
+    );
+    for (k, v) in &page.values {
+        let _ = writeln!(
+            out,
+            "<tr><th><code>{}</code></th><td class=\"num\">{}</td></tr>",
+            escape(k),
+            value_html(v, is_complex_key(k))
+        );
+    }
+    out.push_str("</tbody></table>\n");
+}
+
+/// The thesis's statements (text under a thesis key), and thesis numbers
+/// that no verdict compares.
+fn thesis_extra(out: &mut String, page: &Page) {
+    let compared = |v: &Value| page.verdicts.iter().any(|(_, d)| d.thesis == *v);
+    let mut loose = Vec::new();
+    for (k, v) in &page.thesis {
+        match v {
+            Value::String(text) => {
+                let _ = writeln!(
+                    out,
+                    "<p class=\"thesis-says\"><b>The thesis:</b> {}</p>",
+                    escape(text)
+                );
+            }
+            v if !compared(v) => loose.push((k, v)),
+            _ => {}
+        }
+    }
+    if loose.is_empty() {
+        return;
+    }
+    out.push_str(
+        "<table class=\"values\"><caption>Thesis values without a verdict</caption>\n<tbody>\n",
+    );
+    for (k, v) in loose {
+        let _ = writeln!(
+            out,
+            "<tr><th><code>{}</code></th><td class=\"num\">{}</td></tr>",
+            escape(k),
+            value_html(v, is_complex_key(k))
         );
     }
     out.push_str("</tbody></table>\n");
@@ -149,13 +324,16 @@ fn section(out: &mut String, page: &Page) {
     let id = escape(&page.id);
     let _ = writeln!(
         out,
-        "<section id=\"{id}\">\n<h2><span class=\"id\">{id}</span> {}</h2>",
+        "<section id=\"{id}\">\n<h2><span class=\"id\">{id}</span> {} \
+         <a class=\"top\" href=\"#top\">\u{2191} top</a></h2>",
         escape(&page.title)
     );
+    verdict_table(out, page);
     if !page.summary.is_empty() {
         let _ = writeln!(out, "<p>{}</p>", escape(&page.summary));
     }
-    comparison(out, page);
+    thesis_extra(out, page);
+    values_table(out, page);
     for t in &page.tables {
         out.push_str("<table>");
         if !t.caption.is_empty() {
@@ -166,10 +344,15 @@ fn section(out: &mut String, page: &Page) {
             let _ = write!(out, "<th>{}</th>", escape(h));
         }
         out.push_str("</tr></thead><tbody>\n");
+        let width = t.header.len();
         for row in &t.rows {
             out.push_str("<tr>");
             for c in row {
                 let _ = write!(out, "<td>{}</td>", escape(c));
+            }
+            // Short rows are padded so that their cells stay under their headings.
+            for _ in row.len()..width {
+                let _ = write!(out, "<td>{NONE}</td>");
             }
             out.push_str("</tr>\n");
         }
@@ -193,6 +376,75 @@ fn section(out: &mut String, page: &Page) {
     out.push_str("</section>\n");
 }
 
+/// Counts of each verdict over all pages, and the number of pages without
+/// any verdict.
+pub(super) fn counts(pages: &[Page]) -> ([usize; 4], usize) {
+    let mut c = [0usize; 4];
+    for p in pages {
+        for (_, v) in &p.verdicts {
+            if let Some(i) = VerdictKind::ALL.iter().position(|k| *k == v.verdict) {
+                c[i] += 1;
+            }
+        }
+    }
+    (c, pages.iter().filter(|p| p.verdicts.is_empty()).count())
+}
+
+fn summary(out: &mut String, pages: &[Page]) {
+    let (c, without) = counts(pages);
+    let total: usize = c.iter().sum();
+    out.push_str("<section id=\"summary\">\n<h2>Summary</h2>\n<p class=\"counts\">");
+    for (k, n) in VerdictKind::ALL.iter().zip(c) {
+        let _ = write!(
+            out,
+            "<span class=\"v {}\" data-verdict=\"{}\">{}: <b>{n}</b></span>",
+            k.key(),
+            k.key(),
+            k.text()
+        );
+    }
+    if without > 0 {
+        let _ = write!(
+            out,
+            "<span class=\"v none\" data-verdict=\"none\">experiments without a verdict: <b>{without}</b></span>"
+        );
+    }
+    let _ = writeln!(
+        out,
+        "</p>\n<p>{total} compared values in {} experiments. A verdict is computed from our value, the \
+         thesis value and the tolerance declared with its reason: <em>reproduced</em> within the \
+         tolerance, <em>differs</em> beyond it (by the distance shown), <em>not reproducible</em> \
+         where the thesis value is not comparable (the reason says why), <em>beyond the thesis</em> \
+         where the thesis has nothing to compare.</p>",
+        pages.len()
+    );
+    out.push_str(
+        "<table class=\"summary\"><thead><tr><th>experiment</th><th>quantity</th><th>verdict</th>\
+         <th>tolerance</th></tr></thead><tbody>\n",
+    );
+    for p in pages {
+        let id = escape(&p.id);
+        if p.verdicts.is_empty() {
+            let _ = writeln!(
+                out,
+                "<tr><td><a href=\"#{id}\">{id}</a></td><td>{NONE}</td>\
+                 <td><span class=\"v none\">no verdict</span></td><td></td></tr>"
+            );
+        }
+        for (key, v) in &p.verdicts {
+            let _ = writeln!(
+                out,
+                "<tr><td><a href=\"#{id}\">{id}</a></td><td>{}</td><td title=\"{}\">{}</td><td>{}</td></tr>",
+                escape(key),
+                escape(&v.reason),
+                badge(v),
+                escape(&v.tolerance.text())
+            );
+        }
+    }
+    out.push_str("</tbody></table>\n</section>\n");
+}
+
 /// The whole page.
 pub(super) fn render(pages: &[Page]) -> String {
     let mut out = String::new();
@@ -202,23 +454,31 @@ pub(super) fn render(pages: &[Page]) -> String {
          <title>recede: reproduction report</title>\n<style>",
     );
     out.push_str(CSS);
-    out.push_str("</style>\n</head>\n<body>\n<h1>recede: reproduction of Alaniz (2004)</h1>\n");
+    out.push_str(
+        "</style>\n</head>\n<body>\n<h1 id=\"top\">recede: reproduction of Alaniz (2004)</h1>\n",
+    );
     let _ = writeln!(
         out,
-        "<p>{} experiments. Each section compares our numbers with the thesis; \
-         machine-readable values are in <a href=\"results.json\">results.json</a>.</p>",
+        "<p>{} experiments. Each section starts with its verdicts against the thesis; \
+         machine-readable values and verdicts are in <a href=\"results.json\">results.json</a>.</p>",
         pages.len()
     );
-    out.push_str("<nav><h2>Contents</h2>\n<ol>\n");
-    for p in pages {
+    out.push_str("<nav id=\"contents\"><h2>Contents</h2>\n<ol class=\"toc\">\n");
+    let _ = writeln!(
+        out,
+        "<li><span class=\"n\"></span><a href=\"#summary\">summary</a> <span class=\"t\">verdicts of every experiment</span></li>"
+    );
+    for (i, p) in pages.iter().enumerate() {
         let _ = writeln!(
             out,
-            "<li><a href=\"#{id}\">{id}</a> {}</li>",
+            "<li><span class=\"n\">{}.</span><a href=\"#{id}\">{id}</a> <span class=\"t\">{}</span></li>",
+            i + 1,
             escape(&p.title),
             id = escape(&p.id)
         );
     }
     out.push_str("</ol>\n</nav>\n");
+    summary(&mut out, pages);
     for p in pages {
         section(&mut out, p);
     }
@@ -252,11 +512,10 @@ mod tests {
     fn complex_pairs_under_complex_keys() {
         let poles = json!([[-0.5, 0.866], [-0.5, -0.866], [-2.0, 0.0]]);
         assert_eq!(
-            cell(Some(&poles), "closed_loop_poles"),
+            value_text(&poles, is_complex_key("closed_loop_poles")),
             "[-0.5+0.866i, -0.5-0.866i, -2]"
         );
-        assert_eq!(cell(Some(&json!([1.0, 2.0])), "gain"), "[1, 2]");
-        assert_eq!(cell(None, "gain"), NONE);
+        assert_eq!(value_text(&json!([1.0, 2.0]), is_complex_key("gain")), "[1, 2]");
     }
 
     #[test]

@@ -6,7 +6,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
-use super::{Experiment, Table};
+use super::{Experiment, Table, Verdict};
 use crate::error::{Result, ThesisError};
 
 /// The file with the machine-readable results.
@@ -41,11 +41,16 @@ pub(super) struct Page {
     pub tables: Vec<Table>,
     #[serde(default)]
     pub notes: Vec<String>,
+    /// The computed verdicts, in declaration order.
+    #[serde(default)]
+    pub verdicts: Vec<(String, Verdict)>,
 }
 
-impl From<&Experiment> for Page {
-    fn from(e: &Experiment) -> Self {
+impl Page {
+    /// The page of `e` with its computed `verdicts`.
+    pub fn new(e: &Experiment, verdicts: Vec<(String, Verdict)>) -> Self {
         Page {
+            verdicts,
             id: e.id.clone(),
             title: e.title.clone(),
             summary: e.summary.clone(),
@@ -127,6 +132,22 @@ pub(super) fn load(dir: &Path) -> Result<Vec<Page>> {
         };
         page.values = map("values")?;
         page.thesis = map("thesis")?;
+        let mut verdicts = Vec::new();
+        for (key, v) in map("verdicts")? {
+            let v: Verdict = serde_json::from_value(v).map_err(|e| {
+                malformed(&results_path, format!("{:?}.verdicts.{key}: {e}", page.id))
+            })?;
+            verdicts.push((key, v));
+        }
+        // Declaration order from report.json where it knows the keys.
+        let rank = |k: &str| {
+            page.verdicts
+                .iter()
+                .position(|(o, _)| o == k)
+                .unwrap_or(usize::MAX)
+        };
+        verdicts.sort_by_key(|(k, _)| rank(k));
+        page.verdicts = verdicts;
         if let Some(title) = entry.get("title").and_then(Value::as_str) {
             page.title = title.to_string();
         }
@@ -142,6 +163,11 @@ pub(super) fn save(dir: &Path, pages: &[Page]) -> Result<()> {
         entry.insert("title".into(), Value::String(p.title.clone()));
         entry.insert("values".into(), Value::Object(p.values.clone()));
         entry.insert("thesis".into(), Value::Object(p.thesis.clone()));
+        let mut verdicts = Map::new();
+        for (k, v) in &p.verdicts {
+            verdicts.insert(k.clone(), serde_json::to_value(v)?);
+        }
+        entry.insert("verdicts".into(), Value::Object(verdicts));
         experiments.insert(p.id.clone(), Value::Object(entry));
     }
     let mut root = Map::new();
