@@ -248,27 +248,6 @@ fn run_command(cli: Cli) -> Result<()> {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::error_chain;
-    use anyhow::Context;
-
-    #[test]
-    fn causes_already_in_the_message_are_not_repeated() {
-        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
-        let e = anyhow::Error::from(recede_sim::SimError::io("/tmp/x.toml", io));
-        assert_eq!(error_chain(&e), "/tmp/x.toml: gone");
-        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
-        let e = Err::<(), _>(recede_sim::SimError::io("/tmp/r", io))
-            .context("writing the report")
-            .unwrap_err();
-        assert_eq!(
-            error_chain(&e),
-            "writing the report\n  caused by: /tmp/r: gone"
-        );
-    }
-}
-
 /// Runs the selected thesis experiments (all when `only` is empty) in
 /// registry order, printing `[k/n] id ... t s` for each and the total.
 fn reproduce(only: &[String]) -> Result<Vec<recede_thesis::report::Experiment>> {
@@ -302,4 +281,25 @@ fn reproduce(only: &[String]) -> Result<Vec<recede_thesis::report::Experiment>> 
         clock.elapsed().as_secs_f64()
     );
     Ok(exps)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_chain;
+    use anyhow::Context;
+
+    #[test]
+    fn causes_already_in_the_message_are_not_repeated() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
+        let e = anyhow::Error::from(recede_sim::SimError::io("/tmp/x.toml", io));
+        assert_eq!(error_chain(&e), "/tmp/x.toml: gone");
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
+        let e = Err::<(), _>(recede_sim::SimError::io("/tmp/r", io))
+            .context("writing the report")
+            .unwrap_err();
+        assert_eq!(
+            error_chain(&e),
+            "writing the report\n  caused by: /tmp/r: gone"
+        );
+    }
 }

@@ -6,11 +6,15 @@
 //!
 //! - `<figure.name>.svg` for every figure;
 //! - `results.json`, exactly
-//!   `{"experiments": {ID: {"title": ..., "values": {...}, "thesis": {...}}}}`,
-//!   the machine-readable record (non-finite numbers become `null`);
+//!   `{"experiments": {ID: {"title": ..., "values": {...}, "thesis": {...},
+//!   "verdicts": {KEY: {"verdict", "thesis", "ours", "tolerance", "reason",
+//!   "distance"[, "labels"]}}}}}`, the machine-readable record (non-finite
+//!   numbers become `null`);
 //! - `index.html`, a self-contained page (inline CSS, figures referenced as
-//!   `<img src="name.svg">` beside it) with a table of contents and one
-//!   section per experiment, anchored by its id;
+//!   `<img src="name.svg">` beside it) with a table of contents, a summary
+//!   (the count of each verdict and every verdict, linked to its section)
+//!   and one section per experiment, anchored by its id, that starts with
+//!   its verdicts;
 //! - `report.json`, the text, tables and figure names of each experiment
 //!   in page order, so that a later run can rebuild the page.
 //!
@@ -23,20 +27,31 @@
 //! `results.json` is the record of which experiments exist: an experiment
 //! deleted from it is dropped from the page too.
 //!
-//! **Formatting in the page.** Numbers show 4 significant digits; lists
-//! and nested arrays are written compactly (long lists are elided in the
-//! middle). A `[re, im]` pair (see [`complex_json`]) is shown as `a+bi`
+//! **Verdicts.** An experiment declares a [`Check`] per compared value (our
+//! value by JSON pointer into its values, the thesis value, a [`Tolerance`]
+//! and its reason); [`Experiment::verdicts`] computes the [`Verdict`]:
+//! reproduced, differs (with the distance), not reproducible (a value the
+//! tolerance declares not comparable) or beyond the thesis. Two sides of
+//! different shapes are an error, never set side by side.
+//!
+//! **Formatting in the page.** Numbers show 4 significant digits; values
+//! are tables of numbers (a list is a row under its indices or labels,
+//! lists of one length are columns of one table, an object is a table of
+//! its keys). A `[re, im]` pair (see [`complex_json`]) is shown as `a+bi`
 //! when the key names complex quantities: it contains `pole`, `eig`,
 //! `zeros` or `complex` (case-insensitive). Under such keys write every
 //! entry as a pair, real ones too, e.g. `[[-0.5, 0.0], [-2.0, 1.0]]`.
 //!
 //! ```
-//! use recede_thesis::report::{num, write_report, Experiment};
+//! use recede_thesis::report::{num, write_report, Check, Experiment, Tolerance};
 //!
 //! let e = Experiment::new("table-3.1", "Closed-loop poles")
 //!     .summary("Poles of the unconstrained loop.")
 //!     .value("settling_time", num(2.41))
-//!     .thesis("settling_time", num(2.4));
+//!     .thesis("settling_time", num(2.4))
+//!     .check(Check::at("settling time (s)", "/settling_time", 2.4,
+//!                      Tolerance::abs(0.05), "the thesis prints one decimal"));
+//! assert_eq!(e.verdicts().unwrap()[0].1.verdict.key(), "reproduced");
 //! let dir = std::env::temp_dir().join("recede-sim-doc-report");
 //! write_report(&dir, &[e]).unwrap();
 //! assert!(dir.join("index.html").exists());

@@ -5,7 +5,9 @@
 use std::path::PathBuf;
 
 use recede_sim::plot::{Figure, Panel};
-use recede_thesis::report::{complex_json, complexes, num, nums, write_report, Experiment, Table};
+use recede_thesis::report::{
+    complex_json, complexes, num, nums, write_report, Check, Experiment, Table, Tolerance,
+};
 use recede_thesis::ThesisError;
 use serde_json::Value;
 
@@ -67,7 +69,7 @@ fn results_json_has_the_documented_schema() {
         let e = e.as_object().expect("entry object");
         let mut keys: Vec<&str> = e.keys().map(String::as_str).collect();
         keys.sort_unstable();
-        assert_eq!(keys, ["thesis", "title", "values"], "{id}");
+        assert_eq!(keys, ["thesis", "title", "values", "verdicts"], "{id}");
         assert!(e["title"].is_string() && e["values"].is_object() && e["thesis"].is_object());
     }
     let v = &exps["table-3.1"]["values"];
@@ -159,4 +161,181 @@ fn bad_input_is_an_error() {
     let err = write_report(&dir, &[]).expect_err("malformed results accepted");
     assert!(matches!(err, ThesisError::Report { .. }));
     assert!(err.to_string().contains("results.json"));
+}
+
+/// An experiment with one check of every kind.
+fn verdict_experiment() -> Experiment {
+    Experiment::new("table-x", "Every verdict")
+        .value("gm", num(-5.58))
+        .value("rms", nums(&[0.058, 9.6, 1.9]))
+        .value("miss", nums(&[153.0, 110.0, 124.0]))
+        .value(
+            "builtin",
+            serde_json::json!({"failures": [0, 0], "max_s": [1e-4, 2e-4]}),
+        )
+        .check(Check::at(
+            "gain margin",
+            "/gm",
+            -5.6,
+            Tolerance::abs(0.05),
+            "one decimal",
+        ))
+        .check(Check::at(
+            "gain margin, tight",
+            "/gm",
+            -5.6,
+            Tolerance::abs(0.001),
+            "too tight",
+        ))
+        .check(
+            Check::at(
+                "miss",
+                "/miss",
+                nums(&[161.6, 125.0, 100.2]),
+                Tolerance::Trend,
+                "trend only",
+            )
+            .labels(["L = 100", "L = 200", "L = 300"]),
+        )
+        .check(
+            Check::at(
+                "rms",
+                "/rms",
+                nums(&[1.46, 14.99, 2.61]),
+                Tolerance::NotComparable,
+                "real rig",
+            )
+            .labels(["pitch", "yaw", "roll"]),
+        )
+        .check(Check::beyond(
+            "max time",
+            "/builtin/max_s",
+            "the thesis has none",
+        ))
+}
+
+#[test]
+fn verdicts_are_computed_and_the_summary_counts_agree_with_results_json() {
+    let dir = fresh_dir("report-verdicts");
+    write_report(&dir, &[verdict_experiment(), step_experiment()]).expect("write report");
+    let root = read_json(dir.join("results.json"));
+    let v = root["experiments"]["table-x"]["verdicts"]
+        .as_object()
+        .expect("verdicts object");
+    let verdict = |k: &str| v[k]["verdict"].as_str().unwrap_or("?").to_string();
+    assert_eq!(verdict("gain margin"), "reproduced");
+    assert_eq!(verdict("gain margin, tight"), "differs");
+    assert_eq!(
+        verdict("miss"),
+        "differs",
+        "161.6 > 125 > 100.2 against 153 > 110 < 124"
+    );
+    assert_eq!(verdict("rms"), "not_reproducible");
+    assert_eq!(verdict("max time"), "beyond_thesis");
+    for e in v.values() {
+        for field in ["verdict", "thesis", "ours", "tolerance", "reason"] {
+            assert!(e.get(field).is_some(), "{field} missing in {e}");
+        }
+    }
+    assert!((v["gain margin, tight"]["distance"].as_f64().unwrap() - 0.02).abs() < 1e-9);
+    assert_eq!(v["miss"]["distance"].as_f64(), Some(1.0));
+
+    // The page's counts are those of results.json, over all experiments.
+    let html = std::fs::read_to_string(dir.join("index.html")).expect("read html");
+    let mut want = std::collections::BTreeMap::new();
+    for e in root["experiments"].as_object().unwrap().values() {
+        for d in e["verdicts"].as_object().unwrap().values() {
+            *want
+                .entry(d["verdict"].as_str().unwrap().to_string())
+                .or_insert(0usize) += 1;
+        }
+    }
+    for key in ["reproduced", "differs", "not_reproducible", "beyond_thesis"] {
+        let marker = format!("data-verdict=\"{key}\">");
+        let at = html
+            .find(&marker)
+            .unwrap_or_else(|| panic!("no count for {key}"));
+        let rest = &html[at..];
+        let b = rest.find("<b>").unwrap() + 3;
+        let e = rest.find("</b>").unwrap();
+        let shown: usize = rest[b..e].parse().unwrap();
+        assert_eq!(shown, want.get(key).copied().unwrap_or(0), "{key}");
+    }
+    // figure-3.2 declares nothing: the page says so.
+    assert!(html.contains("data-verdict=\"none\">experiments without a verdict: <b>1</b>"));
+    // The summary links every verdict to its section; sections start with their verdicts.
+    assert!(
+        html.matches("<td><a href=\"#table-x\">table-x</a></td>")
+            .count()
+            == 5
+    );
+    let section = &html[html.find("<section id=\"table-x\">").unwrap()..];
+    assert!(section.find("<caption>Verdicts</caption>") < section.find("<caption>Values"));
+    assert!(section.contains("href=\"#top\""));
+    // Values are tables of numbers, never struct dumps.
+    assert!(
+        !html.contains("{failures") && !html.contains("failures: ["),
+        "struct dump"
+    );
+    assert!(section.contains("<th><code>failures</code></th>"));
+}
+
+#[test]
+fn a_check_of_lists_of_different_lengths_is_an_error() {
+    let dir = fresh_dir("report-shapes");
+    let e = Experiment::new("table-6.1", "RMS")
+        .value("q1", nums(&[2.212, 0.0, 0.0]))
+        .check(Check::at(
+            "q1",
+            "/q1",
+            nums(&[2.77, 2.42]),
+            Tolerance::abs(0.1),
+            "r",
+        ));
+    let err = write_report(&dir, &[e]).expect_err("lists of different lengths compared");
+    assert!(err.to_string().contains("different shapes"), "{err}");
+    let e = Experiment::new("x", "X")
+        .value("a", num(1.0))
+        .check(Check::at("a", "/b", 1.0, Tolerance::abs(0.1), "r"));
+    assert!(write_report(&dir, &[e]).is_err(), "a pointer to nothing");
+}
+
+#[test]
+fn a_partial_run_keeps_the_verdicts_of_the_others() {
+    let dir = fresh_dir("report-verdict-merge");
+    write_report(&dir, &[verdict_experiment(), step_experiment()]).expect("first run");
+    write_report(&dir, &[step_experiment()]).expect("second run");
+    let root = read_json(dir.join("results.json"));
+    let v = root["experiments"]["table-x"]["verdicts"]
+        .as_object()
+        .unwrap();
+    assert_eq!(v.len(), 5);
+    let html = std::fs::read_to_string(dir.join("index.html")).expect("read html");
+    let section = &html[html.find("<section id=\"table-x\">").unwrap()..];
+    // Declaration order survives the round trip through the files.
+    let (a, b) = (section.find(">gain margin<"), section.find(">max time<"));
+    assert!(a.is_some() && a < b);
+}
+
+/// The figures of a few quick experiments: ticks, legends and text, as
+/// laid out for the SVG, have none of the defects a reader saw (issue 16).
+#[test]
+fn experiment_figures_lay_out_without_defects() {
+    use recede_thesis::experiments::{constrained, linear_ch3};
+    let runs: [fn() -> recede_thesis::Result<Experiment>; 6] = [
+        linear_ch3::table_3_1,
+        linear_ch3::fig_3_7,
+        linear_ch3::fig_3_8,
+        linear_ch3::fig_3_9,
+        linear_ch3::fig_3_10_12,
+        constrained::fig_3_13_15,
+    ];
+    for run in runs {
+        let e = run().expect("experiment");
+        assert!(!e.checks.is_empty(), "{}: no verdict declared", e.id);
+        e.verdicts().expect("verdicts compute");
+        for f in &e.figures {
+            assert_eq!(f.layout().defects(), Vec::<String>::new(), "{}", f.name);
+        }
+    }
 }

@@ -179,8 +179,10 @@ impl PanelLayout {
 
     fn px(&self, (x, y): (f64, f64)) -> (f64, f64) {
         let p = self.plot;
-        let u = (self.xa.t(x) - self.xa.t(self.xa.lo)) / (self.xa.t(self.xa.hi) - self.xa.t(self.xa.lo));
-        let v = (self.ya.t(y) - self.ya.t(self.ya.lo)) / (self.ya.t(self.ya.hi) - self.ya.t(self.ya.lo));
+        let u = (self.xa.t(x) - self.xa.t(self.xa.lo))
+            / (self.xa.t(self.xa.hi) - self.xa.t(self.xa.lo));
+        let v = (self.ya.t(y) - self.ya.t(self.ya.lo))
+            / (self.ya.t(self.ya.hi) - self.ya.t(self.ya.lo));
         (p.x0 + u * (p.x1 - p.x0), p.y1 - v * (p.y1 - p.y0))
     }
 }
@@ -197,6 +199,69 @@ pub struct FigureLayout {
     /// The panels, in order.
     pub panels: Vec<PanelLayout>,
     title_text: Text,
+}
+
+impl FigureLayout {
+    /// What a reader would see as a defect, in words: tick labels of one
+    /// axis that touch, text outside the figure, a legend inside the plot
+    /// box over a data point or line, a legend strip over the plot box.
+    /// Empty for a clean figure. Text boxes are the estimates of
+    /// [`text_width`](super::text_width) (DejaVu Sans widths, wide).
+    pub fn defects(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let fig = Rect::new(0.0, 0.0, self.width, self.height);
+        let inside = |r: &Rect| {
+            r.x0 >= fig.x0 - 0.5
+                && r.x1 <= fig.x1 + 0.5
+                && r.y0 >= fig.y0 - 0.5
+                && r.y1 <= fig.y1 + 0.5
+        };
+        if !inside(&self.title) {
+            out.push("the figure title runs outside the figure".to_string());
+        }
+        for (i, p) in self.panels.iter().enumerate() {
+            for (axis, ticks) in [("x", &p.x_ticks), ("y", &p.y_ticks)] {
+                for w in ticks.windows(2) {
+                    if w[0].1.overlaps(&w[1].1) {
+                        out.push(format!(
+                            "panel {i}: {axis} tick labels {:?} and {:?} collide",
+                            w[0].0.label, w[1].0.label
+                        ));
+                    }
+                }
+                for (t, r) in ticks.iter() {
+                    if !inside(r) {
+                        out.push(format!(
+                            "panel {i}: {axis} tick label {:?} is cut at the edge",
+                            t.label
+                        ));
+                    }
+                }
+            }
+            for r in &p.texts {
+                if !inside(r) {
+                    out.push(format!(
+                        "panel {i}: a text at ({:.0}, {:.0}) is cut at the edge",
+                        r.x0, r.y0
+                    ));
+                }
+            }
+            if let Some(l) = p.legend {
+                if p.legend_inside {
+                    let hit = p.data.iter().any(|line| match line.as_slice() {
+                        [q] => l.contains(*q),
+                        pts => pts.windows(2).any(|s| l.meets_segment(s[0], s[1])),
+                    });
+                    if hit {
+                        out.push(format!("panel {i}: the legend covers data"));
+                    }
+                } else if l.overlaps(&p.plot) {
+                    out.push(format!("panel {i}: the legend strip overlaps the plot"));
+                }
+            }
+        }
+        out
+    }
 }
 
 /// Checks the file stem, renders the figure and writes it to `path`.
@@ -357,7 +422,7 @@ fn layout_panel(panel: &Panel, area: Rect, colors: Vec<usize>) -> PanelLayout {
     let mut strip_rows: Vec<Vec<usize>> = Vec::new();
     loop {
         let top = area.y0 + 10.0 + CAPTION_FONT + 10.0 + strip;
-        let bottom = area.y1 - 48.0;
+        let bottom = area.y1 - 50.0;
         let mut ya = ya0;
         let y_ticks = axis_ticks(&mut ya, panel.y_range.is_some(), bottom - top, false);
         let ytw = y_ticks
@@ -412,7 +477,10 @@ fn layout_panel(panel: &Panel, area: Rect, colors: Vec<usize>) -> PanelLayout {
             })
             .collect();
         for t in &x_ticks {
-            let (px, _) = l.px((t.value, ya.lo.max(if ya.log { f64::MIN_POSITIVE } else { ya.lo })));
+            let (px, _) = l.px((
+                t.value,
+                ya.lo.max(if ya.log { f64::MIN_POSITIVE } else { ya.lo }),
+            ));
             let text = Text {
                 x: px,
                 y: bottom + 6.0 + 0.8 * TICK_FONT,
@@ -442,7 +510,7 @@ fn layout_panel(panel: &Panel, area: Rect, colors: Vec<usize>) -> PanelLayout {
         let mut others = vec![caption.clone()];
         others.push(Text {
             x: 0.5 * (left + right),
-            y: bottom + 6.0 + TICK_FONT + 8.0 + 0.8 * DESC_FONT,
+            y: bottom + 6.0 + TICK_FONT + 6.0 + 0.8 * DESC_FONT,
             text: panel.x_label.clone(),
             size: fitted(&panel.x_label, DESC_FONT, right - left),
             anchor: Anchor::Middle,
@@ -462,9 +530,15 @@ fn layout_panel(panel: &Panel, area: Rect, colors: Vec<usize>) -> PanelLayout {
         for (y, label) in &panel.hlines {
             if ya.contains(*y) && !label.is_empty() {
                 let (_, py) = l.px((xa.lo, *y));
+                // Above the line, or below it when the line runs along the top of the box.
+                let above = py - 3.0 - 0.8 * SMALL_FONT >= top;
                 let t = Text {
                     x: right - 4.0,
-                    y: py - 3.0,
+                    y: if above {
+                        py - 3.0
+                    } else {
+                        py + 3.0 + 0.8 * SMALL_FONT
+                    },
                     text: label.clone(),
                     size: SMALL_FONT,
                     anchor: Anchor::End,
@@ -485,7 +559,11 @@ fn layout_panel(panel: &Panel, area: Rect, colors: Vec<usize>) -> PanelLayout {
                     y: top + 4.0 + 0.8 * SMALL_FONT,
                     text: label.clone(),
                     size: SMALL_FONT,
-                    anchor: if left_side { Anchor::End } else { Anchor::Start },
+                    anchor: if left_side {
+                        Anchor::End
+                    } else {
+                        Anchor::Start
+                    },
                     vertical: false,
                     color: REFERENCE,
                 };
@@ -540,7 +618,9 @@ fn layout_panel(panel: &Panel, area: Rect, colors: Vec<usize>) -> PanelLayout {
                     && !obstacles.iter().any(|o| o.overlaps(r))
                     && !l.data.iter().any(|line| match line.as_slice() {
                         [p] => r.grow(3.0).contains(*p),
-                        pts => pts.windows(2).any(|s| r.grow(1.5).meets_segment(s[0], s[1])),
+                        pts => pts
+                            .windows(2)
+                            .any(|s| r.grow(1.5).meets_segment(s[0], s[1])),
                     })
             };
             match candidates
@@ -734,7 +814,11 @@ fn draw(out: &mut String, fig: &Figure, lay: &FigureLayout) -> std::fmt::Result 
         w = lay.width,
         h = lay.height
     )?;
-    writeln!(out, "<rect width=\"{}\" height=\"{}\" fill=\"#fff\"/>", lay.width, lay.height)?;
+    writeln!(
+        out,
+        "<rect width=\"{}\" height=\"{}\" fill=\"#fff\"/>",
+        lay.width, lay.height
+    )?;
     text(out, &lay.title_text)?;
     for (panel, l) in fig.panels.iter().zip(&lay.panels) {
         draw_panel(out, panel, l)?;
@@ -749,13 +833,31 @@ fn draw_panel(out: &mut String, panel: &Panel, l: &PanelLayout) -> std::fmt::Res
     // Grid and frame.
     for (t, _) in &l.x_ticks {
         let (x, _) = l.px((t.value, l.ya.lo));
-        writeln!(out, "<line x1=\"{x:.1}\" y1=\"{:.1}\" x2=\"{x:.1}\" y2=\"{:.1}\" stroke=\"#e2e2e2\"/>", p.y0, p.y1)?;
-        writeln!(out, "<line x1=\"{x:.1}\" y1=\"{:.1}\" x2=\"{x:.1}\" y2=\"{:.1}\" stroke=\"#444\"/>", p.y1, p.y1 + 4.0)?;
+        writeln!(
+            out,
+            "<line x1=\"{x:.1}\" y1=\"{:.1}\" x2=\"{x:.1}\" y2=\"{:.1}\" stroke=\"#e2e2e2\"/>",
+            p.y0, p.y1
+        )?;
+        writeln!(
+            out,
+            "<line x1=\"{x:.1}\" y1=\"{:.1}\" x2=\"{x:.1}\" y2=\"{:.1}\" stroke=\"#444\"/>",
+            p.y1,
+            p.y1 + 4.0
+        )?;
     }
     for (t, _) in &l.y_ticks {
         let (_, y) = l.px((l.xa.lo, t.value));
-        writeln!(out, "<line x1=\"{:.1}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"#e2e2e2\"/>", p.x0, p.x1)?;
-        writeln!(out, "<line x1=\"{:.1}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"#444\"/>", p.x0 - 4.0, p.x0)?;
+        writeln!(
+            out,
+            "<line x1=\"{:.1}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"#e2e2e2\"/>",
+            p.x0, p.x1
+        )?;
+        writeln!(
+            out,
+            "<line x1=\"{:.1}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"#444\"/>",
+            p.x0 - 4.0,
+            p.x0
+        )?;
     }
     writeln!(
         out,
@@ -785,7 +887,10 @@ fn draw_panel(out: &mut String, panel: &Panel, l: &PanelLayout) -> std::fmt::Res
             let pts: Vec<(f64, f64)> = line.iter().map(|&q| l.px(q)).collect();
             if s.style == LineStyle::Points {
                 for (x, y) in pts {
-                    writeln!(out, "<circle cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"3\" fill=\"{color}\"/>")?;
+                    writeln!(
+                        out,
+                        "<circle cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"3\" fill=\"{color}\"/>"
+                    )?;
                 }
             } else if pts.len() >= 2 {
                 writeln!(
@@ -801,7 +906,10 @@ fn draw_panel(out: &mut String, panel: &Panel, l: &PanelLayout) -> std::fmt::Res
     for m in &panel.markers {
         if l.xa.contains(m.x) && l.ya.contains(m.y) {
             let (x, y) = l.px((m.x, m.y));
-            writeln!(out, "<circle cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"4\" fill=\"{MARKER}\"/>")?;
+            writeln!(
+                out,
+                "<circle cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"4\" fill=\"{MARKER}\"/>"
+            )?;
         }
     }
     // Legend box and samples.
@@ -843,7 +951,11 @@ fn draw_panel(out: &mut String, panel: &Panel, l: &PanelLayout) -> std::fmt::Res
 fn sample(out: &mut String, x: f64, y: f64, c: usize, style: LineStyle) -> std::fmt::Result {
     let color = PALETTE[c % PALETTE.len()];
     if style == LineStyle::Points {
-        writeln!(out, "<circle cx=\"{:.1}\" cy=\"{y:.1}\" r=\"3.5\" fill=\"{color}\"/>", x + 0.5 * SAMPLE)
+        writeln!(
+            out,
+            "<circle cx=\"{:.1}\" cy=\"{y:.1}\" r=\"3.5\" fill=\"{color}\"/>",
+            x + 0.5 * SAMPLE
+        )
     } else {
         writeln!(
             out,
@@ -920,6 +1032,13 @@ impl Axis {
             };
             (10f64.powf(tl - pad), 10f64.powf(th + pad))
         } else {
+            // Data that are all round-off (|v| < 1e-12, e.g. -1.11e-16 for a zero) get
+            // the axis of a zero, not ticks at 1e-16.
+            let (lo, hi) = if lo.abs().max(hi.abs()) < 1e-12 {
+                (0.0, 0.0)
+            } else {
+                (lo, hi)
+            };
             let span = hi - lo;
             let pad = if span <= 1e-12 * lo.abs().max(hi.abs()) || span == 0.0 {
                 (0.1 * lo.abs())

@@ -30,8 +30,8 @@ pub fn text_width(text: &str, size: f64) -> f64 {
         .chars()
         .map(|c| match c {
             '0'..='9' => 0.636,
-            '.' | ',' | ':' | ';' | '\'' | '|' | '!' => 0.318,
-            ' ' => 0.318,
+            '.' | ',' | ':' | ';' | '\'' | '|' | '!' => 0.32,
+            ' ' => 0.32,
             '-' | '(' | ')' | '[' | ']' | '/' => 0.39,
             'i' | 'j' | 'l' => 0.28,
             'f' | 't' | 'r' => 0.41,
@@ -171,7 +171,13 @@ fn log_sets(lo: f64, hi: f64) -> Vec<(Vec<f64>, i32)> {
 /// The range `[lo, hi]` widened to the nearest ticks of the densest tick
 /// set of a log axis whose labels fit, and those ticks. Widening stops at
 /// the next 1-2-5 value or decade, so the labelled ticks enclose the data.
-pub fn log_ticks(lo: f64, hi: f64, length: f64, horizontal: bool, size: f64) -> (f64, f64, Vec<Tick>) {
+pub fn log_ticks(
+    lo: f64,
+    hi: f64,
+    length: f64,
+    horizontal: bool,
+    size: f64,
+) -> (f64, f64, Vec<Tick>) {
     if !(lo > 0.0 && hi > lo && hi.is_finite() && length > 0.0) {
         return (lo, hi, Vec::new());
     }
@@ -194,7 +200,20 @@ pub fn log_ticks(lo: f64, hi: f64, length: f64, horizontal: bool, size: f64) -> 
         }
     }
     // Nothing fits (a very short axis): the two ends.
-    (lo, hi, vec![Tick { value: lo, label: log_label(lo) }, Tick { value: hi, label: log_label(hi) }])
+    (
+        lo,
+        hi,
+        vec![
+            Tick {
+                value: lo,
+                label: log_label(lo),
+            },
+            Tick {
+                value: hi,
+                label: log_label(hi),
+            },
+        ],
+    )
 }
 
 #[cfg(test)]
@@ -208,9 +227,15 @@ mod tests {
     #[test]
     fn linear_ticks_are_round_and_noise_free() {
         let t = linear_ticks(-1.11e-16 - 0.5, 1.0, 400.0, true, 14.0);
-        assert_eq!(labels(&t), ["-0.4", "-0.2", "0", "0.2", "0.4", "0.6", "0.8", "1.0"]);
+        assert_eq!(
+            labels(&t),
+            ["-0.4", "-0.2", "0", "0.2", "0.4", "0.6", "0.8", "1.0"]
+        );
         let t = linear_ticks(0.0, 100.0, 600.0, true, 14.0);
-        assert_eq!(labels(&t), ["0", "10", "20", "30", "40", "50", "60", "70", "80", "90", "100"]);
+        assert_eq!(
+            labels(&t),
+            ["0", "10", "20", "30", "40", "50", "60", "70", "80", "90", "100"]
+        );
         // A short axis thins the labels.
         let t = linear_ticks(0.0, 100.0, 120.0, true, 14.0);
         assert!(t.len() <= 3, "{:?}", labels(&t));
@@ -224,7 +249,11 @@ mod tests {
         assert_eq!(labels(&t), ["5", "10", "20", "50", "100", "200"]);
         assert!(a <= 8.0 && b >= 180.0);
         let (_, _, t) = log_ticks(0.008, 0.55, 300.0, true, 14.0);
-        assert!(labels(&t).contains(&"0.01") && labels(&t).contains(&"0.1"), "{:?}", labels(&t));
+        assert!(
+            labels(&t).contains(&"0.01") && labels(&t).contains(&"0.1"),
+            "{:?}",
+            labels(&t)
+        );
         let (_, _, t) = log_ticks(1e-12, 1.0, 250.0, false, 14.0);
         assert!(t.len() >= 3 && t.len() <= 8, "{:?}", labels(&t));
     }

@@ -158,14 +158,27 @@ const RIG_TIME: &str = "not comparable: the thesis timed MATLAB/WinCon on a 500 
 /// The checks of one flight: RMS errors and the largest compute time
 /// against the thesis (not comparable: real rig, other hardware), and,
 /// with a roll limit, the slight violation the thesis reports (6.4.2).
-fn flight_checks(mut e: Experiment, thesis: &[(&str, Value)], roll_limit: Option<f64>) -> Experiment {
+fn flight_checks(
+    mut e: Experiment,
+    thesis: &[(&str, Value)],
+    roll_limit: Option<f64>,
+) -> Experiment {
     let axes = ["pitch", "yaw", "roll"];
-    let rms = thesis.iter().find(|(k, _)| *k == "rms_deg").map(|(_, v)| v.clone());
+    let rms = thesis
+        .iter()
+        .find(|(k, _)| *k == "rms_deg")
+        .map(|(_, v)| v.clone());
     match rms.as_ref().and_then(Value::as_array) {
         Some(t) if t.len() == 3 => {
             e = e.check(
-                Check::at("RMS error (deg)", "/rms_deg", Value::Array(t.clone()), Tolerance::NotComparable, RIG_RMS)
-                    .labels(axes),
+                Check::at(
+                    "RMS error (deg)",
+                    "/rms_deg",
+                    Value::Array(t.clone()),
+                    Tolerance::NotComparable,
+                    RIG_RMS,
+                )
+                .labels(axes),
             );
         }
         Some(t) => {
@@ -182,8 +195,12 @@ fn flight_checks(mut e: Experiment, thesis: &[(&str, Value)], roll_limit: Option
         }
         None => {
             e = e.check(
-                Check::beyond("RMS error (deg)", "/rms_deg", "the thesis prints no RMS error for this run")
-                    .labels(axes),
+                Check::beyond(
+                    "RMS error (deg)",
+                    "/rms_deg",
+                    "the thesis prints no RMS error for this run",
+                )
+                .labels(axes),
             );
         }
     }

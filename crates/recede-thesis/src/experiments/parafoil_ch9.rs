@@ -159,7 +159,10 @@ pub fn fig_9_4_6() -> Result<Experiment> {
         ));
     // RK4 best, PC4 next, Euler worst at every Ts: max errors of [Euler, PC4, RK4] decreasing.
     for (i, ts) in [1.0f64, 0.5, 0.1].iter().enumerate() {
-        let at: Vec<f64> = max_by_method.iter().map(|m| m.get(i).copied().unwrap_or(f64::NAN)).collect();
+        let at: Vec<f64> = max_by_method
+            .iter()
+            .map(|m| m.get(i).copied().unwrap_or(f64::NAN))
+            .collect();
         e = e.check(
             Check::derived(
                 format!("max position error at Ts = {ts} s: Euler, PC4, RK4"),
@@ -469,7 +472,12 @@ fn over_winds(means: &[(f64, bool, Vec<f64>)], lidar: bool, keep: fn(usize) -> b
         .iter()
         .filter(|(_, l, _)| *l == lidar)
         .map(|(_, _, m)| {
-            let v: Vec<f64> = m.iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, x)| *x).collect();
+            let v: Vec<f64> = m
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| keep(*i))
+                .map(|(_, x)| *x)
+                .collect();
             v.iter().sum::<f64>() / v.len().max(1) as f64
         })
         .collect()

@@ -165,10 +165,21 @@ pub fn table_9_1() -> Result<Experiment> {
         e = e.table(t);
     }
     let la_labels = || LOOK_AHEADS.iter().map(|l| format!("L = {l} ft"));
-    for (suffix, set) in [("_scaled", "measured profiles scaled to 7.1 ft/s"), ("_synthetic", "synthetic profiles")] {
+    for (suffix, set) in [
+        ("_scaled", "measured profiles scaled to 7.1 ft/s"),
+        ("_synthetic", "synthetic profiles"),
+    ] {
         for (key, want, what) in [
-            ("lidar", THESIS_LIDAR, "with LIDAR the miss falls as L grows"),
-            ("no_lidar", THESIS_NO_LIDAR, "without LIDAR the miss grows with L"),
+            (
+                "lidar",
+                THESIS_LIDAR,
+                "with LIDAR the miss falls as L grows",
+            ),
+            (
+                "no_lidar",
+                THESIS_NO_LIDAR,
+                "without LIDAR the miss grows with L",
+            ),
         ] {
             e = e.check(
                 Check::at(
@@ -187,10 +198,17 @@ pub fn table_9_1() -> Result<Experiment> {
             e.values
                 .get(&k)
                 .and_then(Value::as_array)
-                .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect::<Vec<_>>())
+                .map(|a| {
+                    a.iter()
+                        .map(|x| x.as_f64().unwrap_or(f64::NAN))
+                        .collect::<Vec<_>>()
+                })
                 .unwrap_or_default()
         };
-        let (yes, no) = (get(format!("lidar{suffix}")), get(format!("no_lidar{suffix}")));
+        let (yes, no) = (
+            get(format!("lidar{suffix}")),
+            get(format!("no_lidar{suffix}")),
+        );
         Value::Array(
             yes.iter()
                 .zip(&no)

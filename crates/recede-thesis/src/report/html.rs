@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use serde_json::Value;
 
 use super::store::Page;
-use super::value_table::value_html;
+use super::value_table::{columnar, columns_table, value_html};
 use super::{Tolerance, Verdict, VerdictKind};
 use recede_sim::numfmt::sig;
 
@@ -30,10 +30,12 @@ ol.toc .n { color: #888; min-width: 1.8em; text-align: right; flex: none; }
 ol.toc a { font-family: ui-monospace, monospace; flex: none; }
 ol.toc .t { color: #444; overflow-wrap: anywhere; }
 table { border-collapse: collapse; margin: 1em 0; font-size: .92em; }
-caption { text-align: left; font-weight: 600; padding-bottom: .3em; }
+section > table { display: block; max-width: 100%; overflow-x: auto; }
+caption { text-align: left; font-weight: 600; padding-bottom: .3em; width: max-content; max-width: 60em; }
 th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: left; vertical-align: top; }
 th { background: #f3f3f3; }
 td.num { font-family: ui-monospace, monospace; }
+table.val td.num { white-space: nowrap; }
 table.val { margin: 0; font-size: 1em; }
 table.val th { font-weight: normal; color: #555; font-family: system-ui, sans-serif; font-size: .85em; }
 table.val th, table.val td { padding: .1em .45em; }
@@ -266,20 +268,58 @@ fn verdict_table(out: &mut String, page: &Page) {
     out.push_str("</tbody></table>\n");
 }
 
-/// Our values, key by key, as tables of numbers.
+/// Our values, key by key, as tables of numbers; lists of one length (at
+/// least two of them) side by side in one table, a column per key.
 fn values_table(out: &mut String, page: &Page) {
-    if page.values.is_empty() {
+    key_value_table(out, "Values (as in results.json)", &page.values);
+}
+
+/// A map of values as a table (see [`values_table`]).
+fn key_value_table(out: &mut String, caption: &str, values: &serde_json::Map<String, Value>) {
+    if values.is_empty() {
         return;
     }
-    out.push_str(
-        "<table class=\"values\"><caption>Values (as in results.json)</caption>\n<tbody>\n",
+    let complex = |k: &str| is_complex_key(k);
+    let list_len = |k: &str, v: &Value| columnar(std::iter::once(v), complex(k));
+    let mut lengths: Vec<usize> = Vec::new();
+    for (k, v) in values {
+        if let Some(n) = list_len(k, v) {
+            let same = values
+                .iter()
+                .filter(|(k2, v2)| list_len(k2, v2) == Some(n))
+                .count();
+            if same >= 2 && !lengths.contains(&n) {
+                lengths.push(n);
+            }
+        }
+    }
+    let _ = writeln!(
+        out,
+        "<table class=\"values\"><caption>{}</caption>\n<tbody>",
+        escape(caption)
     );
-    for (k, v) in &page.values {
+    for n in &lengths {
+        let cols: Vec<(&str, &Value)> = values
+            .iter()
+            .filter(|(k, v)| list_len(k, v) == Some(*n))
+            .map(|(k, v)| (k.as_str(), v))
+            .collect();
+        let mut cell = String::new();
+        columns_table(&mut cell, &cols, false);
+        let _ = writeln!(
+            out,
+            "<tr><th>lists of {n}</th><td class=\"num\">{cell}</td></tr>"
+        );
+    }
+    for (k, v) in values {
+        if list_len(k, v).is_some_and(|n| lengths.contains(&n)) {
+            continue;
+        }
         let _ = writeln!(
             out,
             "<tr><th><code>{}</code></th><td class=\"num\">{}</td></tr>",
             escape(k),
-            value_html(v, is_complex_key(k))
+            value_html(v, complex(k))
         );
     }
     out.push_str("</tbody></table>\n");
@@ -303,21 +343,11 @@ fn thesis_extra(out: &mut String, page: &Page) {
             _ => {}
         }
     }
-    if loose.is_empty() {
-        return;
-    }
-    out.push_str(
-        "<table class=\"values\"><caption>Thesis values without a verdict</caption>\n<tbody>\n",
-    );
-    for (k, v) in loose {
-        let _ = writeln!(
-            out,
-            "<tr><th><code>{}</code></th><td class=\"num\">{}</td></tr>",
-            escape(k),
-            value_html(v, is_complex_key(k))
-        );
-    }
-    out.push_str("</tbody></table>\n");
+    let loose: serde_json::Map<String, Value> = loose
+        .into_iter()
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    key_value_table(out, "Thesis values without a verdict", &loose);
 }
 
 fn section(out: &mut String, page: &Page) {
@@ -515,7 +545,10 @@ mod tests {
             value_text(&poles, is_complex_key("closed_loop_poles")),
             "[-0.5+0.866i, -0.5-0.866i, -2]"
         );
-        assert_eq!(value_text(&json!([1.0, 2.0]), is_complex_key("gain")), "[1, 2]");
+        assert_eq!(
+            value_text(&json!([1.0, 2.0]), is_complex_key("gain")),
+            "[1, 2]"
+        );
     }
 
     #[test]

@@ -471,7 +471,10 @@ mod tests {
         let v = values();
         let abs = Tolerance::Absolute { value: 1.0 };
         let c = Check::at("rms", "/rms", json!([2.77, 2.42]), abs.clone(), "r");
-        assert!(c.verdict(&v).expect_err("must fail").contains("different shapes"));
+        assert!(c
+            .verdict(&v)
+            .expect_err("must fail")
+            .contains("different shapes"));
         let c = Check::at("x", "/nothing", 1.0, abs.clone(), "r");
         assert!(c.verdict(&v).expect_err("must fail").contains("no value"));
         let c = Check::at("rms", "/rms", json!([1, 14, 3]), abs, "r").labels(["a", "b"]);
