@@ -1,6 +1,7 @@
 //! Constrained linear MPC (3.41-3.43): input, rate and output limits as a QP
 //! in the decision variable of [`super::cost::Formulation`], with optional
-//! soft output limits (SPEC 2, infeasibility).
+//! soft output limits for the case the thesis notes after (3.43): a QP
+//! without a solution when the current output is outside its limits.
 
 use super::cost::Formulation;
 use crate::check;
@@ -71,8 +72,8 @@ impl Constraints {
     pub fn validate(&self, nu: usize, ny: usize) -> Result<()> {
         let pair = |what: &str, lo: &[f64], hi: &[f64], n: usize| -> Result<()> {
             for (side, v) in [("min", lo), ("max", hi)] {
-                if !v.is_empty() {
-                    check::len(&format!("{what}_{side}"), v, n)?;
+                if !v.is_empty() && v.len() != n {
+                    return Err(MpcError::dim(format!("{what}_{side}"), n, v.len()));
                 }
             }
             let lo = expand(lo, n, f64::NEG_INFINITY);
@@ -137,10 +138,23 @@ pub struct QpOutcome {
     pub max_relaxation: f64,
 }
 
+impl QpOutcome {
+    /// Records the outcome in a step's statistics (iterations add up over
+    /// the linearisations of one nonlinear step).
+    pub(crate) fn record(&self, stats: &mut crate::controller::SolveStats) {
+        stats.iterations += self.iterations;
+        stats.status = self.status;
+        stats.relaxed = self.relaxed;
+        stats.max_relaxation = self.max_relaxation;
+    }
+}
+
 /// The QP of a constrained controller, with its workspace.
 pub(crate) struct QpStage {
     solver: Box<dyn QpSolver>,
-    soft: Option<(SoftenedProblem, Box<dyn QpSolver>)>,
+    /// The softened problem, its solver and its least-squares matrix
+    /// `M_aug = [M 0; 0 diag(sqrt(quadratic))]` (`H_aug = M_aug' M_aug`).
+    soft: Option<(SoftenedProblem, Box<dyn QpSolver>, DMatrix<f64>)>,
     /// `f = fe E + fx x + fu u(k-1)`.
     fe: DMatrix<f64>,
     fx: DMatrix<f64>,
@@ -213,8 +227,7 @@ impl QpStage {
         let nu = form.gu.nrows() / m;
         c.validate(nu, ny)?;
         let plain = form.is_plain();
-        let gu_identity =
-            form.gu.is_square() && form.gu == DMatrix::identity(form.gu.nrows(), form.gu.ncols());
+        let gu_identity = crate::linalg::is_identity(&form.gu);
         let y_lo = tile(&c.y_min, ny, l, f64::NEG_INFINITY);
         let y_hi = tile(&c.y_max, ny, l, f64::INFINITY);
         let u_lo = tile(&c.u_min, nu, m, f64::NEG_INFINITY);
@@ -296,7 +309,7 @@ impl QpStage {
                     m_aug[(form.m.nrows() + k, nz + k)] = r.quadratic.sqrt();
                 }
                 let s = make_stage_solver(c.backend, sp.problem(), &m_aug)?;
-                Some((sp, s))
+                Some((sp, s, m_aug))
             }
             _ => None,
         };
@@ -312,7 +325,7 @@ impl QpStage {
         let rate_pos = position(&rate_rows, m * nu, out_rows.len() + in_rows.len());
         let n_out = out_rows.len();
         // The softened problem has the slacks after the n hard variables.
-        let z_len = soft.as_ref().map_or(0, |(sp, _)| sp.problem().n());
+        let z_len = soft.as_ref().map_or(0, |(sp, _, _)| sp.problem().n());
         Ok(QpStage {
             solver,
             soft,
@@ -359,6 +372,12 @@ impl QpStage {
         (&self.h, &self.a)
     }
 
+    /// The solver of the hard QP (tests read its solution and multipliers).
+    #[cfg(test)]
+    pub(crate) fn solver(&self) -> &dyn QpSolver {
+        self.solver.as_ref()
+    }
+
     /// The backend's name.
     pub(crate) fn backend(&self) -> &'static str {
         self.solver.name()
@@ -379,7 +398,8 @@ impl QpStage {
     /// Takes new `G` and `M` (and `H`) of `form` (same shapes and `Gu` as at
     /// construction; nonlinear MPC, whose sensitivities change every step):
     /// rebuilds `H`, the output rows of `A` and the maps to `f` in place and
-    /// refactorises the solvers. Output rows are those bounded at
+    /// refactorises the solvers (the built-in one from the QR of `M`, so the
+    /// formed `H` is never factorised). Output rows are those bounded at
     /// construction; a row of `G` that is zero in a step is left out of that
     /// step by [`QpStage::solve`]. Does not allocate.
     pub(crate) fn update_matrices(&mut self, form: &Formulation) -> Result<()> {
@@ -390,11 +410,16 @@ impl QpStage {
         self.fe.gemm_tr(-1.0, &form.m, &form.be, 0.0);
         self.fx.gemm_tr(-1.0, &form.m, &form.bx, 0.0);
         self.fu.gemm_tr(-1.0, &form.m, &form.bu, 0.0);
-        self.solver.update_matrices(&self.h, &self.a)?;
-        if let Some((sp, s)) = &mut self.soft {
+        // The built-in solver refactorises from the QR of M, not from H.
+        self.solver
+            .update_least_squares(&form.m, &self.h, &self.a)?;
+        if let Some((sp, s, m_aug)) = &mut self.soft {
             sp.update_matrices(&self.h, &self.a)?;
+            m_aug
+                .view_mut((0, 0), (form.m.nrows(), form.m.ncols()))
+                .copy_from(&form.m);
             let p = sp.problem();
-            s.update_matrices(&p.h, &p.a)?;
+            s.update_least_squares(m_aug, &p.h, &p.a)?;
         }
         Ok(())
     }
@@ -514,7 +539,7 @@ impl QpStage {
             return Ok(out);
         }
         if info.status == QpStatus::Infeasible {
-            if let Some((sp, s)) = &mut self.soft {
+            if let Some((sp, s, _)) = &mut self.soft {
                 sp.update_linear(self.f.as_slice())?;
                 sp.update_bounds(
                     self.lb.as_slice(),
