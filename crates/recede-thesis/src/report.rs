@@ -6,11 +6,15 @@
 //!
 //! - `<figure.name>.svg` for every figure;
 //! - `results.json`, exactly
-//!   `{"experiments": {ID: {"title": ..., "values": {...}, "thesis": {...}}}}`,
-//!   the machine-readable record (non-finite numbers become `null`);
+//!   `{"experiments": {ID: {"title": ..., "values": {...}, "thesis": {...},
+//!   "verdicts": {KEY: {"verdict", "thesis", "ours", "tolerance", "reason",
+//!   "distance"[, "labels"]}}}}}`, the machine-readable record (non-finite
+//!   numbers become `null`);
 //! - `index.html`, a self-contained page (inline CSS, figures referenced as
-//!   `<img src="name.svg">` beside it) with a table of contents and one
-//!   section per experiment, anchored by its id;
+//!   `<img src="name.svg">` beside it) with a table of contents, a summary
+//!   (the count of each verdict and every verdict, linked to its section)
+//!   and one section per experiment, anchored by its id, that starts with
+//!   its verdicts;
 //! - `report.json`, the text, tables and figure names of each experiment
 //!   in page order, so that a later run can rebuild the page.
 //!
@@ -23,20 +27,31 @@
 //! `results.json` is the record of which experiments exist: an experiment
 //! deleted from it is dropped from the page too.
 //!
-//! **Formatting in the page.** Numbers show 4 significant digits; lists
-//! and nested arrays are written compactly (long lists are elided in the
-//! middle). A `[re, im]` pair (see [`complex_json`]) is shown as `a+bi`
+//! **Verdicts.** An experiment declares a [`Check`] per compared value (our
+//! value by JSON pointer into its values, the thesis value, a [`Tolerance`]
+//! and its reason); [`Experiment::verdicts`] computes the [`Verdict`]:
+//! reproduced, differs (with the distance), not reproducible (a value the
+//! tolerance declares not comparable) or beyond the thesis. Two sides of
+//! different shapes are an error, never set side by side.
+//!
+//! **Formatting in the page.** Numbers show 4 significant digits; values
+//! are tables of numbers (a list is a row under its indices or labels,
+//! lists of one length are columns of one table, an object is a table of
+//! its keys). A `[re, im]` pair (see [`complex_json`]) is shown as `a+bi`
 //! when the key names complex quantities: it contains `pole`, `eig`,
 //! `zeros` or `complex` (case-insensitive). Under such keys write every
 //! entry as a pair, real ones too, e.g. `[[-0.5, 0.0], [-2.0, 1.0]]`.
 //!
 //! ```
-//! use recede_thesis::report::{num, write_report, Experiment};
+//! use recede_thesis::report::{num, write_report, Check, Experiment, Tolerance};
 //!
 //! let e = Experiment::new("table-3.1", "Closed-loop poles")
 //!     .summary("Poles of the unconstrained loop.")
 //!     .value("settling_time", num(2.41))
-//!     .thesis("settling_time", num(2.4));
+//!     .thesis("settling_time", num(2.4))
+//!     .check(Check::at("settling time (s)", "/settling_time", 2.4,
+//!                      Tolerance::abs(0.05), "the thesis prints one decimal"));
+//! assert_eq!(e.verdicts().unwrap()[0].1.verdict.key(), "reproduced");
 //! let dir = std::env::temp_dir().join("recede-sim-doc-report");
 //! write_report(&dir, &[e]).unwrap();
 //! assert!(dir.join("index.html").exists());
@@ -52,6 +67,10 @@ use recede_sim::plot::Figure;
 
 mod html;
 mod store;
+mod value_table;
+mod verdict;
+
+pub use verdict::{Check, Ours, Tolerance, Verdict, VerdictKind};
 
 /// A free-form table shown in an experiment's section.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -83,6 +102,10 @@ pub struct Experiment {
     pub tables: Vec<Table>,
     /// Remarks: decisions, discrepancies.
     pub notes: Vec<String>,
+    /// The declared comparisons with the thesis; their verdicts are
+    /// computed when the report is written (see [`Experiment::verdicts`]).
+    #[serde(default)]
+    pub checks: Vec<Check>,
 }
 
 impl Experiment {
@@ -134,6 +157,34 @@ impl Experiment {
     pub fn note(mut self, text: impl Into<String>) -> Self {
         self.notes.push(text.into());
         self
+    }
+
+    /// Declares a comparison with the thesis.
+    pub fn check(mut self, check: Check) -> Self {
+        self.checks.push(check);
+        self
+    }
+
+    /// The verdict of every check, in declaration order, computed from our
+    /// values, the thesis values and the tolerances.
+    ///
+    /// # Errors
+    /// [`ThesisError::Experiment`] for a check whose pointer names no
+    /// value, whose two sides have different shapes, or whose key is used
+    /// twice.
+    pub fn verdicts(&self) -> Result<Vec<(String, Verdict)>> {
+        let err = |reason: String| ThesisError::Experiment {
+            id: self.id.clone(),
+            reason,
+        };
+        let mut out: Vec<(String, Verdict)> = Vec::with_capacity(self.checks.len());
+        for c in &self.checks {
+            if out.iter().any(|(k, _)| *k == c.key) {
+                return Err(err(format!("check key {:?} declared twice", c.key)));
+            }
+            out.push((c.key.clone(), c.verdict(&self.values).map_err(err)?));
+        }
+        Ok(out)
     }
 }
 
@@ -196,7 +247,7 @@ pub fn write_report(dir: &Path, experiments: &[Experiment]) -> Result<()> {
                 reason: "passed twice to write_report".into(),
             });
         }
-        let page = store::Page::from(e);
+        let page = store::Page::new(e, e.verdicts()?);
         match pages.iter_mut().find(|p| p.id == e.id) {
             Some(old) => *old = page,
             None => pages.push(page),
