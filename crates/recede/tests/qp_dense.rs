@@ -548,6 +548,7 @@ fn update_least_squares_solves_where_cholesky_of_the_formed_h_fails() {
         Err(MpcError::Weight { .. })
     ));
     assert!(s.solve().status.is_solved());
+}
 
 /// A formed `H = M'M` with cond(H) ~ 1e18 (singular values of M from 1 to
 /// 1e-9; the condensed pendulum at l = 80 has 3e15) fails the Cholesky test;

@@ -183,6 +183,9 @@ fn k_method(kind: IntegratorKind) -> usize {
         IntegratorKind::Euler => 0,
         IntegratorKind::Pc4 => 1,
         IntegratorKind::Rk4 => 2,
+        // Not in Figs 9-4..9-6 (the loop runs the thesis's three methods).
+        IntegratorKind::ImplicitEuler => 3,
+        IntegratorKind::Radau2 => 4,
     }
 }
 
