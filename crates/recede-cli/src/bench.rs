@@ -6,6 +6,9 @@ use recede_sim::bench::{available_backends, bench_qp, BackendReport, TimeShift};
 use recede_sim::qpseq::QpSequence;
 use std::path::Path;
 
+/// Default of `--max-solves`: passes x QPs x backends of one run.
+pub const DEFAULT_MAX_SOLVES: u64 = 10_000_000;
+
 pub fn qp(
     problems: &Path,
     backend: &str,
@@ -13,6 +16,7 @@ pub fn qp(
     solutions: Option<&Path>,
     time_structure: Option<&str>,
     json: bool,
+    max_solves: u64,
 ) -> Result<()> {
     let shift: Option<TimeShift> = time_structure
         .map(|t| t.parse().map_err(anyhow::Error::msg))
@@ -31,10 +35,22 @@ pub fn qp(
         vec![b]
     };
     let seq = QpSequence::load(problems)?;
+    // The built-in solver always runs once more as the reference, and a
+    // shifted replay runs every backend again.
+    let runs = (backends.len() as u64 + 1) * if shift.is_some() { 2 } else { 1 };
+    let solves = recede_sim::scenario::limits::product(&[repeat as u64, seq.len() as u64, runs]);
+    if solves.is_none_or(|s| s > u128::from(max_solves)) {
+        bail!(
+            "--repeat {repeat} over {} QPs on {runs} replay(s) is {} solves, more than --max-solves {max_solves} (raise it if you mean it)",
+            seq.len(),
+            solves.map_or("more than 2^128".into(), |s| s.to_string())
+        );
+    }
     let report = bench_qp(&seq, &backends, repeat, shift)?;
     if let Some(path) = solutions {
         let text = serde_json::to_string(&report.builtin_solutions)?;
-        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+        recede_sim::atomic::write_atomic(path, text.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -14,7 +14,8 @@ use std::time::Instant;
 pub fn drop_study(path: &Path, out: &Path, threads: Option<usize>) -> Result<()> {
     let (spec, limits) = StudySpec::load_with_limits(path)?;
     let base = path.parent().unwrap_or_else(|| Path::new("."));
-    let study = Study::with_limits(spec, base, limits)?;
+    let study = Study::with_limits(spec, base, limits)
+        .with_context(|| format!("{}: expanding the study", path.display()))?;
     let n = study.cases.len();
     // The output directory is usable before hours of drops are flown.
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;

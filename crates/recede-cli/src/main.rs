@@ -163,6 +163,9 @@ enum BenchCommand {
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
+        /// Most solves (passes x QPs x backends) a run may do; raise for longer runs.
+        #[arg(long, default_value_t = bench::DEFAULT_MAX_SOLVES)]
+        max_solves: u64,
     },
 }
 
@@ -209,6 +212,7 @@ fn run_command(cli: Cli) -> Result<()> {
                     solutions,
                     time_structure,
                     json,
+                    max_solves,
                 },
         } => bench::qp(
             &problems,
@@ -217,18 +221,9 @@ fn run_command(cli: Cli) -> Result<()> {
             solutions.as_deref(),
             time_structure.as_deref(),
             json,
+            max_solves,
         ),
-        Command::Reproduce { only, out } => {
-            let exps = reproduce(&only)?;
-            recede_thesis::report::write_report(&out, &exps)
-                .with_context(|| format!("writing the report to {}", out.display()))?;
-            println!(
-                "wrote {} experiment(s) to {}",
-                exps.len(),
-                out.join("index.html").display()
-            );
-            Ok(())
-        }
+        Command::Reproduce { only, out } => reproduce(&only, &out),
         Command::Plant {
             command:
                 PlantCommand::Serve {
@@ -300,8 +295,16 @@ fn run_command(cli: Cli) -> Result<()> {
 }
 
 /// Runs the selected thesis experiments (all when `only` is empty) in
-/// registry order, printing `[k/n] id ... t s` for each and the total.
-fn reproduce(only: &[String]) -> Result<Vec<recede_thesis::report::Experiment>> {
+/// registry order, printing `[k/n] id ... t s` for each and the total, and
+/// writes the report of those that finished.
+///
+/// An experiment that fails (error or panic) is reported and the others
+/// run on; Ctrl-C (SIGINT/SIGTERM) starts no further experiment (the one
+/// running when the signal came is not kept: its simulations were cut
+/// short). The finished ones are written, `results.json` records the
+/// failed and not-run ones under `"run"`, and the command fails if any
+/// experiment did not finish. `--out` is checked before anything runs.
+fn reproduce(only: &[String], out: &std::path::Path) -> Result<()> {
     use std::io::Write as _;
     let all = recede_thesis::experiments::ids();
     if let Some(bad) = only.iter().find(|id| !all.contains(&id.as_str())) {
@@ -316,22 +319,86 @@ fn reproduce(only: &[String]) -> Result<Vec<recede_thesis::report::Experiment>> 
         .copied()
         .filter(|id| only.is_empty() || only.iter().any(|o| o == id))
         .collect();
+    // A bad --out is found now, not after an hour of experiments.
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    recede_sim::atomic::AtomicFile::create(&out.join("index.html"))
+        .with_context(|| format!("--out {} is not writable", out.display()))?;
+    recede_sim::interrupt::install()?;
     let n = selected.len();
     let clock = std::time::Instant::now();
     let mut exps = Vec::with_capacity(n);
+    let mut status = recede_thesis::report::RunStatus::default();
     for (k, id) in selected.iter().enumerate() {
+        if recede_sim::interrupt::requested() {
+            status.not_run.extend(selected[k..].iter().map(|s| s.to_string()));
+            break;
+        }
         eprint!("[{}/{n}] {id} ... ", k + 1);
         let _ = std::io::stderr().flush();
         let start = std::time::Instant::now();
-        let mut e = recede_thesis::experiments::run(&[id.to_string()], |_| {})?;
-        eprintln!("{:.1} s", start.elapsed().as_secs_f64());
-        exps.append(&mut e);
+        let outcome = std::panic::catch_unwind(|| {
+            recede_thesis::experiments::run(&[id.to_string()], |_| {})
+        });
+        let secs = start.elapsed().as_secs_f64();
+        if recede_sim::interrupt::requested() {
+            eprintln!("interrupted after {secs:.1} s");
+            status.not_run.extend(selected[k..].iter().map(|s| s.to_string()));
+            break;
+        }
+        match outcome {
+            Ok(Ok(mut e)) => {
+                eprintln!("{secs:.1} s");
+                exps.append(&mut e);
+            }
+            Ok(Err(e)) => {
+                let why = error_chain(&anyhow::Error::from(e));
+                eprintln!("FAILED after {secs:.1} s: {why}");
+                status.failed.push((id.to_string(), why));
+            }
+            Err(panic) => {
+                let msg = panic
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "unknown payload".into());
+                eprintln!("FAILED after {secs:.1} s: panicked: {msg}");
+                status.failed.push((id.to_string(), format!("panicked: {msg}")));
+            }
+        }
     }
     eprintln!(
-        "{n} experiment(s) in {:.1} s",
+        "{} of {n} experiment(s) finished in {:.1} s",
+        exps.len(),
         clock.elapsed().as_secs_f64()
     );
-    Ok(exps)
+    let written = recede_thesis::report::write_run(out, &exps, &status)
+        .with_context(|| format!("writing the report to {}", out.display()))?;
+    for msg in &written.replaced {
+        eprintln!("warning: {msg}");
+    }
+    println!(
+        "wrote {} experiment(s) ({} in the report) to {}",
+        exps.len(),
+        written.experiments,
+        out.join("index.html").display()
+    );
+    let failed: Vec<&str> = status.failed.iter().map(|(id, _)| id.as_str()).collect();
+    match (failed.len(), status.not_run.len()) {
+        (0, 0) => Ok(()),
+        (_, 0) => anyhow::bail!(
+            "{} of {n} experiment(s) failed: {} (results.json: run.failed)",
+            failed.len(),
+            failed.join(", ")
+        ),
+        (_, r) => anyhow::bail!(
+            "interrupted: {r} of {n} experiment(s) not run{}; the report is partial (results.json: run.complete = false)",
+            if failed.is_empty() {
+                String::new()
+            } else {
+                format!(", failed: {}", failed.join(", "))
+            }
+        ),
+    }
 }
 
 #[cfg(test)]

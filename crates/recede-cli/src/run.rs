@@ -35,7 +35,8 @@ pub fn run(path: &Path, out: &Path, record_qp: Option<&Path>) -> Result<()> {
             (Some(_), Some(qp)) => recorder.push(&qp),
             _ => Ok(()),
         },
-    )?;
+    )
+    .with_context(|| format!("{}: the run failed", path.display()))?;
     // An interrupted run is written as <name>.partial.*: it is never taken
     // for a complete one.
     let stem = if res.interrupted {
@@ -150,7 +151,8 @@ pub fn check(path: &Path) -> Result<()> {
         FileKind::Study => {
             let (spec, limits) = StudySpec::load_with_limits(path)?;
             let base = path.parent().unwrap_or_else(|| Path::new("."));
-            let study = Study::with_limits(spec.clone(), base, limits)?;
+            let study = Study::with_limits(spec.clone(), base, limits)
+                .with_context(|| format!("{}: expanding the study", path.display()))?;
             spec.summary(&study)
         }
     };

@@ -42,7 +42,7 @@ pub enum SimError {
     #[error("MPC error: {0}")]
     Mpc(#[from] recede::MpcError),
     /// A scenario file has a bad entry.
-    #[error("{}:{line}: key `{key}`: {reason}", path.display())]
+    #[error("{}", located(path, *line, key, reason))]
     Scenario {
         /// The scenario file.
         path: PathBuf,
@@ -141,6 +141,21 @@ impl SimError {
 /// The result type of `recede-sim`.
 pub type Result<T, E = SimError> = std::result::Result<T, E>;
 
+/// `file:line: key `k`: reason`, leaving out the line when it is unknown
+/// (0) and the key when there is none (an error of the whole file).
+fn located(path: &std::path::Path, line: usize, key: &str, reason: &str) -> String {
+    let mut s = path.display().to_string();
+    if line > 0 {
+        s.push_str(&format!(":{line}"));
+    }
+    if !key.is_empty() {
+        s.push_str(&format!(": key `{key}`"));
+    }
+    s.push_str(": ");
+    s.push_str(reason);
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -162,5 +177,20 @@ mod tests {
             e.to_string(),
             "s.toml:7: key `controller.horizon`: must be positive"
         );
+        // Line unknown (a missing top-level table) and no key (the whole file).
+        let e = SimError::Scenario {
+            path: "s.toml".into(),
+            line: 0,
+            key: "plant".into(),
+            reason: "missing".into(),
+        };
+        assert_eq!(e.to_string(), "s.toml: key `plant`: missing");
+        let e = SimError::Scenario {
+            path: "s.toml".into(),
+            line: 0,
+            key: String::new(),
+            reason: "too large".into(),
+        };
+        assert_eq!(e.to_string(), "s.toml: too large");
     }
 }

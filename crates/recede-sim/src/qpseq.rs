@@ -243,7 +243,7 @@ impl QpSequence {
             std::fs::create_dir_all(dir).map_err(|e| SimError::io(dir, e))?;
         }
         let text = serde_json::to_string(self)?;
-        std::fs::write(path, text).map_err(|e| SimError::io(path, e))
+        crate::atomic::write_atomic(path, text.as_bytes())
     }
 }
 

@@ -9,7 +9,8 @@
 //!   `{"experiments": {ID: {"title": ..., "values": {...}, "thesis": {...},
 //!   "verdicts": {KEY: {"verdict", "thesis", "ours", "tolerance", "reason",
 //!   "distance"[, "labels"]}}}}}`, the machine-readable record (non-finite
-//!   numbers become `null`);
+//!   numbers become `null`), plus `"run": {"complete", "failed", "not_run"}`
+//!   when written by [`write_run`] (a run that may have ended early);
 //! - `index.html`, a self-contained page (inline CSS, figures referenced as
 //!   `<img src="name.svg">` beside it) with a table of contents, a summary
 //!   (the count of each verdict and every verdict, linked to its section)
@@ -70,6 +71,7 @@ mod store;
 mod value_table;
 mod verdict;
 
+pub use store::{RunStatus, Written};
 pub use verdict::{Check, Ours, Tolerance, Verdict, VerdictKind};
 
 /// A free-form table shown in an experiment's section.
@@ -229,7 +231,8 @@ pub fn complexes(zs: &[(f64, f64)]) -> Value {
 
 /// Writes the report for `experiments` into `dir` (created if needed),
 /// keeping the experiments of an earlier report in `dir` that are not
-/// passed again (see the [module docs](self)).
+/// passed again (see the [module docs](self)). Every file is written
+/// atomically.
 ///
 /// # Errors
 /// [`ThesisError::Experiment`] for two experiments with the same id or two
@@ -238,8 +241,42 @@ pub fn complexes(zs: &[(f64, f64)]) -> Value {
 /// a figure cannot be drawn; [`ThesisError::Io`] when a file cannot be
 /// written.
 pub fn write_report(dir: &Path, experiments: &[Experiment]) -> Result<()> {
+    write_pages(dir, experiments, None).map(|_| ())
+}
+
+/// As [`write_report`], for a run that may have ended early: `status`
+/// lists the experiments that failed or were not run. It is recorded in
+/// `results.json` as `"run": {"complete": bool, "failed": {ID: error},
+/// "not_run": [ID]}`; a failed experiment's page from an earlier run is
+/// dropped (its numbers would no longer be what this code computes). A
+/// corrupt `results.json` or `report.json` from an earlier run is not an
+/// error here: it is renamed to `*.corrupt`, reported in
+/// [`Written::replaced`], and a new report is started.
+///
+/// # Errors
+/// As [`write_report`], except for malformed earlier files.
+pub fn write_run(dir: &Path, experiments: &[Experiment], status: &RunStatus) -> Result<Written> {
+    write_pages(dir, experiments, Some(status))
+}
+
+fn write_pages(
+    dir: &Path,
+    experiments: &[Experiment],
+    status: Option<&RunStatus>,
+) -> Result<Written> {
     std::fs::create_dir_all(dir).map_err(|e| ThesisError::io(dir, e))?;
-    let mut pages = store::load(dir)?;
+    let mut written = Written::default();
+    let mut pages = match (store::load(dir), status) {
+        (Ok(pages), _) => pages,
+        (Err(e @ ThesisError::Report { .. }), Some(_)) => {
+            written.replaced = store::set_aside(dir, &e)?;
+            Vec::new()
+        }
+        (Err(e), _) => return Err(e),
+    };
+    if let Some(status) = status {
+        pages.retain(|p| !status.failed.iter().any(|(id, _)| *id == p.id));
+    }
     for (i, e) in experiments.iter().enumerate() {
         if experiments[..i].iter().any(|o| o.id == e.id) {
             return Err(ThesisError::Experiment {
@@ -259,7 +296,9 @@ pub fn write_report(dir: &Path, experiments: &[Experiment]) -> Result<()> {
             f.write_svg(&dir.join(format!("{}.svg", f.name)))?;
         }
     }
-    store::save(dir, &pages)?;
+    store::save(dir, &pages, status)?;
     let index = dir.join("index.html");
-    std::fs::write(&index, html::render(&pages)).map_err(|e| ThesisError::io(&index, e))
+    recede_sim::atomic::write_atomic(&index, html::render(&pages).as_bytes())?;
+    written.experiments = pages.len();
+    Ok(written)
 }

@@ -339,3 +339,56 @@ fn experiment_figures_lay_out_without_defects() {
         }
     }
 }
+
+/// `write_run` (what `recede reproduce` calls): a corrupt results.json of
+/// an earlier run (cut mid-file, as an interrupted old writer left it) is
+/// set aside and replaced, failures are recorded, and a failed
+/// experiment's stale page is dropped.
+#[test]
+fn a_run_replaces_a_corrupt_report_and_records_failures() {
+    use recede_thesis::report::{write_run, RunStatus};
+    let dir = fresh_dir("report-run");
+    write_report(&dir, &[poles_experiment(), step_experiment()]).expect("first run");
+    let full = std::fs::read_to_string(dir.join("results.json")).expect("read");
+    std::fs::write(dir.join("results.json"), &full[..full.len() / 2]).expect("cut");
+    // write_report keeps refusing it (a library caller decides) ...
+    assert!(matches!(
+        write_report(&dir, &[]),
+        Err(ThesisError::Report { .. })
+    ));
+    // ... a run sets it aside and starts a new report.
+    let status = RunStatus {
+        failed: vec![("broken".into(), "it failed".into())],
+        not_run: vec!["later".into()],
+    };
+    let written = write_run(&dir, &[step_experiment()], &status).expect("run");
+    assert_eq!(written.experiments, 1);
+    assert_eq!(written.replaced.len(), 2, "{:?}", written.replaced);
+    assert!(written.replaced[0].contains("results.json"));
+    assert_eq!(
+        std::fs::read_to_string(dir.join("results.json.corrupt")).expect("kept"),
+        full[..full.len() / 2]
+    );
+    let root = read_json(dir.join("results.json"));
+    assert_eq!(root["experiments"].as_object().map(|o| o.len()), Some(1));
+    assert_eq!(root["run"]["complete"], serde_json::json!(false));
+    assert_eq!(root["run"]["failed"]["broken"], serde_json::json!("it failed"));
+    assert_eq!(root["run"]["not_run"], serde_json::json!(["later"]));
+    // A failed experiment's page from before is not presented as current.
+    let status = RunStatus {
+        failed: vec![(step_experiment().id, "now it fails".into())],
+        not_run: vec![],
+    };
+    let written = write_run(&dir, &[poles_experiment()], &status).expect("run");
+    assert!(written.replaced.is_empty());
+    let root = read_json(dir.join("results.json"));
+    let ids: Vec<&String> = root["experiments"].as_object().expect("obj").keys().collect();
+    assert_eq!(ids, vec![&poles_experiment().id]);
+    // No temporary file is left behind by the atomic writes.
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .expect("dir")
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty());
+}

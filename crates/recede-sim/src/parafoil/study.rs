@@ -516,9 +516,13 @@ impl StudySpec {
         if self.seeds.is_empty() {
             return Err(bad("seeds", "need at least one seed".into()));
         }
-        self.parafoil
-            .validate()
-            .map_err(|e| bad("parafoil", e.to_string()))?;
+        self.parafoil.validate().map_err(|e| {
+            let key = match &e {
+                recede_plants::PlantError::Parameter { name, .. } => format!("parafoil.{name}"),
+                _ => "parafoil".into(),
+            };
+            bad(&key, e.to_string())
+        })?;
         self.guidance.validate().map_err(|e| {
             let key = match &e {
                 SimError::Mpc(recede::MpcError::Setting { name, .. }) => format!("guidance.{name}"),

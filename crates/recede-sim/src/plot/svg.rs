@@ -271,7 +271,7 @@ pub(super) fn write_svg(fig: &Figure, path: &Path) -> Result<()> {
         reason,
     })?;
     let svg = render(fig, path)?;
-    std::fs::write(path, svg).map_err(|e| SimError::io(path, e))
+    crate::atomic::write_atomic(path, svg.as_bytes())
 }
 
 /// A figure name must be a plain file stem.

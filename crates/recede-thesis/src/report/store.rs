@@ -1,5 +1,11 @@
 //! What a report keeps on disk between runs: `results.json` (the record)
 //! and `report.json` (the page text), and merging with them.
+//!
+//! Both files are written atomically (temporary file + rename), so an
+//! interrupted write leaves the previous version. A file that is corrupt
+//! anyway (cut by an older version, edited by hand) is an error for
+//! [`load`]; a run of `recede reproduce` instead sets it aside with
+//! [`set_aside`] and starts a new report ([`super::write_run`]).
 
 use std::path::Path;
 
@@ -155,8 +161,72 @@ pub(super) fn load(dir: &Path) -> Result<Vec<Page>> {
     Ok(stored)
 }
 
-/// Writes `results.json` and `report.json` for `pages`.
-pub(super) fn save(dir: &Path, pages: &[Page]) -> Result<()> {
+/// How a run of several experiments ended, recorded in `results.json`
+/// under `"run"` by [`super::write_run`].
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunStatus {
+    /// Experiments that returned an error or panicked: (id, what happened).
+    pub failed: Vec<(String, String)>,
+    /// Experiments not run (or cut short) because a stop was requested.
+    pub not_run: Vec<String>,
+}
+
+impl RunStatus {
+    /// Whether every selected experiment finished.
+    pub fn complete(&self) -> bool {
+        self.failed.is_empty() && self.not_run.is_empty()
+    }
+
+    fn to_json(&self) -> Value {
+        let failed: Map<String, Value> = self
+            .failed
+            .iter()
+            .map(|(id, why)| (id.clone(), Value::String(why.clone())))
+            .collect();
+        serde_json::json!({
+            "complete": self.complete(),
+            "failed": failed,
+            "not_run": self.not_run,
+        })
+    }
+}
+
+/// What [`super::write_run`] did besides writing the pages.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Written {
+    /// The experiments now in the report (kept from earlier runs and new).
+    pub experiments: usize,
+    /// One message per corrupt report file of an earlier run that was set
+    /// aside (renamed to `<file>.corrupt`) and replaced.
+    pub replaced: Vec<String>,
+}
+
+/// Renames `results.json` and `report.json` of `dir` to `*.corrupt` after
+/// `why` (the error of [`load`]) and says so, one message per file moved.
+///
+/// # Errors
+/// [`ThesisError::Io`] if a file cannot be renamed.
+pub(super) fn set_aside(dir: &Path, why: &ThesisError) -> Result<Vec<String>> {
+    let mut moved = Vec::new();
+    for name in [RESULTS, PAGES] {
+        let from = dir.join(name);
+        if !from.exists() {
+            continue;
+        }
+        let to = dir.join(format!("{name}.corrupt"));
+        std::fs::rename(&from, &to).map_err(|e| ThesisError::io(&from, e))?;
+        moved.push(format!(
+            "{} from an earlier run is unusable ({why}); moved to {} and started a new report",
+            from.display(),
+            to.display()
+        ));
+    }
+    Ok(moved)
+}
+
+/// Writes `results.json` and `report.json` for `pages`, with the `"run"`
+/// record of `status` when given.
+pub(super) fn save(dir: &Path, pages: &[Page], status: Option<&RunStatus>) -> Result<()> {
     let mut experiments = Map::new();
     for p in pages {
         let mut entry = Map::new();
@@ -172,6 +242,9 @@ pub(super) fn save(dir: &Path, pages: &[Page]) -> Result<()> {
     }
     let mut root = Map::new();
     root.insert("experiments".into(), Value::Object(experiments));
+    if let Some(status) = status {
+        root.insert("run".into(), status.to_json());
+    }
     write_json(&dir.join(RESULTS), &Value::Object(root))?;
     write_json(&dir.join(PAGES), &serde_json::to_value(pages)?)
 }
@@ -179,7 +252,8 @@ pub(super) fn save(dir: &Path, pages: &[Page]) -> Result<()> {
 fn write_json(path: &Path, value: &Value) -> Result<()> {
     let mut text = serde_json::to_string_pretty(value)?;
     text.push('\n');
-    std::fs::write(path, text).map_err(|e| ThesisError::io(path, e))
+    recede_sim::atomic::write_atomic(path, text.as_bytes())?;
+    Ok(())
 }
 
 /// Two experiments must not write the same SVG file.
