@@ -276,6 +276,9 @@ def check_solutions(seq_text, sol_path):
         solved += 1
         qp = seq["qps"][r["qp"]]
         x = r["x"]
+        if any(not isinstance(v, (int, float)) for v in x):
+            bad += 1  # a non-finite entry (JSON null) in a "solved" vector
+            continue
         scale = 1.0 + max(abs(v) for v in x) if x else 1.0
         tol = 1e-6 * scale
         viol = 0.0
@@ -419,7 +422,11 @@ def qp_case(k):
         kind = classify(rc, err)
         bad, solved = (0, 0)
         if os.path.exists(sol):
-            bad, solved = check_solutions(t, sol)
+            try:
+                bad, solved = check_solutions(t, sol)
+            except Exception as e:  # a probe bug must not end the run
+                bad, solved = 0, 0
+                err += f"\nprobe: could not check the solutions: {e!r}"
         if bad:
             kind = "false solution"
         record("QP JSON", k, d, kind, err, file_name="seq.json",

@@ -46,7 +46,8 @@ pub fn qp(
             solves.map_or("more than 2^128".into(), |s| s.to_string())
         );
     }
-    let report = bench_qp(&seq, &backends, repeat, shift)?;
+    let report = bench_qp(&seq, &backends, repeat, shift)
+        .with_context(|| format!("{}: replaying the QPs", problems.display()))?;
     if let Some(path) = solutions {
         let text = serde_json::to_string(&report.builtin_solutions)?;
         recede_sim::atomic::write_atomic(path, text.as_bytes())

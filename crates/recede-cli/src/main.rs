@@ -286,8 +286,16 @@ fn run_command(cli: Cli) -> Result<()> {
             threads,
         } => drop::drop_study(&study, &out, threads),
         Command::List => {
+            // `recede list | head` closes the pipe early: not an error, and
+            // never a panic (println! would panic on the closed pipe).
+            use std::io::Write as _;
+            let mut out = std::io::stdout().lock();
             for e in recede_thesis::experiments::registry() {
-                println!("{:14} {}", e.id, e.about);
+                match writeln!(out, "{:14} {}", e.id, e.about) {
+                    Ok(()) => {}
+                    Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
+                    Err(e) => return Err(e).context("writing to stdout"),
+                }
             }
             Ok(())
         }
@@ -330,19 +338,22 @@ fn reproduce(only: &[String], out: &std::path::Path) -> Result<()> {
     let mut status = recede_thesis::report::RunStatus::default();
     for (k, id) in selected.iter().enumerate() {
         if recede_sim::interrupt::requested() {
-            status.not_run.extend(selected[k..].iter().map(|s| s.to_string()));
+            status
+                .not_run
+                .extend(selected[k..].iter().map(|s| s.to_string()));
             break;
         }
         eprint!("[{}/{n}] {id} ... ", k + 1);
         let _ = std::io::stderr().flush();
         let start = std::time::Instant::now();
-        let outcome = std::panic::catch_unwind(|| {
-            recede_thesis::experiments::run(&[id.to_string()], |_| {})
-        });
+        let outcome =
+            std::panic::catch_unwind(|| recede_thesis::experiments::run(&[id.to_string()], |_| {}));
         let secs = start.elapsed().as_secs_f64();
         if recede_sim::interrupt::requested() {
             eprintln!("interrupted after {secs:.1} s");
-            status.not_run.extend(selected[k..].iter().map(|s| s.to_string()));
+            status
+                .not_run
+                .extend(selected[k..].iter().map(|s| s.to_string()));
             break;
         }
         match outcome {
@@ -362,7 +373,9 @@ fn reproduce(only: &[String], out: &std::path::Path) -> Result<()> {
                     .or_else(|| panic.downcast_ref::<String>().cloned())
                     .unwrap_or_else(|| "unknown payload".into());
                 eprintln!("FAILED after {secs:.1} s: panicked: {msg}");
-                status.failed.push((id.to_string(), format!("panicked: {msg}")));
+                status
+                    .failed
+                    .push((id.to_string(), format!("panicked: {msg}")));
             }
         }
     }

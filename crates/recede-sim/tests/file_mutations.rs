@@ -69,7 +69,9 @@ const KEYS: &[&str] = &[
     "max_iterations",
     "bogus",
 ];
-const BYTES: &[&str] = &["[", "]", "=", "\"", "{", "}", "\0", "é", "\\", "#", ".", "\r"];
+const BYTES: &[&str] = &[
+    "[", "]", "=", "\"", "{", "}", "\0", "é", "\\", "#", ".", "\r",
+];
 
 /// The byte ranges of number-like tokens after the `=` of a line.
 fn numbers(line: &str) -> Vec<(usize, usize)> {
@@ -80,8 +82,7 @@ fn numbers(line: &str) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
     let mut i = eq + 1;
     while i < b.len() {
-        if b[i].is_ascii_digit() || (b[i] == b'-' && b.get(i + 1).is_some_and(u8::is_ascii_digit))
-        {
+        if b[i].is_ascii_digit() || (b[i] == b'-' && b.get(i + 1).is_some_and(u8::is_ascii_digit)) {
             let s = i;
             i += 1;
             while i < b.len() && (b[i].is_ascii_digit() || b"._eE+-".contains(&b[i])) {

@@ -372,7 +372,10 @@ fn a_run_replaces_a_corrupt_report_and_records_failures() {
     let root = read_json(dir.join("results.json"));
     assert_eq!(root["experiments"].as_object().map(|o| o.len()), Some(1));
     assert_eq!(root["run"]["complete"], serde_json::json!(false));
-    assert_eq!(root["run"]["failed"]["broken"], serde_json::json!("it failed"));
+    assert_eq!(
+        root["run"]["failed"]["broken"],
+        serde_json::json!("it failed")
+    );
     assert_eq!(root["run"]["not_run"], serde_json::json!(["later"]));
     // A failed experiment's page from before is not presented as current.
     let status = RunStatus {
@@ -382,7 +385,11 @@ fn a_run_replaces_a_corrupt_report_and_records_failures() {
     let written = write_run(&dir, &[poles_experiment()], &status).expect("run");
     assert!(written.replaced.is_empty());
     let root = read_json(dir.join("results.json"));
-    let ids: Vec<&String> = root["experiments"].as_object().expect("obj").keys().collect();
+    let ids: Vec<&String> = root["experiments"]
+        .as_object()
+        .expect("obj")
+        .keys()
+        .collect();
     assert_eq!(ids, vec![&poles_experiment().id]);
     // No temporary file is left behind by the atomic writes.
     let leftovers: Vec<_> = std::fs::read_dir(&dir)

@@ -432,6 +432,10 @@ fn mpc_key(e: &MpcError) -> String {
         MpcError::Weight { what, .. } if what.starts_with('R') => "controller.r".into(),
         MpcError::Weight { what, .. } if what.starts_with('S') => "controller.s".into(),
         MpcError::Weight { .. } => "controller.q".into(),
+        // `R (input weight) contains a non-finite value`: the weight's key.
+        MpcError::NonFinite { what, .. } if what.starts_with("R ") => "controller.r".into(),
+        MpcError::NonFinite { what, .. } if what.starts_with("Q ") => "controller.q".into(),
+        MpcError::NonFinite { what, .. } if what.starts_with("S ") => "controller.s".into(),
         MpcError::Dimension { what, .. } if what.contains("Q") => "controller.q".into(),
         MpcError::Dimension { what, .. } if what.contains("R ") => "controller.r".into(),
         MpcError::Dimension { .. } => "controller.constraints".into(),

@@ -465,6 +465,13 @@ impl DenseSolver {
             self.y[c >> 1] = -sigma(c) * ul;
             ub = madd::<F>(ul, self.rhs(c), ub);
         }
+        // A "solution" with a non-finite entry (huge data overflowed on the
+        // way) is a numerical breakdown, never presented as solved.
+        let status = if status == QpStatus::Solved && !self.x.iter().all(|v| v.is_finite()) {
+            QpStatus::NumericalError
+        } else {
+            status
+        };
         let fx = kernel::dot::<F>(&self.f, &self.x);
         let objective = if status == QpStatus::Solved {
             // x'Hx = u'b - f'x at a KKT point: avoids the O(n^2) product
