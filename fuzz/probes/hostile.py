@@ -487,7 +487,7 @@ def hand_cases():
     txt = seed_text(pb)
     for v in ["2147483648", "4294967296", "1000000"]:
         import re
-        t2 = re.sub(r"(\bcount\s*=\s*)\d+", rf"\g<1>{v}", txt)
+        t2 = re.sub(r"(\bcounts?\s*=\s*)\d+", rf"\g<1>{v}", txt)
         if t2 == txt:
             t2 = re.sub(r"(\bn\s*=\s*)\d+", rf"\g<1>{v}", txt)
         cases.append(("run", pb, t2, f"basis count {v}"))
