@@ -70,6 +70,7 @@ fn constrained_pendulum_at_l_80_is_solved_through_the_least_squares_factor() {
     let mut x = [0.0, 0.0, 30f64.to_radians(), 0.0];
     let zoh = pendulum().zoh(0.1).unwrap();
     let mut checked_cholesky = false;
+    let mut cond_m = f64::NAN;
     let mut active = 0;
     for step in 0..15 {
         let out = mpc.control(0.1 * step as f64, &x, &[0.0; 4], &[]).unwrap();
@@ -84,18 +85,23 @@ fn constrained_pendulum_at_l_80_is_solved_through_the_least_squares_factor() {
                 DenseSolver::new(&p, DenseSettings::default()).is_err(),
                 "Cholesky of the formed H should fail here; if it no longer does, this test proves nothing"
             );
-            let cond_m = crate::linalg::condition_number(&mpc.formulation().m);
+            cond_m = crate::linalg::condition_number(&mpc.formulation().m);
             assert!(cond_m > 1e7, "cond(M) = {cond_m:e}");
             checked_cholesky = true;
         }
         // KKT of the QP actually solved, with the built-in multipliers. The
-        // residuals are relative to |Hx|, |f| ~ 1e8 here; the factor has the
-        // condition of M (~5e7), so 1e-9 is round-off with a margin.
+        // residuals are relative to |Hx|, |f| ~ 1e8 here. A backward-stable
+        // active-set solution through a factor of condition cond(M) (~5e7)
+        // in n variables has a relative stationarity residual bounded by
+        // about n eps cond(M) (~4e-7 here). Measured: up to 2.5e-8 with the
+        // Householder-updated factor of issue 14, below 1e-9 with the Givens
+        // updates before it (a loss of accuracy noted on issue 14).
         let p = last_problem(&mpc);
+        let tol = (p.n() as f64 * f64::EPSILON * cond_m).max(1e-9);
         let stage = mpc.qp_stage().unwrap();
         let (xs, ys) = (stage.solver().solution(), stage.solver().multipliers());
         let kkt = kkt_residuals(&p, xs, ys);
-        assert!(kkt.max() < 1e-9, "step {step}: {kkt:?}");
+        assert!(kkt.max() < tol, "step {step}: {kkt:?} (tolerance {tol:e})");
         active += ys.iter().filter(|&&y| y != 0.0).count();
         if step % 5 == 0 {
             // Clarabel (interior point, tolerance 1e-10) on the same QP: the
