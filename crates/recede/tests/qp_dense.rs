@@ -461,9 +461,13 @@ fn update_least_squares_solves_where_cholesky_of_the_formed_h_fails() {
         // minimiser M1^+ b is determined to cond(M1), not cond(H1).
         let b = DVector::from_fn(rows, |_, _| 10.0 * r.random_range(-1.0..1.0));
         p1.f = -(m1.transpose() * &b);
-        // Cholesky of the formed H (nalgebra's, which fails only on a
-        // non-positive pivot; DenseSolver::new would regularise instead).
-        if h1.clone().cholesky().is_none() {
+        // The formed H is singular to working precision (its computed
+        // smallest eigenvalue below n eps times its largest): a Cholesky
+        // factor of it has no accurate digits (DenseSolver::new rejects or,
+        // since issue 14, regularises it; nalgebra's Cholesky, which checks
+        // only the sign of a pivot, may still return a factor).
+        let eig = h1.clone().symmetric_eigen().eigenvalues;
+        if eig.min() <= n as f64 * f64::EPSILON * eig.max() {
             cholesky_failed += 1;
         }
         s.update_least_squares(&m1, &h1, &p1.a).unwrap();
@@ -523,11 +527,11 @@ fn update_least_squares_solves_where_cholesky_of_the_formed_h_fails() {
         );
     }
     eprintln!(
-        "update_least_squares: worst relative stationarity {worst:e}; Cholesky of the formed H failed in {cholesky_failed}/20"
+        "update_least_squares: worst relative stationarity {worst:e}; the formed H was singular to working precision in {cholesky_failed}/20"
     );
     assert!(
         cholesky_failed >= 15,
-        "Cholesky of the formed H should fail on most seeds ({cholesky_failed}/20); otherwise this test proves little"
+        "the formed H should be singular to working precision on most seeds ({cholesky_failed}/20); otherwise this test proves little"
     );
     // Errors: wrong shape, H that is not M'M; the solver stays usable.
     let mut r = rng(7);
