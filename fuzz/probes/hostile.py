@@ -219,6 +219,18 @@ def mutate_json(seq):
     s = json.loads(json.dumps(seq))
     big = [0, -1, 1, 2 ** 32, 2 ** 31, 2 ** 63 - 1, 2 ** 64 - 1, 10 ** 9, 3, 1000]
     for _ in range(rng.randint(1, 3)):
+        try:
+            mutate_json_once(s, big)
+        except (KeyError, TypeError, IndexError, AttributeError):
+            pass  # an earlier mutation removed what this one edits
+    text = json.dumps(s)
+    if rng.random() < 0.1:
+        text = text[: rng.randrange(len(text) + 1)]
+    return text
+
+
+def mutate_json_once(s, big):
+    if True:
         op = rng.random()
         qp = rng.choice(s["qps"]) if s.get("qps") else None
         if op < 0.15:
@@ -252,10 +264,6 @@ def mutate_json(seq):
             s["qps"] = s["qps"] * rng.choice([0, 2])
         else:
             s["H"]["data"] = [x * -1 if isinstance(x, (int, float)) else x for x in s["H"]["data"]]
-    text = json.dumps(s)
-    if rng.random() < 0.1:
-        text = text[: rng.randrange(len(text) + 1)]
-    return text
 
 
 def check_solutions(seq_text, sol_path):
