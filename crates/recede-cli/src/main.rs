@@ -48,15 +48,27 @@ enum Command {
     },
     /// Run a parafoil drop study (TOML, e.g. scenarios/parafoil-constant.toml):
     /// writes drops.csv, summary.csv and SVG plots, prints the summary.
+    ///
+    /// `--shard i/N` flies only the cases k with k mod N = i - 1 (the same
+    /// seeds as the whole study) and writes DIR/shard-i-of-N.json;
+    /// `recede drop merge DIR... --out OUT` combines all N shards into the
+    /// whole study's outputs.
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
     Drop {
+        #[command(subcommand)]
+        command: Option<DropCommand>,
         /// The study file.
-        study: PathBuf,
+        #[arg(required = true)]
+        study: Option<PathBuf>,
         /// Output directory.
         #[arg(long, default_value = "out/drop")]
         out: PathBuf,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Fly only shard i of N (1-based, e.g. 3/8): write DIR/shard-i-of-N.json.
+        #[arg(long, value_name = "i/N")]
+        shard: Option<recede_sim::parafoil::shard::Shard>,
     },
     /// List the experiment IDs.
     List,
@@ -105,6 +117,24 @@ enum Command {
     Bench {
         #[command(subcommand)]
         what: BenchCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum DropCommand {
+    /// Merge the shard files (shard-i-of-N.json) of one study into its
+    /// outputs: drops.csv, summary.csv and plots, as the unsharded run.
+    Merge {
+        /// Shard files, or directories holding them.
+        #[arg(required = true, num_args = 1..)]
+        inputs: Vec<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "out/drop")]
+        out: PathBuf,
+        /// Directory the study's wind files are relative to (default: the
+        /// one recorded in the shards).
+        #[arg(long)]
+        base: Option<PathBuf>,
     },
 }
 
@@ -286,10 +316,22 @@ fn run_command(cli: Cli) -> Result<()> {
             },
         ),
         Command::Drop {
+            command: Some(DropCommand::Merge { inputs, out, base }),
+            ..
+        } => drop::merge_shards(&inputs, &out, base.as_deref()),
+        Command::Drop {
+            command: None,
             study,
             out,
             threads,
-        } => drop::drop_study(&study, &out, threads),
+            shard,
+        } => {
+            let study = study.context("a study file is required")?;
+            match shard {
+                Some(s) => drop::drop_shard(&study, &out, threads, s),
+                None => drop::drop_study(&study, &out, threads),
+            }
+        }
         Command::List => {
             for e in recede_thesis::experiments::registry() {
                 println!("{:14} {}", e.id, e.about);

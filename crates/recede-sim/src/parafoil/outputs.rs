@@ -8,8 +8,9 @@ use std::path::Path;
 
 /// Length of the heading arrows as a fraction of a panel's extent.
 const ARROW: f64 = 0.03;
-/// Tracks drawn per panel at most (the first drop points: the outer circle).
-const TRACKS: usize = 8;
+/// Tracks drawn per panel at most (the first drop points: the outer circle);
+/// a drop-study shard keeps the tracks of these drop points only.
+pub const TRACKS: usize = 8;
 
 /// Writes `drops.csv`, `summary.csv`, `tracks.svg`, `touchdown.svg` and
 /// `miss_vs_wind.svg` into `dir` (created if needed) and returns the summary.
