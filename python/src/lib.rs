@@ -43,7 +43,7 @@ use std::collections::BTreeMap;
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 create_exception!(
     _native,
@@ -688,6 +688,24 @@ impl MpcKw {
     }
 }
 
+/// A controller behind a mutex: a `#[pyclass]` must be `Sync`, the
+/// controllers are `Send` only (their QP solvers). `&mut self` methods reach
+/// it without locking (`get_mut`); no lock is held across a panic, so it is
+/// never poisoned (and a poisoned one is used as it is).
+struct Guarded<T>(Mutex<T>);
+
+impl<T> Guarded<T> {
+    fn new(t: T) -> Self {
+        Guarded(Mutex::new(t))
+    }
+    fn get(&mut self) -> &mut T {
+        self.0.get_mut().unwrap_or_else(PoisonError::into_inner)
+    }
+    fn read(&self) -> MutexGuard<'_, T> {
+        self.0.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
 /// Copies of the last step's plan, predictions and statistics.
 #[derive(Default)]
 struct LastStep {
@@ -723,7 +741,7 @@ impl LastStep {
 /// Linear MPC of a discrete linear model (Chapters 3 and 4).
 #[pyclass(name = "LinearMpc", module = "recede._native")]
 struct PyLinearMpc {
-    mpc: LinearMpc,
+    mpc: Guarded<LinearMpc>,
     last: LastStep,
     u: Vec<f64>,
 }
@@ -774,7 +792,7 @@ impl PyLinearMpc {
         let mpc = LinearMpc::new(m.clone(), s).map_err(err)?;
         let nu = mpc.nu() * mpc.applied();
         Ok(PyLinearMpc {
-            mpc,
+            mpc: Guarded::new(mpc),
             last: LastStep::default(),
             u: vec![0.0; nu],
         })
@@ -802,7 +820,7 @@ impl PyLinearMpc {
             Some(d) => d.as_slice().ok_or_else(|| err("disturbance is not contiguous"))?,
             None => &[],
         };
-        let out = self.mpc.control(t, xs, rs, ds).map_err(err)?;
+        let out = self.mpc.get().control(t, xs, rs, ds).map_err(err)?;
         self.u.clear();
         self.u.extend_from_slice(out.u);
         self.last.record(&out);
@@ -811,7 +829,7 @@ impl PyLinearMpc {
 
     /// Forgets the previous control, the warm start and the shifted plan.
     fn reset(&mut self) {
-        self.mpc.reset();
+        self.mpc.get().reset();
     }
 
     /// The optimal control history of the last step (m·nu, time-major).
@@ -832,42 +850,42 @@ impl PyLinearMpc {
 
     /// The gain K of U* = K E (3.62), m·nu x l·ny.
     fn gain<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        matrix_out(py, &self.mpc.gain())
+        matrix_out(py, &self.mpc.read().gain())
     }
     /// K0, the first nu rows of the gain (3.63).
     fn k0<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        matrix_out(py, &self.mpc.k0())
+        matrix_out(py, &self.mpc.read().k0())
     }
     /// The equivalent state feedback K with u = -K x for a zero reference (3.64).
     fn state_feedback<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        matrix_out(py, &self.mpc.state_feedback())
+        matrix_out(py, &self.mpc.read().state_feedback())
     }
     #[getter]
     fn nx(&self) -> usize {
-        self.mpc.nx()
+        self.mpc.read().nx()
     }
     #[getter]
     fn nu(&self) -> usize {
-        self.mpc.nu()
+        self.mpc.read().nu()
     }
     #[getter]
     fn ny(&self) -> usize {
-        self.mpc.ny()
+        self.mpc.read().ny()
     }
     #[getter]
     fn horizon(&self) -> usize {
-        self.mpc.horizon()
+        self.mpc.read().horizon()
     }
     #[getter]
     fn dt(&self) -> f64 {
-        self.mpc.dt()
+        self.mpc.read().dt()
     }
 }
 
 /// Nonlinear MPC by numerical linearisation about a nominal trajectory (Chapter 7).
 #[pyclass(name = "NonlinearMpc", module = "recede._native")]
 struct PyNonlinearMpc {
-    mpc: NonlinearMpc<Dyn>,
+    mpc: Guarded<NonlinearMpc<Dyn>>,
     model: Dyn,
     last: LastStep,
     u: Vec<f64>,
@@ -928,7 +946,7 @@ impl PyNonlinearMpc {
         let mpc = NonlinearMpc::new(d.clone(), s).map_err(|e| model_err(&d, e))?;
         let nu = mpc.nu() * mpc.applied();
         Ok(PyNonlinearMpc {
-            mpc,
+            mpc: Guarded::new(mpc),
             model: d,
             last: LastStep::default(),
             u: vec![0.0; nu],
@@ -947,7 +965,7 @@ impl PyNonlinearMpc {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (x, r) = (to_vec(&x), to_vec(&reference));
         let d = disturbance.as_ref().map(to_vec).unwrap_or_default();
-        let (mpc, last, u) = (&mut self.mpc, &mut self.last, &mut self.u);
+        let (mpc, last, u) = (self.mpc.get(), &mut self.last, &mut self.u);
         let res = py.allow_threads(|| {
             mpc.control(t, &x, &r, &d).map(|out| {
                 u.clear();
@@ -964,7 +982,7 @@ impl PyNonlinearMpc {
 
     /// Forgets the previous control and the nominal trajectory.
     fn reset(&mut self) {
-        self.mpc.reset();
+        self.mpc.get().reset();
     }
     #[getter]
     fn plan<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -980,23 +998,23 @@ impl PyNonlinearMpc {
     }
     #[getter]
     fn nx(&self) -> usize {
-        self.mpc.nx()
+        self.mpc.read().nx()
     }
     #[getter]
     fn nu(&self) -> usize {
-        self.mpc.nu()
+        self.mpc.read().nu()
     }
     #[getter]
     fn ny(&self) -> usize {
-        self.mpc.ny()
+        self.mpc.read().ny()
     }
     #[getter]
     fn horizon(&self) -> usize {
-        self.mpc.horizon()
+        self.mpc.read().horizon()
     }
     #[getter]
     fn dt(&self) -> f64 {
-        self.mpc.dt()
+        self.mpc.read().dt()
     }
 }
 
@@ -1082,8 +1100,8 @@ fn simulate<'py>(
     let mut lin = controller.extract::<PyRefMut<'_, PyLinearMpc>>().ok();
     let mut nl = controller.extract::<PyRefMut<'_, PyNonlinearMpc>>().ok();
     let c: &mut dyn Controller = match (&mut lin, &mut nl) {
-        (Some(l), _) => &mut l.mpc,
-        (_, Some(n)) => &mut n.mpc,
+        (Some(l), _) => l.mpc.get(),
+        (_, Some(n)) => n.mpc.get(),
         _ => return Err(PyTypeError::new_err("controller must be a LinearMpc or a NonlinearMpc")),
     };
     let ts = c.dt();
@@ -1124,9 +1142,10 @@ fn time_control(
     if n == 0 {
         return Err(err("time_control: n must be at least 1"));
     }
+    let mpc = controller.mpc.get();
     let clock = std::time::Instant::now();
     for _ in 0..n {
-        controller.mpc.control(0.0, &x, &r, &[]).map_err(err)?;
+        mpc.control(0.0, &x, &r, &[]).map_err(err)?;
     }
     Ok(clock.elapsed().as_secs_f64() / n as f64)
 }
