@@ -93,9 +93,10 @@ fn to_toml(obj: &Bound<'_, PyAny>, at: &str) -> PyResult<Option<toml::Value>> {
         return Ok(Some(toml::Value::Boolean(obj.extract()?)));
     }
     if obj.is_instance_of::<PyInt>() {
-        return Ok(Some(toml::Value::Integer(obj.extract().map_err(|_| {
-            err(format!("{at}: integer out of range"))
-        })?)));
+        return Ok(Some(toml::Value::Integer(
+            obj.extract()
+                .map_err(|_| err(format!("{at}: integer out of range")))?,
+        )));
     }
     if obj.is_instance_of::<PyFloat>() {
         return Ok(Some(toml::Value::Float(obj.extract()?)));
@@ -620,8 +621,12 @@ impl Weight {
     fn matrix(&self, n: usize, name: &str) -> PyResult<DMatrix<f64>> {
         Ok(match self {
             Weight::Scalar(s) => DMatrix::identity(n, n) * *s,
-            Weight::Diagonal(d) => DMatrix::from_diagonal(&recede::nalgebra::DVector::from_vec(d.clone())),
-            Weight::Full(rows) => recede_plants::state_space::matrix_from_rows(name, rows).map_err(err)?,
+            Weight::Diagonal(d) => {
+                DMatrix::from_diagonal(&recede::nalgebra::DVector::from_vec(d.clone()))
+            }
+            Weight::Full(rows) => {
+                recede_plants::state_space::matrix_from_rows(name, rows).map_err(err)?
+            }
         })
     }
 }
@@ -682,7 +687,9 @@ impl MpcKw {
 
     fn refuse(&self, controller: &str, keys: &[(&str, bool)]) -> PyResult<()> {
         match keys.iter().find(|(_, given)| *given) {
-            Some((k, _)) => Err(err(format!("{controller}: `{k}` is not a setting of {controller}"))),
+            Some((k, _)) => Err(err(format!(
+                "{controller}: `{k}` is not a setting of {controller}"
+            ))),
             None => Ok(()),
         }
     }
@@ -752,10 +759,7 @@ impl PyLinearMpc {
     /// applied, constraints (dict), basis (dict), prestabilize (K, nu x nx).
     #[new]
     #[pyo3(signature = (model, **settings))]
-    fn new(
-        model: &PyLinearModel,
-        settings: Option<&Bound<'_, PyDict>>,
-    ) -> PyResult<Self> {
+    fn new(model: &PyLinearModel, settings: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let kw: MpcKw = from_value("LinearMpc", kwargs_value(settings)?)?;
         kw.refuse(
             "LinearMpc",
@@ -814,10 +818,13 @@ impl PyLinearMpc {
         let d = disturbance.as_ref().map(|d| d.as_array());
         let (xs, rs) = (
             xa.as_slice().ok_or_else(|| err("x is not contiguous"))?,
-            ra.as_slice().ok_or_else(|| err("reference is not contiguous"))?,
+            ra.as_slice()
+                .ok_or_else(|| err("reference is not contiguous"))?,
         );
         let ds = match &d {
-            Some(d) => d.as_slice().ok_or_else(|| err("disturbance is not contiguous"))?,
+            Some(d) => d
+                .as_slice()
+                .ok_or_else(|| err("disturbance is not contiguous"))?,
             None => &[],
         };
         let out = self.mpc.get().control(t, xs, rs, ds).map_err(err)?;
@@ -901,7 +908,10 @@ impl PyNonlinearMpc {
     #[pyo3(signature = (model, **settings))]
     fn new(model: &PyModel, settings: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let kw: MpcKw = from_value("NonlinearMpc", kwargs_value(settings)?)?;
-        kw.refuse("NonlinearMpc", &[("prestabilize", kw.prestabilize.is_some())])?;
+        kw.refuse(
+            "NonlinearMpc",
+            &[("prestabilize", kw.prestabilize.is_some())],
+        )?;
         let d = model.inner.clone();
         let dt = kw
             .dt
@@ -1102,7 +1112,11 @@ fn simulate<'py>(
     let c: &mut dyn Controller = match (&mut lin, &mut nl) {
         (Some(l), _) => l.mpc.get(),
         (_, Some(n)) => n.mpc.get(),
-        _ => return Err(PyTypeError::new_err("controller must be a LinearMpc or a NonlinearMpc")),
+        _ => {
+            return Err(PyTypeError::new_err(
+                "controller must be a LinearMpc or a NonlinearMpc",
+            ))
+        }
     };
     let ts = c.dt();
     let mut model: Option<Dyn> = None;
@@ -1110,9 +1124,14 @@ fn simulate<'py>(
         Box::new(LinearPlant::new(m.inner.clone(), &x0, ts).map_err(err)?)
     } else if let Ok(m) = plant.extract::<PyRef<'_, PyModel>>() {
         model = Some(m.inner.clone());
-        Box::new(SimulatedPlant::new(m.inner.clone(), &x0, max_step.unwrap_or(ts / 20.0)).map_err(err)?)
+        Box::new(
+            SimulatedPlant::new(m.inner.clone(), &x0, max_step.unwrap_or(ts / 20.0))
+                .map_err(err)?,
+        )
     } else {
-        return Err(PyTypeError::new_err("plant must be a LinearModel or a Model"));
+        return Err(PyTypeError::new_err(
+            "plant must be a LinearModel or a Model",
+        ));
     };
     let run = py.allow_threads(|| sim_run(p.as_mut(), c, &reference, duration));
     if let PyReference::Function(_, e) = &reference {
@@ -1160,7 +1179,10 @@ fn poles<'py>(py: Python<'py>, a: Mat2<'py>) -> PyResult<Bound<'py, PyAny>> {
 
 fn complex_out<'py>(py: Python<'py>, a: &DMatrix<f64>) -> PyResult<Bound<'py, PyAny>> {
     let p = analysis::poles(a).map_err(err)?;
-    let v: Vec<numpy::Complex64> = p.iter().map(|c| numpy::Complex64::new(c.re, c.im)).collect();
+    let v: Vec<numpy::Complex64> = p
+        .iter()
+        .map(|c| numpy::Complex64::new(c.re, c.im))
+        .collect();
     Ok(PyArray1::from_vec(py, v).into_any())
 }
 
@@ -1173,8 +1195,13 @@ fn dlqr<'py>(
     q: Mat2<'py>,
     r: Mat2<'py>,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
-    let l = analysis::dlqr(&to_dmatrix(&a), &to_dmatrix(&b), &to_dmatrix(&q), &to_dmatrix(&r))
-        .map_err(err)?;
+    let l = analysis::dlqr(
+        &to_dmatrix(&a),
+        &to_dmatrix(&b),
+        &to_dmatrix(&q),
+        &to_dmatrix(&r),
+    )
+    .map_err(err)?;
     Ok((matrix_out(py, &l.k), matrix_out(py, &l.p)))
 }
 
@@ -1187,8 +1214,13 @@ fn lqr<'py>(
     q: Mat2<'py>,
     r: Mat2<'py>,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
-    let l = analysis::lqr(&to_dmatrix(&a), &to_dmatrix(&b), &to_dmatrix(&q), &to_dmatrix(&r))
-        .map_err(err)?;
+    let l = analysis::lqr(
+        &to_dmatrix(&a),
+        &to_dmatrix(&b),
+        &to_dmatrix(&q),
+        &to_dmatrix(&r),
+    )
+    .map_err(err)?;
     Ok((matrix_out(py, &l.k), matrix_out(py, &l.p)))
 }
 
@@ -1277,7 +1309,9 @@ fn in_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> Res
     }
 }
 
-fn load_study(path: &Path) -> Result<(Study, recede_sim::parafoil::study::StudyLimits, PathBuf), String> {
+fn load_study(
+    path: &Path,
+) -> Result<(Study, recede_sim::parafoil::study::StudyLimits, PathBuf), String> {
     let (spec, limits) = StudySpec::load_with_limits(path).map_err(|e| e.to_string())?;
     let base = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
@@ -1341,8 +1375,10 @@ fn drop_shard(
     py.allow_threads(|| -> Result<String, String> {
         let (study, limits, base) = load_study(&path)?;
         let never = AtomicBool::new(false);
-        let out = in_pool(threads, || run_shard(&study, limits, &base, shard, &|_| {}, &never))?
-            .map_err(|e| e.to_string())?;
+        let out = in_pool(threads, || {
+            run_shard(&study, limits, &base, shard, &|_| {}, &never)
+        })?
+        .map_err(|e| e.to_string())?;
         out.to_json().map_err(|e| e.to_string())
     })
     .map_err(err)

@@ -95,7 +95,11 @@ fn report(study: &Study, result: &StudyRun, n: usize) -> Result<()> {
 pub fn drop_shard(path: &Path, out: &Path, threads: Option<usize>, shard: Shard) -> Result<()> {
     let (spec, limits) = StudySpec::load_with_limits(path)?;
     let base = path.parent().unwrap_or_else(|| Path::new("."));
-    let base = if base.as_os_str().is_empty() { Path::new(".") } else { base };
+    let base = if base.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        base
+    };
     let study = Study::with_limits(spec, base, limits)?;
     let n = shard.case_indices(study.cases.len()).len();
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -124,7 +128,9 @@ pub fn drop_shard(path: &Path, out: &Path, threads: Option<usize>, shard: Shard)
     );
     match (failed, not_run) {
         (0, 0) => Ok(()),
-        (f, 0) => bail!("{f} of {n} drop(s) of shard {shard} failed (status `failed` in the shard file)"),
+        (f, 0) => {
+            bail!("{f} of {n} drop(s) of shard {shard} failed (status `failed` in the shard file)")
+        }
         (f, r) => bail!("interrupted: {r} of {n} drop(s) of shard {shard} not flown, {f} failed"),
     }
 }

@@ -152,13 +152,19 @@ fn the_merge_reproduces_the_unsharded_outputs_byte_for_byte() {
         });
     }
     let files: Vec<PathBuf> = shards.iter().map(|s| s.write(&dir).unwrap()).collect();
-    let loaded: Vec<ShardOutput> = files.iter().map(|f| ShardOutput::load(f).unwrap()).collect();
+    let loaded: Vec<ShardOutput> = files
+        .iter()
+        .map(|f| ShardOutput::load(f).unwrap())
+        .collect();
     assert_eq!(loaded, shards, "the JSON round trip is exact");
     let (merged_study, merged) = merge(&loaded, Some(&dir)).unwrap();
     let (d1, d2) = (dir.join("whole"), dir.join("merged"));
     let rows_whole = write_run_outputs(&d1, &study, &whole).unwrap();
     let rows_merged = write_run_outputs(&d2, &merged_study, &merged).unwrap();
-    assert_eq!(rows_merged, rows_whole, "summary rows, compute times included");
+    assert_eq!(
+        rows_merged, rows_whole,
+        "summary rows, compute times included"
+    );
     for f in [
         "drops.csv",
         "summary.csv",
@@ -181,7 +187,16 @@ fn a_bad_set_of_shards_is_refused_with_the_reason() {
     let (mut study, limits) = study(&dir);
     study.cases.truncate(4);
     let never = AtomicBool::new(false);
-    let mk = |i, n| run_shard(&study, limits, &dir, Shard::new(i, n).unwrap(), &|_| {}, &never);
+    let mk = |i, n| {
+        run_shard(
+            &study,
+            limits,
+            &dir,
+            Shard::new(i, n).unwrap(),
+            &|_| {},
+            &never,
+        )
+    };
     let (a, b, c) = (mk(1, 3).unwrap(), mk(2, 3).unwrap(), mk(3, 3).unwrap());
     let err = |v: &[ShardOutput]| merge(v, None).err().map(|e| e.to_string()).unwrap();
     assert!(err(&[a.clone(), c.clone()]).contains("missing shard(s) 2/3 of 3"));
@@ -194,8 +209,13 @@ fn a_bad_set_of_shards_is_refused_with_the_reason() {
     // Truncated cases: the rebuilt study has 36, the shards say 4.
     assert!(err(&[a, b, c]).contains("expands to 36 cases"));
     assert!(merge(&[], None).is_err());
-    let e = ShardOutput::from_json("{\"format\": 1}", "x.json").err().unwrap();
-    assert!(e.to_string().contains("x.json: not a drop-study shard"), "{e}");
+    let e = ShardOutput::from_json("{\"format\": 1}", "x.json")
+        .err()
+        .unwrap();
+    assert!(
+        e.to_string().contains("x.json: not a drop-study shard"),
+        "{e}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -206,8 +226,18 @@ fn a_failed_drop_stays_failed_through_the_merge() {
     study.cases[1].lidar.noise_std = -1.0;
     study.cases[1].lidar.enabled = true;
     let never = AtomicBool::new(false);
-    let s = run_shard(&study, limits, &dir, Shard::new(2, 34).unwrap(), &|_| {}, &never).unwrap();
+    let s = run_shard(
+        &study,
+        limits,
+        &dir,
+        Shard::new(2, 34).unwrap(),
+        &|_| {},
+        &never,
+    )
+    .unwrap();
     assert_eq!(s.counts(), (1, 1, 0));
-    assert!(matches!(&s.drops[0].outcome, ShardOutcome::Failed { error } if error.contains("noise")));
+    assert!(
+        matches!(&s.drops[0].outcome, ShardOutcome::Failed { error } if error.contains("noise"))
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -196,9 +196,11 @@ impl ShardOutput {
     /// # Errors
     /// [`SimError::Experiment`] for malformed JSON or another format.
     pub fn from_json(text: &str, origin: &str) -> Result<ShardOutput> {
-        let out: ShardOutput = serde_json::from_str(text).map_err(|e| merge_error(format!(
-            "{origin}: not a drop-study shard ({SHARD_FORMAT}): {e}"
-        )))?;
+        let out: ShardOutput = serde_json::from_str(text).map_err(|e| {
+            merge_error(format!(
+                "{origin}: not a drop-study shard ({SHARD_FORMAT}): {e}"
+            ))
+        })?;
         if out.format != SHARD_FORMAT {
             return Err(merge_error(format!(
                 "{origin}: format {:?}, expected {SHARD_FORMAT:?}",
@@ -497,7 +499,11 @@ mod tests {
         for n in [0usize, 1, 7, 24] {
             for count in 1..6 {
                 let mut all: Vec<usize> = (1..=count)
-                    .flat_map(|i| Shard::new(i, count).map(|s| s.case_indices(n)).unwrap_or_default())
+                    .flat_map(|i| {
+                        Shard::new(i, count)
+                            .map(|s| s.case_indices(n))
+                            .unwrap_or_default()
+                    })
                     .collect();
                 all.sort_unstable();
                 assert_eq!(all, (0..n).collect::<Vec<_>>(), "n = {n}, N = {count}");
@@ -507,9 +513,16 @@ mod tests {
 
     #[test]
     fn shard_parsing_names_the_mistake() {
-        assert_eq!("2/4".parse::<Shard>().ok(), Some(Shard { index: 2, count: 4 }));
+        assert_eq!(
+            "2/4".parse::<Shard>().ok(),
+            Some(Shard { index: 2, count: 4 })
+        );
         for bad in ["0/4", "5/4", "1/0", "2", "a/b", "-1/3"] {
-            let e = bad.parse::<Shard>().err().map(|e| e.to_string()).unwrap_or_default();
+            let e = bad
+                .parse::<Shard>()
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default();
             assert!(e.contains("shard"), "{bad}: {e}");
         }
     }
