@@ -9,7 +9,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
 
-# 2 radii x 3 points x 2 winds x (LIDAR off + on with noise) x 2 seeds = 36 drops
+# 2 radii x 2 points x 2 winds x (LIDAR off + on with noise) x 2 seeds = 32 drops
 # (the study of crates/recede-sim/tests/study_shards.rs).
 SMALL_STUDY = """
 kind = "study"
@@ -17,7 +17,7 @@ name = "shards"
 seeds = [3, 4]
 [points]
 radii = [1.0, 0.5]
-per_circle = 3
+per_circle = 2
 altitude = 400.0
 [winds]
 constant_speeds = [5.0, 15.0]

@@ -23,7 +23,7 @@ def strip(rows):
 
 def test_four_shards_on_a_local_dask_cluster_equal_the_single_run(small_study, tmp_path):
     single = recede.drop_study(small_study, out=tmp_path / "single")
-    assert sum(r["drops"] for r in single) == recede.study_size(small_study) == 36
+    assert sum(r["drops"] for r in single) == recede.study_size(small_study) == 32
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with distributed.Client(cluster) as client:
             merged = recede.drop_study_dask(client, small_study, shards=4, out=tmp_path / "merged")

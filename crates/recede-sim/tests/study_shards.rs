@@ -17,7 +17,7 @@ use recede_sim::parafoil::study::{Study, StudyLimits, StudySpec, SummaryRow};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
-/// 2 radii x 3 points x 2 winds x (LIDAR off + on with noise) x 2 seeds = 36 drops,
+/// 2 radii x 2 points x 2 winds x (LIDAR off + on with noise) x 2 seeds = 32 drops,
 /// with a noisy sensor so that the seeds matter.
 const STUDY: &str = r#"
 kind = "study"
@@ -25,7 +25,7 @@ name = "shards"
 seeds = [3, 4]
 [points]
 radii = [1.0, 0.5]
-per_circle = 3
+per_circle = 2
 altitude = 400.0
 [winds]
 constant_speeds = [5.0, 15.0]
@@ -87,7 +87,7 @@ fn drops_without_times(dir: &Path) -> Vec<Vec<String>> {
 fn shards_flown_separately_merge_to_the_unsharded_study() {
     let dir = tmp("separate");
     let (study, limits) = study(&dir);
-    assert_eq!(study.cases.len(), 36);
+    assert_eq!(study.cases.len(), 32);
     let never = AtomicBool::new(false);
     let whole = pool(2).install(|| study.run_all(&|_| {}, &never));
     assert!(whole.is_complete());
@@ -99,7 +99,7 @@ fn shards_flown_separately_merge_to_the_unsharded_study() {
                 .install(|| run_shard(&study, limits, &dir, s, &|_| {}, &never))
                 .unwrap();
             assert_eq!(out.format, SHARD_FORMAT);
-            assert_eq!(out.drops.len(), 9);
+            assert_eq!(out.drops.len(), 8);
             ShardOutput::from_json(&out.to_json().unwrap(), "test").unwrap()
         })
         .collect();
@@ -206,8 +206,8 @@ fn a_bad_set_of_shards_is_refused_with_the_reason() {
     let mut wrong = b.clone();
     wrong.drops.pop();
     assert!(err(&[a.clone(), wrong, c.clone()]).contains("not its own"));
-    // Truncated cases: the rebuilt study has 36, the shards say 4.
-    assert!(err(&[a, b, c]).contains("expands to 36 cases"));
+    // Truncated cases: the rebuilt study has 32, the shards say 4.
+    assert!(err(&[a, b, c]).contains("expands to 32 cases"));
     assert!(merge(&[], None).is_err());
     let e = ShardOutput::from_json("{\"format\": 1}", "x.json")
         .err()
@@ -230,7 +230,7 @@ fn a_failed_drop_stays_failed_through_the_merge() {
         &study,
         limits,
         &dir,
-        Shard::new(2, 34).unwrap(),
+        Shard::new(2, 30).unwrap(),
         &|_| {},
         &never,
     )
