@@ -60,6 +60,8 @@ fn err(e: impl Display) -> PyErr {
 
 type Vec1<'py> = PyArrayLike1<'py, f64, AllowTypeChange>;
 type Mat2<'py> = PyArrayLike2<'py, f64, AllowTypeChange>;
+/// `(K, P)` of an LQR.
+type MatrixPair<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
 
 fn to_dmatrix(a: &Mat2<'_>) -> DMatrix<f64> {
     let v = a.as_array();
@@ -1194,7 +1196,7 @@ fn dlqr<'py>(
     b: Mat2<'py>,
     q: Mat2<'py>,
     r: Mat2<'py>,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+) -> PyResult<MatrixPair<'py>> {
     let l = analysis::dlqr(
         &to_dmatrix(&a),
         &to_dmatrix(&b),
@@ -1213,7 +1215,7 @@ fn lqr<'py>(
     b: Mat2<'py>,
     q: Mat2<'py>,
     r: Mat2<'py>,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+) -> PyResult<MatrixPair<'py>> {
     let l = analysis::lqr(
         &to_dmatrix(&a),
         &to_dmatrix(&b),
