@@ -390,16 +390,6 @@ pub fn merge(shards: &[ShardOutput], base: Option<&Path>) -> Result<(Study, Stud
             missing.join(", ")
         )));
     }
-    let base = base.unwrap_or(&first.base);
-    let study = Study::with_limits(first.spec.clone(), base, first.limits)?;
-    if study.cases.len() != first.cases {
-        return Err(merge_error(format!(
-            "the study rebuilt from {} expands to {} cases, the shards to {} (changed wind files?)",
-            base.display(),
-            study.cases.len(),
-            first.cases
-        )));
-    }
     let mut outcomes: Vec<Option<&ShardOutcome>> = vec![None; first.cases];
     for s in shards {
         let expected = s.shard.case_indices(first.cases);
@@ -416,6 +406,16 @@ pub fn merge(shards: &[ShardOutput], base: Option<&Path>) -> Result<(Study, Stud
         for d in &s.drops {
             outcomes[d.case] = Some(&d.outcome);
         }
+    }
+    let base = base.unwrap_or(&first.base);
+    let study = Study::with_limits(first.spec.clone(), base, first.limits)?;
+    if study.cases.len() != first.cases {
+        return Err(merge_error(format!(
+            "the study rebuilt from {} expands to {} cases, the shards to {} (changed wind files?)",
+            base.display(),
+            study.cases.len(),
+            first.cases
+        )));
     }
     let mut run = StudyRun::default();
     for (k, o) in outcomes.into_iter().enumerate() {
