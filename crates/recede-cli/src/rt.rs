@@ -6,7 +6,7 @@ use recede_sim::atomic::{check_file_name, out_path, write_atomic};
 use recede_sim::link::client::{ClientSettings, UdpPlant};
 use recede_sim::link::server::{serve, ServeSettings};
 use recede_sim::link::{FaultPlan, LinkKey};
-use recede_sim::realtime::{run_realtime, LocalPlant, PlantIo, RtSettings};
+use recede_sim::realtime::{run_realtime_estimating, LocalPlant, PlantIo, RtSettings, SelectedIo};
 use recede_sim::scenario::Scenario;
 use recede_sim::SimError;
 use std::path::Path;
@@ -130,18 +130,39 @@ pub fn rt(path: &Path, o: &RtOptions<'_>) -> Result<()> {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     }
     recede_sim::interrupt::install()?;
-    let mut io: Box<dyn PlantIo> = match o.plant {
-        Some(addr) => Box::new(UdpPlant::connect(addr, cs)?),
-        None => Box::new(LocalPlant::new(b.plant)),
+    // With an [estimator] the controller takes the measured signals: the
+    // in-process plant hands them over itself; a remote helicopter streams
+    // all its sensed signals, of which the estimator's are selected.
+    let mut io: Box<dyn PlantIo> = match (o.plant, &b.sensed) {
+        (Some(addr), Some(sensed)) => Box::new(SelectedIo::new(
+            UdpPlant::connect(addr, cs)?,
+            sensed.clone(),
+        )?),
+        (Some(addr), None) => Box::new(UdpPlant::connect(addr, cs)?),
+        (None, _) => Box::new(LocalPlant::new(b.plant)),
     };
+    if let Some(tap) = &b.estimates {
+        eprintln!(
+            "{}: estimator in the loop, estimates {}",
+            sc.name(),
+            tap.names().join(", ")
+        );
+    }
     let where_ = o.plant.unwrap_or("in-process plant");
     eprintln!(
         "{}: real-time loop for {} s against {where_} ...",
         sc.name(),
         settings.duration
     );
-    let rep = run_realtime(io.as_mut(), b.controller, b.reference.as_ref(), &settings)
-        .map_err(flag_error)?;
+    let rep = run_realtime_estimating(
+        io.as_mut(),
+        b.controller,
+        b.reference.as_ref(),
+        &settings,
+        recede_sim::interrupt::flag(),
+        b.estimates.as_ref(),
+    )
+    .map_err(flag_error)?;
     println!("{}", rep.summary());
     if let Some(file) = &file {
         let json = serde_json::to_string(&rep)?;

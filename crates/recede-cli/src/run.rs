@@ -2,7 +2,7 @@
 
 use anyhow::{bail, Context, Result};
 use recede_sim::atomic::{check_file_name, out_path, write_atomic};
-use recede_sim::output::write_run_csv;
+use recede_sim::output::{write_run_csv_with, EstimateLog};
 use recede_sim::parafoil::study::{Study, StudySpec};
 use recede_sim::plot::time_series_figure;
 use recede_sim::qpseq::QpRecorder;
@@ -26,14 +26,24 @@ pub fn run(path: &Path, out: &Path, record_qp: Option<&Path>) -> Result<()> {
     let mut b = sc.build(&src, path)?;
     recede_sim::interrupt::install()?;
     let mut recorder = QpRecorder::default();
+    // With an [estimator]: the estimate each control step used.
+    let tap = b.estimates.clone();
+    let mut log = tap.as_ref().map(|t| EstimateLog::new(t.names().to_vec()));
+    let mut latest = Vec::new();
     let res = simulate_observed(
         b.plant.as_mut(),
         b.controller.as_mut(),
         b.reference.as_ref(),
         b.duration,
-        &mut |_, c| match (record_qp, c.last_qp()) {
-            (Some(_), Some(qp)) => recorder.push(&qp),
-            _ => Ok(()),
+        &mut |t, c| {
+            if let (Some(tap), Some(log)) = (&tap, &mut log) {
+                tap.read(&mut latest);
+                log.push(t, &latest);
+            }
+            match (record_qp, c.last_qp()) {
+                (Some(_), Some(qp)) => recorder.push(&qp),
+                _ => Ok(()),
+            }
         },
     )?;
     // An interrupted run is written as <name>.partial.*: it is never taken
@@ -61,17 +71,21 @@ pub fn run(path: &Path, out: &Path, record_qp: Option<&Path>) -> Result<()> {
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let csv = out_path(out, &format!("{stem}.csv"))?;
-    write_run_csv(&csv, &res, &b.columns)?;
+    write_run_csv_with(&csv, &res, &b.columns, log.as_ref())?;
     let states = b
         .state_names
         .iter()
         .enumerate()
         .map(|(i, n)| {
-            (
-                n.clone(),
-                n.clone(),
-                vec![(n.clone(), SimResult::column(&res.x, i))],
-            )
+            let mut lines = vec![(n.clone(), SimResult::column(&res.x, i))];
+            // The state estimate in the same panel, when every sample has one.
+            if let Some(log) = log.as_ref().filter(|l| l.rows.len() == res.t.len()) {
+                if i < tap.as_ref().map_or(0, |t| t.nx()) {
+                    let est = log.rows.iter().map(|(_, v)| v[i]).collect();
+                    lines.push((format!("{n} (estimate)"), est));
+                }
+            }
+            (n.clone(), n.clone(), lines)
         })
         .collect();
     let note = if res.interrupted {

@@ -41,6 +41,31 @@ pub fn header(cols: &Columns, nx: usize, ny: usize, nu: usize, nr: usize) -> Vec
     h
 }
 
+/// The estimates of a run with an estimator: per control step, the
+/// estimate `[x; d]` it used, recorded at the step's sample time.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EstimateLog {
+    /// Column names (`<state>_hat`, then `d_<signal>_hat`).
+    pub names: Vec<String>,
+    /// `(t, estimate)` per control step, in time order.
+    pub rows: Vec<(f64, Vec<f64>)>,
+}
+
+impl EstimateLog {
+    /// An empty log with these column names.
+    pub fn new(names: Vec<String>) -> Self {
+        EstimateLog {
+            names,
+            rows: Vec::new(),
+        }
+    }
+
+    /// Records the estimate used at sample time `t`.
+    pub fn push(&mut self, t: f64, values: &[f64]) {
+        self.rows.push((t, values.to_vec()));
+    }
+}
+
 /// Writes a run as CSV, one row per sample, with the columns of [`header`].
 /// The file appears complete or not at all (temporary file + rename).
 ///
@@ -48,6 +73,23 @@ pub fn header(cols: &Columns, nx: usize, ny: usize, nu: usize, nr: usize) -> Vec
 /// [`SimError::Io`] if the file cannot be written (the destination is then
 /// left as it was).
 pub fn write_run_csv(path: &Path, res: &SimResult, cols: &Columns) -> Result<()> {
+    write_run_csv_with(path, res, cols, None)
+}
+
+/// As [`write_run_csv`], with the estimates of `estimates` as the last
+/// columns (after `qp_iterations`), in the log's order: the state
+/// estimates, then the disturbance estimates. A sample where the
+/// controller did not run (it applies more than one control per solve)
+/// has empty estimate cells.
+///
+/// # Errors
+/// As [`write_run_csv`].
+pub fn write_run_csv_with(
+    path: &Path,
+    res: &SimResult,
+    cols: &Columns,
+    estimates: Option<&EstimateLog>,
+) -> Result<()> {
     let io = |e: std::io::Error| SimError::Io {
         path: path.to_path_buf(),
         source: e,
@@ -57,8 +99,13 @@ pub fn write_run_csv(path: &Path, res: &SimResult, cols: &Columns) -> Result<()>
     let ny = res.outputs.first().map_or(0, Vec::len);
     let nu = res.u.first().map_or(0, Vec::len);
     let nr = res.reference.first().map_or(0, Vec::len);
-    w.write_record(header(cols, nx, ny, nu, nr))
-        .map_err(|e| io(e.into()))?;
+    let mut head = header(cols, nx, ny, nu, nr);
+    let n_est = estimates.map_or(0, |e| e.names.len());
+    if let Some(e) = estimates {
+        head.extend(e.names.iter().cloned());
+    }
+    w.write_record(head).map_err(|e| io(e.into()))?;
+    let mut next = 0usize;
     for k in 0..res.t.len() {
         let mut row = vec![format!("{}", res.t[k])];
         row.extend(res.x[k].iter().map(|v| format!("{v}")));
@@ -74,6 +121,20 @@ pub fn write_run_csv(path: &Path, res: &SimResult, cols: &Columns) -> Result<()>
             format!("{st}")
         });
         row.push(format!("{}", res.iterations[k]));
+        if let Some(e) = estimates {
+            // The log's times are the same f64 sample times as res.t.
+            while e.rows.get(next).is_some_and(|(t, _)| *t < res.t[k]) {
+                next += 1;
+            }
+            match e.rows.get(next) {
+                Some((t, v)) if *t == res.t[k] => {
+                    row.extend(v.iter().take(n_est).map(|x| format!("{x}")));
+                    row.extend((v.len()..n_est).map(|_| String::new()));
+                    next += 1;
+                }
+                _ => row.extend((0..n_est).map(|_| String::new())),
+            }
+        }
         w.write_record(&row).map_err(|e| io(e.into()))?;
     }
     w.into_inner()

@@ -14,6 +14,7 @@
 //! counted as overruns and the loop re-aligns to the next tick.
 
 use crate::error::{Result, SimError};
+use crate::scenario::EstimateTap;
 use crate::sim::Reference;
 use recede::Controller;
 use serde::Serialize;
@@ -211,6 +212,13 @@ pub struct RtReport {
     pub u: Vec<Vec<f64>>,
     /// Output reference per cycle.
     pub reference: Vec<Vec<f64>>,
+    /// With an estimator ([`run_realtime_estimating`]): the names of the
+    /// estimate's entries (`<state>_hat`, then `d_<signal>_hat`).
+    pub estimate_names: Vec<String>,
+    /// With an estimator: per cycle, the estimate the cycle's solve used
+    /// (the newest measurement's `x(k|k)`); empty for a cycle whose solve
+    /// missed its deadline or failed. Recorded with the trajectory.
+    pub estimates: Vec<Vec<f64>>,
     /// Link counters at the end.
     pub link: LinkStats,
     /// Why the loop stopped early, if it did.
@@ -414,6 +422,31 @@ pub fn run_realtime_until(
     settings: &RtSettings,
     stop: &AtomicBool,
 ) -> Result<RtReport> {
+    run_realtime_estimating(plant, controller, reference, settings, stop, None)
+}
+
+/// As [`run_realtime_until`] for a controller with an estimator in the
+/// loop (a scenario's `[estimator]`: the controller takes the measured
+/// signals, e.g. the helicopter's encoder angles): `estimates` is its
+/// [`EstimateTap`], read after each solve that met its deadline into
+/// [`RtReport::estimates`] (with the trajectory).
+///
+/// The estimator runs inside the controller, on the worker thread: one
+/// measurement update and one time update per solve. A solve that misses
+/// its deadline leaves the estimator one time update short for each cycle
+/// that applied the shifted plan instead (its next update corrects with
+/// the newest measurement); the deadline statistics say how often.
+///
+/// # Errors
+/// As [`run_realtime`].
+pub fn run_realtime_estimating(
+    plant: &mut dyn PlantIo,
+    controller: Box<dyn Controller>,
+    reference: &dyn Reference,
+    settings: &RtSettings,
+    stop: &AtomicBool,
+    estimates: Option<&EstimateTap>,
+) -> Result<RtReport> {
     let (ny, nu) = (plant.ny(), plant.nu());
     if controller.nu() != nu || controller.nx() != ny {
         return Err(recede::MpcError::dim(
@@ -453,7 +486,7 @@ pub fn run_realtime_until(
             reason: e.to_string(),
         })?;
     let result = timing_loop(
-        plant, reference, settings, stop, &shared, period, ts, l, nr, nu, ny,
+        plant, reference, settings, stop, &shared, period, ts, l, nr, nu, ny, estimates,
     );
     {
         let mut g = lock(&shared);
@@ -489,6 +522,7 @@ fn timing_loop(
     nr: usize,
     nu: usize,
     ny: usize,
+    estimates: Option<&EstimateTap>,
 ) -> Result<RtReport> {
     // validate() bounded duration / period by max_cycles.
     let n_cycles = (settings.duration / period).round() as usize;
@@ -505,6 +539,13 @@ fn timing_loop(
         rep.y.reserve(cap);
         rep.u.reserve(cap);
         rep.reference.reserve(cap);
+    }
+    let mut estimate = Vec::new();
+    if let Some(tap) = estimates {
+        rep.estimate_names = tap.names().to_vec();
+        if settings.record_trajectory {
+            rep.estimates.reserve(cap);
+        }
     }
     let mut y = vec![0.0; ny];
     let mut preview = vec![0.0; l * nr];
@@ -623,6 +664,16 @@ fn timing_loop(
             rep.y.push(y.clone());
             rep.u.push(u.clone());
             rep.reference.push(r_now.clone());
+            if let Some(tap) = estimates {
+                // The worker publishes before it reports the solve done: a
+                // solve of this cycle that met its deadline left its estimate.
+                if compute.is_finite() {
+                    tap.read(&mut estimate);
+                    rep.estimates.push(estimate.clone());
+                } else {
+                    rep.estimates.push(Vec::new());
+                }
+            }
         }
         rep.cycles += 1;
         k += 1;
@@ -642,6 +693,59 @@ fn sleep_until(start: Instant, offset: f64, stop: &AtomicBool) {
             return;
         }
         std::thread::sleep((target - now).min(slice));
+    }
+}
+
+/// A [`PlantIo`] whose measurement is a selection of another's signals
+/// (a scenario's `[estimator] measured` indices against a remote
+/// helicopter, which streams all its sensed signals).
+pub struct SelectedIo<P> {
+    inner: P,
+    indices: Vec<usize>,
+    buf: Vec<f64>,
+}
+
+impl<P: PlantIo> SelectedIo<P> {
+    /// Selects `indices` of `inner`'s measurement.
+    ///
+    /// # Errors
+    /// [`SimError::Mpc`] (a dimension error) if an index is beyond the
+    /// plant's signals.
+    pub fn new(inner: P, indices: Vec<usize>) -> Result<Self> {
+        let n = inner.ny();
+        if let Some(&i) = indices.iter().find(|&&i| i >= n) {
+            return Err(recede::MpcError::dim("measured signal index (below)", n, i).into());
+        }
+        Ok(SelectedIo {
+            buf: vec![0.0; n],
+            inner,
+            indices,
+        })
+    }
+}
+
+impl<P: PlantIo> PlantIo for SelectedIo<P> {
+    fn ny(&self) -> usize {
+        self.indices.len()
+    }
+    fn nu(&self) -> usize {
+        self.inner.nu()
+    }
+    fn read(&mut self, y: &mut [f64]) -> Result<Freshness> {
+        let f = self.inner.read(&mut self.buf)?;
+        for (yi, &i) in y.iter_mut().zip(&self.indices) {
+            *yi = self.buf[i];
+        }
+        Ok(f)
+    }
+    fn write(&mut self, u: &[f64]) -> Result<()> {
+        self.inner.write(u)
+    }
+    fn finish(&mut self) {
+        self.inner.finish()
+    }
+    fn link_stats(&self) -> LinkStats {
+        self.inner.link_stats()
     }
 }
 

@@ -26,6 +26,7 @@
 
 pub mod controller;
 pub mod doc;
+pub mod estimator;
 pub mod limits;
 pub mod plant;
 pub mod reference;
@@ -34,6 +35,7 @@ pub use controller::{
     discretize, ConstraintSpec, ControllerSpec, Discretization, LinearSpec, Linearization,
     NonlinearSpec, Offset, OperatingPoint,
 };
+pub use estimator::{EstimateTap, EstimatorKind, EstimatorSpec};
 pub use limits::Limits;
 pub use plant::{
     HelicopterSpec, MatrixSource, ModelKind, OdeToml, PendulumSpec, PlantModel, PlantSpec,
@@ -189,6 +191,9 @@ pub struct Scenario {
     /// Unmeasured input disturbance and measurement noise.
     #[serde(default)]
     pub disturbance: Option<DisturbanceSpec>,
+    /// State estimation (default: none, the controller sees the state).
+    #[serde(default)]
+    pub estimator: Option<EstimatorSpec>,
     /// Work limits (raise them here).
     #[serde(default)]
     pub limits: Limits,
@@ -241,6 +246,13 @@ pub struct Built {
     pub columns: Columns,
     /// What will run, one `(what, value)` per line (`recede check`).
     pub summary: Vec<(String, String)>,
+    /// With an `[estimator]`: the estimate each control step used (CSV
+    /// columns `<state>_hat`, `d_<signal>_hat`).
+    pub estimates: Option<EstimateTap>,
+    /// With an `[estimator]` on the plant's sensors (the helicopter): the
+    /// indices of the sensed signals the controller takes, to select them
+    /// from a remote plant's measurement (`recede rt --plant`).
+    pub sensed: Option<Vec<usize>>,
 }
 
 /// Checks that `name` is a plain file stem.
@@ -396,7 +408,35 @@ impl Scenario {
                 ),
             ));
         }
-        let controller = controller::build(&self.controller, &doc, &ctrl_model)?;
+        let (controller, plant, estimates, sensed, est_summary) = match &self.estimator {
+            Some(e) if e.kind != EstimatorKind::None => {
+                let built = estimator::build(
+                    e,
+                    &doc,
+                    estimator::Context {
+                        controller: &self.controller,
+                        plant_model: &plant_model,
+                        ctrl_model: &ctrl_model,
+                        plant,
+                        noise_std: self.disturbance.as_ref().and_then(|d| d.noise_std.as_deref()),
+                    },
+                )?;
+                (
+                    built.controller,
+                    built.plant,
+                    Some(built.tap),
+                    built.sensed,
+                    built.summary,
+                )
+            }
+            _ => (
+                controller::build(&self.controller, &doc, &ctrl_model)?,
+                plant,
+                None,
+                None,
+                "none: the controller sees the plant's state".to_string(),
+            ),
+        };
         let reference = self.reference.build(&doc, cny, base, lim)?;
         let plant: Box<dyn Plant> = match &self.disturbance {
             None => plant,
@@ -489,6 +529,7 @@ impl Scenario {
                 ));
             }
         }
+        summary.push(("estimator".into(), est_summary));
         if let Some(d) = &self.disturbance {
             summary.push((
                 "disturbance".into(),
@@ -507,6 +548,8 @@ impl Scenario {
             input_names: columns_or(&plant_model.inputs, "u", nu),
             columns,
             summary,
+            estimates,
+            sensed,
         })
     }
 

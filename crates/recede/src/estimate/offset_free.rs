@@ -78,6 +78,8 @@ pub struct OffsetFree<C: Controller, E: Estimator = KalmanFilter> {
     nv: usize,
     x0: Vec<f64>,
     // Workspace (allocated once).
+    /// The estimate `[x; d]` the last control step used.
+    used: Vec<f64>,
     preview: Vec<f64>,
     u_last: Vec<f64>,
 }
@@ -156,6 +158,7 @@ impl<C: Controller, E: Estimator> OffsetFree<C, E> {
         }
         Ok(OffsetFree {
             x0: estimator.state().to_vec(),
+            used: estimator.state().to_vec(),
             preview: vec![0.0; l * (nv + nd)],
             u_last: vec![0.0; nu],
             controller,
@@ -186,6 +189,15 @@ impl<C: Controller, E: Estimator> OffsetFree<C, E> {
     /// The present disturbance estimate `d` (nd).
     pub fn disturbance_estimate(&self) -> &[f64] {
         &self.estimator.state()[self.nx..]
+    }
+
+    /// The estimate `[x; d]` (`nx + nd`) the last [`Controller::control`]
+    /// call controlled from: `[x(k|k); d(k|k)]` in the filter form,
+    /// `[x(k|k-1); d(k|k-1)]` in the predictor form (before any call: the
+    /// initial estimate). [`OffsetFree::state_estimate`] is the estimate
+    /// after the call's time updates.
+    pub fn used_estimate(&self) -> &[f64] {
+        &self.used
     }
 
     /// Checks the measured preview (`l·nv`, `nv` held, or empty for zero)
@@ -300,6 +312,7 @@ impl<C: Controller, E: Estimator> Controller for OffsetFree<C, E> {
                 .update(y, &self.u_last, &self.preview[..nv])?;
             self.fill_preview(disturbance)?;
         }
+        self.used.copy_from_slice(self.estimator.state());
         let out = self.controller.control(
             t,
             &self.estimator.state()[..self.nx],
@@ -331,5 +344,6 @@ impl<C: Controller, E: Estimator> Controller for OffsetFree<C, E> {
         self.u_last.fill(0.0);
         // Invariant: x0 came from this estimator's state (right length, finite).
         let _ = self.estimator.set_state(&self.x0);
+        self.used.copy_from_slice(&self.x0);
     }
 }
