@@ -56,27 +56,46 @@ fn the_dc_motor_with_a_load_is_offset_free_with_the_estimator_and_not_without() 
     let (with, log) = run_with(&sc, &src, &path);
     let mut plain = sc.clone();
     plain.estimator = None;
+    // The same noise on the angle and speed; the plain controller sees the
+    // current exactly.
+    plain.disturbance.as_mut().unwrap().noise_std = Some(vec![1e-3, 1e-2, 0.0]);
     let (without, _) = run_with(&plain, &src, &path);
-    // The load of -2 V acts from t = 3 s; the last 2 s are the steady state.
+    // The load of -4 V acts from t = 3 s; the last 2 s are the steady state.
     let e_with = mean_error(&with, 6.0);
     let e_without = mean_error(&without, 6.0);
     eprintln!("dc-motor-offset-free: mean |theta - 1| over [6, 8] s: with {e_with:e} rad, without {e_without:e} rad");
-    // Without the estimator the state-feedback MPC (R = 0, S = 0.01) knows
-    // nothing of the load: its steady state is off by the load's gain.
+    // Without the estimator the state-feedback MPC (R = 0, S = 0.1) knows
+    // nothing of the load: its steady state is off by the load over the
+    // loop's gain (0.052 rad measured).
     assert!(e_without > 0.05, "without: {e_without}");
     // With it: only the measurement noise (1e-3 rad on theta) filtered by
     // the loop remains; its mean absolute effect is below the noise level.
     assert!(e_with < 1e-3, "with: {e_with}");
-    assert!(e_with * 50.0 < e_without);
-    // The load estimate converges to the true -2 V (the filter's own
-    // steady state; noise moves it by a few 1e-3 V).
+    assert!(e_with * 10.0 <= e_without);
+    // The load estimate converges to the true -4 V: its mean over the last
+    // 2 s within 0.02 V (the sample-to-sample spread from the noise through
+    // Qd = 1e-3 is a few 1e-2 V; the mean of 40 samples is ~6x tighter).
     let log = log.unwrap();
     assert_eq!(log.names, ["theta_hat", "omega_hat", "i_hat", "d_V_hat"]);
-    let (_, last) = log.rows.last().unwrap();
-    assert!((last[3] + 2.0).abs() < 0.05, "load estimate {}", last[3]);
-    // The current, not measured, is estimated: within 2 % of its steady 2 A.
-    let i_true = with.x.last().unwrap()[2];
-    assert!((last[2] - i_true).abs() < 0.04, "{} vs {i_true}", last[2]);
+    let steady: Vec<(usize, &Vec<f64>)> = log
+        .rows
+        .iter()
+        .enumerate()
+        .filter(|(_, (t, _))| *t >= 6.0 - 1e-9)
+        .map(|(k, (_, v))| (k, v))
+        .collect();
+    let n = steady.len() as f64;
+    let d_mean = steady.iter().map(|(_, v)| v[3]).sum::<f64>() / n;
+    // The current is not measured; its estimate against the true current
+    // (0 A at rest: the load and the voltage cancel).
+    let i_err = steady
+        .iter()
+        .map(|(k, v)| (v[2] - with.x[*k][2]).abs())
+        .sum::<f64>()
+        / n;
+    eprintln!("load estimate (mean over [6, 8] s) {d_mean} V, mean |i_hat - i| {i_err:e} A");
+    assert!((d_mean + 4.0).abs() < 0.02, "load estimate {d_mean}");
+    assert!(i_err < 0.02, "current estimate error {i_err}");
     // The input limits still hold.
     assert!(with.u.iter().all(|u| u[0].abs() <= 10.0 + 1e-9));
 }
@@ -152,12 +171,12 @@ fn the_helicopter_estimate_from_the_encoder_angles_tracks_the_true_state() {
         }
     }
     eprintln!("heli-q1-kf (offline, t >= 5 s): max |angle error| {angle:e} rad, max |rate error| {rate:e} rad/s");
-    // Tolerances: an angle to two encoder counts (2 x 1.53e-3 rad, the
-    // quantisation plus the filter's lag on a step), a rate to 0.05 rad/s
-    // (the rates are never measured; a one-count change per sample is
-    // 0.06 rad/s).
-    assert!(angle < 3.1e-3, "angle error {angle}");
-    assert!(rate < 0.05, "rate error {rate}");
+    // Tolerances: an angle to one encoder count (2 pi / 4096 = 1.53e-3
+    // rad: the filter cannot resolve below the quantisation, measured
+    // 8.1e-4), a rate to 0.02 rad/s (the rates are never measured; one
+    // count per sample is 0.06 rad/s; measured 5.7e-3).
+    assert!(angle < 1.53e-3, "angle error {angle}");
+    assert!(rate < 0.02, "rate error {rate}");
     // And the loop tracks the +10 deg step from t = 20 s.
     let pitch = r.x.last().unwrap()[0];
     assert!(
@@ -168,14 +187,14 @@ fn the_helicopter_estimate_from_the_encoder_angles_tracks_the_true_state() {
 
 fn with_estimator(table: &str) -> String {
     let src = std::fs::read_to_string(shipped("dc-motor-offset-free")).unwrap();
-    let start = src.find("[estimator]").unwrap();
-    let end = start + src[start..].find("[disturbance]").unwrap();
+    let start = src.find("\n[estimator]").unwrap() + 1;
+    let end = start + src[start..].find("\n[disturbance]").unwrap() + 1;
     format!("{}{table}\n\n{}", &src[..start], &src[end..])
 }
 
 fn build_error(src: &str) -> (usize, String, String) {
     let path = Path::new("bad.toml");
-    let sc = Scenario::parse(src, path).unwrap();
+    let sc = Scenario::parse(src, path).unwrap_or_else(|e| panic!("{e}\n{src}"));
     match sc.build(src, path) {
         Err(SimError::Scenario {
             line, key, reason, ..

@@ -954,9 +954,9 @@ pub fn build(spec: &EstimatorSpec, doc: &Doc<'_>, cx: Context<'_>) -> Result<Est
             let mut xa = x0.clone();
             xa.resize(nx + nd, 0.0);
             ekf.set_state(&xa).map_err(lib)?;
-            let of = if zero_op {
+            let of: Box<dyn Controller> = if zero_op {
                 let c = OffsetFree::new(mpc, ekf, nd, 0, form).map_err(lib)?;
-                Box::new(Tapped::new(c, tap.clone(), vec![0.0; nx + nd])) as Box<dyn Controller>
+                Box::new(Tapped::new(c, tap.clone(), vec![0.0; nx + nd]))
             } else {
                 let dev = controller::Offset::new(mpc, x_op.clone(), u_op.clone(), y_op.clone());
                 let c = OffsetFree::new(dev, ekf, nd, 0, form).map_err(lib)?;
