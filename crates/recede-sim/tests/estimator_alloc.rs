@@ -70,7 +70,8 @@ fn estimating_control_steps_do_not_allocate() {
                 b.reference.at(t + i as f64 * dt, &mut r[i * nr..(i + 1) * nr]);
             }
             let out = b.controller.control(t, &y, &r, &[]).unwrap();
-            u.copy_from_slice(&out.u[..u.len()]);
+            let nu = u.len();
+            u.copy_from_slice(&out.u[..nu]);
             b.plant.advance(t, dt, &u).unwrap();
         };
         // The first step sizes the buffers of the wrappers.

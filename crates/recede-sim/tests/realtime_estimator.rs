@@ -83,13 +83,16 @@ fn the_real_time_loop_runs_on_the_encoder_angles_and_the_estimate_tracks_the_sta
          max |angle error| {angle:e} rad, max |rate error| {rate:e} rad/s",
         rep.cycles, rep.deadline_misses
     );
-    // Most solves meet their deadline even in a debug build on a loaded machine.
-    assert!(compared * 2 > rep.cycles - 200, "{compared} of {}", rep.cycles);
-    // Tolerances: the offline run of the same scenario holds 2 encoder
-    // counts (3.1e-3 rad) and 0.05 rad/s; in real time the plant advances by
-    // the measured wall-clock intervals (jitter of a few ms against the
-    // filter's fixed Ts = 25 ms) and a missed solve leaves the estimator a
-    // time update short: 4 counts (6.2e-3 rad) and 0.1 rad/s.
-    assert!(angle < 6.2e-3, "angle error {angle}");
-    assert!(rate < 0.1, "rate error {rate}");
+    // Something to compare (not a timing check: a solve that misses its
+    // deadline only leaves its cycle out).
+    assert!(compared > 0, "no solve met its deadline after t = 5 s");
+    // Tolerances: the offline run of the same scenario holds the angles to
+    // 8.1e-4 rad and the rates to 5.7e-3 rad/s (its test: one encoder count,
+    // 1.53e-3 rad, and 0.02 rad/s). In real time the plant advances by the
+    // measured wall-clock intervals (jitter against the filter's fixed
+    // Ts = 25 ms) and a missed solve leaves the estimator a time update
+    // short: twice those bounds, 2 counts (3.1e-3 rad) and 0.04 rad/s.
+    // Measured (0 misses): 8.1e-4 rad, 5.6e-3 rad/s.
+    assert!(angle < 3.1e-3, "angle error {angle}");
+    assert!(rate < 0.04, "rate error {rate}");
 }
