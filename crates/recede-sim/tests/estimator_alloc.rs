@@ -53,7 +53,10 @@ fn estimating_control_steps_do_not_allocate() {
             let s = std::fs::read_to_string(&p).unwrap();
             (p, s)
         })
-        .chain([(Path::new("ekf.toml").to_path_buf(), EKF_PENDULUM.to_string())])
+        .chain([(
+            Path::new("ekf.toml").to_path_buf(),
+            EKF_PENDULUM.to_string(),
+        )])
         .collect();
     for (path, src) in &files {
         let sc = Scenario::parse(src, path).unwrap();
@@ -67,7 +70,8 @@ fn estimating_control_steps_do_not_allocate() {
             let t = k as f64 * dt;
             b.plant.measure(&mut y);
             for i in 0..l {
-                b.reference.at(t + i as f64 * dt, &mut r[i * nr..(i + 1) * nr]);
+                b.reference
+                    .at(t + i as f64 * dt, &mut r[i * nr..(i + 1) * nr]);
             }
             let out = b.controller.control(t, &y, &r, &[]).unwrap();
             let nu = u.len();

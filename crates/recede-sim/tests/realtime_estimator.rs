@@ -5,9 +5,7 @@
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use recede_sim::plant::Plant;
-use recede_sim::realtime::{
-    run_realtime_estimating, Freshness, LocalPlant, PlantIo, RtSettings,
-};
+use recede_sim::realtime::{run_realtime_estimating, Freshness, LocalPlant, PlantIo, RtSettings};
 use recede_sim::scenario::Scenario;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;

@@ -39,13 +39,12 @@ fn run_with(sc: &Scenario, src: &str, path: &Path) -> (SimResult, Option<Estimat
 
 /// Mean |theta - 1| over the samples from `from` s on.
 fn mean_error(r: &SimResult, from: f64) -> f64 {
-    let e: Vec<f64> = r
-        .t
-        .iter()
-        .zip(&r.x)
-        .filter(|(t, _)| **t >= from - 1e-9)
-        .map(|(_, x)| (x[0] - 1.0).abs())
-        .collect();
+    let e: Vec<f64> =
+        r.t.iter()
+            .zip(&r.x)
+            .filter(|(t, _)| **t >= from - 1e-9)
+            .map(|(_, x)| (x[0] - 1.0).abs())
+            .collect();
     e.iter().sum::<f64>() / e.len() as f64
 }
 
@@ -210,7 +209,8 @@ fn line_of(src: &str, needle: &str) -> usize {
 
 #[test]
 fn bad_covariances_are_errors_at_their_file_line_and_key() {
-    let base = "[estimator]\nkind = \"kalman\"\ndisturbance = \"input\"\ndisturbance_noise = [1e-3]\n";
+    let base =
+        "[estimator]\nkind = \"kalman\"\ndisturbance = \"input\"\ndisturbance_noise = [1e-3]\n";
     for (entry, key, says) in [
         // Not symmetric.
         (

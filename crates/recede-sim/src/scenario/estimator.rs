@@ -371,12 +371,7 @@ struct Tapped<C: Controller, E: Estimator> {
 
 impl<C: Controller, E: Estimator> Tapped<C, E> {
     fn new(inner: OffsetFree<C, E>, tap: EstimateTap, shift: Vec<f64>) -> Self {
-        let (l, ny, nu, n) = (
-            inner.horizon(),
-            inner.ny(),
-            inner.nu(),
-            inner.applied(),
-        );
+        let (l, ny, nu, n) = (inner.horizon(), inner.ny(), inner.nu(), inner.applied());
         Tapped {
             u: Vec::with_capacity(n * nu),
             plan: Vec::with_capacity(l * nu),
@@ -652,7 +647,12 @@ pub fn build(spec: &EstimatorSpec, doc: &Doc<'_>, cx: Context<'_>) -> Result<Est
         }
     }
     let analytic = ls.linearization == Linearization::Analytic;
-    if analytic && !matches!(model.kind, ModelKind::Pendulum(_) | ModelKind::Helicopter(..)) {
+    if analytic
+        && !matches!(
+            model.kind,
+            ModelKind::Pendulum(_) | ModelKind::Helicopter(..)
+        )
+    {
         return Err(doc.error(
             "controller.linearization",
             format!(
@@ -665,15 +665,13 @@ pub fn build(spec: &EstimatorSpec, doc: &Doc<'_>, cx: Context<'_>) -> Result<Est
         .linear(&x_op, &u_op, analytic)
         .map_err(|e| doc.error("controller.operating_point", e.to_string()))?;
     let lin = match lin.dt {
-        Some(dt) if (dt - ls.dt).abs() > 1e-9 * dt => {
-            return Err(doc.error(
-                "controller.dt",
-                format!(
-                    "the model is discrete with dt = {dt} s; the controller's dt must equal it, got {}",
-                    ls.dt
-                ),
-            ))
-        }
+        Some(dt) if (dt - ls.dt).abs() > 1e-9 * dt => return Err(doc.error(
+            "controller.dt",
+            format!(
+                "the model is discrete with dt = {dt} s; the controller's dt must equal it, got {}",
+                ls.dt
+            ),
+        )),
         Some(_) => lin,
         None => discretize(&lin, ls.dt, ls.discretization)
             .map_err(|e| doc.error("controller.dt", e.to_string()))?,
@@ -789,14 +787,12 @@ pub fn build(spec: &EstimatorSpec, doc: &Doc<'_>, cx: Context<'_>) -> Result<Est
             nd,
             false,
         )?,
-        (None, _) => {
-            return Err(doc.error(
-                "estimator",
-                format!(
-                    "missing: disturbance_noise (Qd, {nd} variances of the disturbances' increments)"
-                ),
-            ))
-        }
+        (None, _) => return Err(doc.error(
+            "estimator",
+            format!(
+                "missing: disturbance_noise (Qd, {nd} variances of the disturbances' increments)"
+            ),
+        )),
     };
     let noise = Noise::new(qn.clone(), rn.clone());
     // Initial estimate: the plant's initial state (a file states it).
@@ -892,7 +888,10 @@ pub fn build(spec: &EstimatorSpec, doc: &Doc<'_>, cx: Context<'_>) -> Result<Est
                     y_op.clone(),
                 ))
             };
-            (c, "steady-state Kalman filter on the linear model".to_string())
+            (
+                c,
+                "steady-state Kalman filter on the linear model".to_string(),
+            )
         }
         EstimatorKind::Ekf => {
             let any = match &model.kind {
@@ -964,10 +963,7 @@ pub fn build(spec: &EstimatorSpec, doc: &Doc<'_>, cx: Context<'_>) -> Result<Est
             };
             (
                 of,
-                format!(
-                    "extended Kalman filter on the {} model",
-                    model.kind.name()
-                ),
+                format!("extended Kalman filter on the {} model", model.kind.name()),
             )
         }
     };

@@ -418,7 +418,10 @@ impl Scenario {
                         plant_model: &plant_model,
                         ctrl_model: &ctrl_model,
                         plant,
-                        noise_std: self.disturbance.as_ref().and_then(|d| d.noise_std.as_deref()),
+                        noise_std: self
+                            .disturbance
+                            .as_ref()
+                            .and_then(|d| d.noise_std.as_deref()),
                     },
                 )?;
                 (
