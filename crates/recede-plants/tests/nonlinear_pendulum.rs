@@ -28,7 +28,7 @@ fn at_upright_the_sensitivities_are_linear_theta_to_perturbation_accuracy() {
         LinearMpcSettings::new(l, w.clone()),
     )
     .unwrap();
-    let theta = &lin.prediction().theta_lambda;
+    let theta = &lin.prediction().unwrap().theta_lambda;
     let scale = theta.amax();
     let mut errs = Vec::new();
     for eps in [0.02, 0.01, 0.005] {

@@ -292,7 +292,7 @@ fn plain_long_horizon_is_solved_through_the_least_squares_factor() {
         false,
     )
     .unwrap();
-    let h = mpc.formulation().h.clone();
+    let h = mpc.formulation().unwrap().h.clone();
     let p = recede::qp::QpProblem::unconstrained(h.clone(), nalgebra::DVector::zeros(h.nrows()));
     assert!(
         DenseSolver::new(&p, DenseSettings::default()).is_err(),

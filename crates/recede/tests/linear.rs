@@ -110,8 +110,8 @@ fn unconstrained_solution_is_the_least_squares_optimum() {
     let yref = [1.0, 0.0, 0.0, 0.0];
     let out = mpc.control(0.0, &x, &yref, &[]).unwrap();
     let u_mpc = DVector::from_column_slice(out.plan);
-    let f = mpc.formulation();
-    let p = mpc.prediction();
+    let f = mpc.formulation().unwrap();
+    let p = mpc.prediction().unwrap();
     let e = DVector::from_fn(32, |i, _| yref[i % 4]) - &p.psi * DVector::from_column_slice(&x);
     let b =
         &f.be * &e + &f.bx * DVector::from_column_slice(&x) + &f.bu * DVector::from_element(1, 0.7);

@@ -102,6 +102,9 @@ pub struct LinearSpec {
     /// Operating point of the linearisation (default zero state and input).
     #[serde(default)]
     pub operating_point: Option<OperatingPoint>,
+    /// Condensed or stagewise QP (default `auto`: `recede::linear::QpPath::resolve`).
+    #[serde(default)]
+    pub qp_path: recede::linear::QpPath,
 }
 
 fn pc4() -> IntegratorKind {
@@ -565,6 +568,8 @@ pub fn build(
                 prestabilize: None,
                 constraints: c.constraints.map(|cs| cs.build(&u_op, &y_op)),
                 basis: c.basis.cloned(),
+                qp_path: s.qp_path,
+                ..Default::default()
             };
             let mpc = LinearMpc::new(discrete, settings)
                 .map_err(|e| doc.error(&mpc_key(&e), e.to_string()))?;

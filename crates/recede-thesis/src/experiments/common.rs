@@ -30,7 +30,11 @@ pub fn pendulum_model(ts: f64) -> Result<LinearModel> {
 /// # Errors
 /// Controller construction errors.
 pub fn pendulum_mpc(ts: f64, l: usize) -> Result<LinearMpc> {
-    let settings = LinearMpcSettings::new(l, Weights::diagonal(&[1.0; 4], &[1.0]));
+    let settings = LinearMpcSettings {
+        // The thesis's condensed controller at every horizon (Fig. 3-9 runs to l = 500).
+        qp_path: recede::linear::QpPath::Condensed,
+        ..LinearMpcSettings::new(l, Weights::diagonal(&[1.0; 4], &[1.0]))
+    };
     Ok(LinearMpc::new(pendulum_model(ts)?, settings)?)
 }
 

@@ -6,7 +6,7 @@ use crate::error::Result;
 use crate::report::{num, nums, Check, Experiment, Table, Tolerance};
 use recede::analysis::dlqr;
 use recede::linear::cost::condition_number;
-use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
+use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, QpPath, SoftPenalty, Weights};
 use recede::qp::Backend;
 use recede_sim::plot::{Figure, Panel};
 use recede_sim::sim::SimResult;
@@ -49,6 +49,8 @@ pub fn constrained_pendulum_mpc(
     settings.control_horizon = m;
     settings.prestabilize = k;
     settings.constraints = constraints;
+    // The thesis's condensed QP (the experiments study it at every horizon).
+    settings.qp_path = QpPath::Condensed;
     Ok(LinearMpc::new(model, settings)?)
 }
 
@@ -328,7 +330,10 @@ fn timing_study() -> Result<&'static TimingStudy> {
         // H = M'M exactly, so cond(H) = cond(M)^2; the SVD of M resolves the
         // small singular values that forming H in floating point destroys
         // (cond(H) beyond 1e16 would come out as infinity).
-        let c = |m: &LinearMpc| condition_number(&m.formulation().m).powi(2);
+        let c = |m: &LinearMpc| {
+            m.formulation()
+                .map_or(f64::NAN, |f| condition_number(&f.m).powi(2))
+        };
         cond.push((l, c(&plain), c(&pre)));
     }
     Ok(CACHE.get_or_init(|| TimingStudy { rows, cond, limit }))

@@ -4,14 +4,17 @@
 use super::condense::{stack, Prediction};
 use super::constraints::{Constraints, QpStage};
 use super::cost::{Formulation, Weights};
+use super::stagewise::{QpPath, StagewiseStage};
 use crate::basis::{Basis, BasisSpec};
 use crate::check;
 use crate::error::{MpcError, Result};
 use crate::linalg::{block_diag, pinv_of};
 use crate::model::LinearModel;
 use crate::mpc_common::{check_applied, check_horizons, weights_or_default, StepBuffers};
+use crate::qp::stagewise::{RiccatiSettings, StageBounds};
 use crate::qp::QpView;
 use nalgebra::{DMatrix, DVector};
+use std::sync::Arc;
 
 mod step;
 
@@ -43,6 +46,12 @@ pub struct LinearMpcSettings {
     /// Combined with `prestabilize`, the basis parametrises the
     /// pre-stabilised `c` history.
     pub basis: Option<BasisSpec>,
+    /// Condensed or stagewise QP (default [`QpPath::Auto`]: chosen from the
+    /// horizon, the sizes and the stability of the model, see
+    /// [`QpPath::resolve`]). Both solve the same problem.
+    pub qp_path: QpPath,
+    /// Settings of the Riccati interior point of the stagewise path.
+    pub stagewise: RiccatiSettings,
 }
 
 impl Default for LinearMpcSettings {
@@ -55,6 +64,8 @@ impl Default for LinearMpcSettings {
             prestabilize: None,
             constraints: None,
             basis: None,
+            qp_path: QpPath::Auto,
+            stagewise: RiccatiSettings::default(),
         }
     }
 }
@@ -80,7 +91,14 @@ impl LinearMpcSettings {
         if let Some(b) = &self.basis {
             b.validate().map_err(basis_error)?;
         }
-        check_applied(self.applied, self.control_horizon)
+        check_applied(self.applied, self.control_horizon)?;
+        self.stagewise.validate().map_err(|e| match e {
+            MpcError::Setting { name, reason } => MpcError::Setting {
+                name: format!("stagewise.{name}"),
+                reason,
+            },
+            other => other,
+        })
     }
 }
 
@@ -92,7 +110,33 @@ struct Gains {
     ku: DMatrix<f64>,
 }
 
+/// The condensed matrices (built only on the condensed path).
+#[derive(Debug)]
+struct Condensed {
+    prediction: Prediction,
+    form: Formulation,
+    gains: Gains,
+}
+
+/// The QP path of a built controller.
+#[derive(Debug)]
+enum Path {
+    /// Shared only so that a step can hold it beside `&mut self`.
+    Condensed(Arc<Condensed>),
+    Stagewise {
+        stage: Box<StagewiseStage>,
+        /// The state feedback of the unconstrained problem.
+        k: DMatrix<f64>,
+        weights: Weights,
+    },
+}
+
 /// Linear MPC of a discrete LTI model.
+///
+/// The QP is the condensed one (decision variable `z`, prediction matrices
+/// built once) or the stagewise one (states as variables, Riccati interior
+/// point, nothing condensed), as [`LinearMpcSettings::qp_path`] says; the
+/// controller behaves the same either way.
 ///
 /// ```
 /// use nalgebra::dmatrix;
@@ -109,9 +153,7 @@ struct Gains {
 pub struct LinearMpc {
     model: LinearModel,
     settings: LinearMpcSettings,
-    prediction: Prediction,
-    form: Formulation,
-    gains: Gains,
+    path: Path,
     plain: bool,
     /// The basis when it is not the identity.
     basis: Option<Basis>,
@@ -161,6 +203,38 @@ impl LinearMpc {
         let (nx, nu, ny, nv) = (model.nx(), model.nu(), model.ny(), model.nv());
         let (l, m) = (settings.horizon, settings.control_horizon);
         let weights = weights_or_default(&mut settings.weights, ny, nu);
+        if settings.qp_path.resolve(&model, &settings) == QpPath::Stagewise {
+            if basis.is_some() {
+                return Err(MpcError::setting(
+                    "qp_path",
+                    "the stagewise path decides the controls themselves: it has no basis of the \
+                     control history (use qp_path = condensed)",
+                ));
+            }
+            let stage = StagewiseStage::new(&model, &settings, weights.clone())?;
+            let k = super::stagewise::state_feedback(&model, &settings, &weights)?;
+            return Ok(LinearMpc {
+                x: DVector::zeros(nx),
+                io: StepBuffers::new((nx, nu, ny, nv), l, m, settings.applied),
+                v: DVector::zeros(l * nv),
+                free: DVector::zeros(0),
+                e: DVector::zeros(0),
+                z: DVector::zeros(0),
+                warm: DVector::zeros(0),
+                inner: DVector::zeros(0),
+                shifted: DVector::zeros(0),
+                basis: None,
+                qp: None,
+                model,
+                settings,
+                path: Path::Stagewise {
+                    stage: Box::new(stage),
+                    k,
+                    weights,
+                },
+                plain: true,
+            });
+        }
         let prediction = Prediction::new(&model, l, m)?;
         let Parametrisation {
             g,
@@ -224,16 +298,30 @@ impl LinearMpc {
             qp,
             model,
             settings,
-            prediction,
-            form,
-            gains,
+            path: Path::Condensed(Arc::new(Condensed {
+                prediction,
+                form,
+                gains,
+            })),
             plain,
         })
     }
 
-    /// The prediction matrices (Psi is the closed-loop one when pre-stabilised).
-    pub fn prediction(&self) -> &Prediction {
-        &self.prediction
+    /// The QP path in use (never [`QpPath::Auto`]).
+    pub fn qp_path(&self) -> QpPath {
+        match self.path {
+            Path::Condensed(_) => QpPath::Condensed,
+            Path::Stagewise { .. } => QpPath::Stagewise,
+        }
+    }
+
+    /// The prediction matrices (Psi is the closed-loop one when
+    /// pre-stabilised); `None` on the stagewise path, which builds none.
+    pub fn prediction(&self) -> Option<&Prediction> {
+        match &self.path {
+            Path::Condensed(c) => Some(&c.prediction),
+            Path::Stagewise { .. } => None,
+        }
     }
 
     /// The basis of the control history, `None` for the plain controller
@@ -242,9 +330,12 @@ impl LinearMpc {
         self.basis.as_ref()
     }
 
-    /// The cost in least-squares form.
-    pub fn formulation(&self) -> &Formulation {
-        &self.form
+    /// The cost in least-squares form; `None` on the stagewise path.
+    pub fn formulation(&self) -> Option<&Formulation> {
+        match &self.path {
+            Path::Condensed(c) => Some(&c.form),
+            Path::Stagewise { .. } => None,
+        }
     }
 
     /// The discrete model the controller predicts with.
@@ -259,30 +350,80 @@ impl LinearMpc {
 
     /// The gain `K` of `U* = K E` (3.62) for plain MPC without a move penalty:
     /// the full `m·nu x l·ny` matrix. With a basis or pre-stabilisation, the
-    /// map from `E` to `U` at `x = 0`, `u(k-1) = 0`.
-    pub fn gain(&self) -> DMatrix<f64> {
-        &self.form.gu * &self.gains.ke
+    /// map from `E` to `U` at `x = 0`, `u(k-1) = 0`. On the stagewise path
+    /// the same map by `l·ny` Riccati solves of the unconstrained problem
+    /// (`O(l^2)`: an analysis tool, not for a control loop).
+    ///
+    /// # Errors
+    /// [`MpcError::Numerical`] if a stagewise solve fails.
+    pub fn gain(&self) -> Result<DMatrix<f64>> {
+        match &self.path {
+            Path::Condensed(c) => Ok(&c.form.gu * &c.gains.ke),
+            Path::Stagewise { weights, .. } => {
+                super::stagewise::gain(&self.model, &self.settings, weights)
+            }
+        }
     }
 
     /// `K0`: the first `nu` rows of [`LinearMpc::gain`] (3.63), so that
     /// `u(k) = K0 E(k)`.
-    pub fn k0(&self) -> DMatrix<f64> {
+    ///
+    /// # Errors
+    /// As [`LinearMpc::gain`].
+    pub fn k0(&self) -> Result<DMatrix<f64>> {
         let nu = self.model.nu();
-        self.gain().rows(0, nu).into_owned()
+        Ok(self.gain()?.rows(0, nu).into_owned())
     }
 
     /// The equivalent state feedback `K` with `u(k) = -K x(k)` for `Yref = 0`,
     /// no disturbance and `u(k-1) = 0`; equals `K0 Psi` for plain MPC (3.64).
+    /// On the stagewise path it is computed at construction by `nx` Riccati
+    /// solves of the unconstrained problem.
     pub fn state_feedback(&self) -> DMatrix<f64> {
-        let nu = self.model.nu();
-        // U = Ux x + Gu z, z = Ke (-Psi x) + Kx x.
-        let zx = -(&self.gains.ke * &self.prediction.psi) + &self.gains.kx;
-        let ux = &self.form.ux + &self.form.gu * zx;
-        -ux.rows(0, nu).into_owned()
+        match &self.path {
+            Path::Condensed(c) => {
+                let nu = self.model.nu();
+                // U = Ux x + Gu z, z = Ke (-Psi x) + Kx x.
+                let zx = -(&c.gains.ke * &c.prediction.psi) + &c.gains.kx;
+                let ux = &c.form.ux + &c.form.gu * zx;
+                -ux.rows(0, nu).into_owned()
+            }
+            Path::Stagewise { k, .. } => k.clone(),
+        }
     }
 
-    /// The QP of the last control step (`None` for the unconstrained
-    /// controller): `H` and `A` (fixed), and the step's `f` and bounds.
+    /// Replaces the limits of the stagewise path stage by stage (per-stage
+    /// input, move and output bounds, [`StageBounds`]); a component without
+    /// a limit at construction cannot be given one.
+    ///
+    /// # Errors
+    /// [`MpcError::Setting`] (name `qp_path`) on the condensed path or
+    /// without constraints; the errors of
+    /// [`StagewiseSolver::set_bounds`](crate::qp::stagewise::StagewiseSolver::set_bounds).
+    pub fn set_stage_bounds(&mut self, bounds: &StageBounds) -> Result<()> {
+        match &mut self.path {
+            Path::Stagewise { stage, .. } if self.settings.constraints.is_some() => {
+                stage.set_bounds(bounds)
+            }
+            _ => Err(MpcError::setting(
+                "qp_path",
+                "per-stage bounds are set on the stagewise path of a constrained controller",
+            )),
+        }
+    }
+
+    /// The stagewise solver of the last step (states, multipliers); `None`
+    /// on the condensed path.
+    pub fn stagewise_solver(&self) -> Option<&crate::qp::stagewise::StagewiseSolver> {
+        match &self.path {
+            Path::Stagewise { stage, .. } => Some(stage.solver()),
+            Path::Condensed(_) => None,
+        }
+    }
+
+    /// The condensed QP of the last control step (`None` for the
+    /// unconstrained controller and on the stagewise path): `H` and `A`
+    /// (fixed), and the step's `f` and bounds.
     pub fn last_qp(&self) -> Option<QpView<'_>> {
         self.qp.as_ref().map(|q| {
             let (h, a) = q.matrices();

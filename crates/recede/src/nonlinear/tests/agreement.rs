@@ -11,7 +11,7 @@ fn sensitivity_of_a_linear_model_is_linear_theta_and_the_controls_agree() {
     let yref = [0.2, 0.0, 0.0];
     let ul = lin.control(0.0, &x0, &yref, &[]).unwrap().u.to_vec();
     let un = nl.control(0.0, &x0, &yref, &[]).unwrap().u.to_vec();
-    let theta = &lin.prediction().theta_lambda;
+    let theta = &lin.prediction().unwrap().theta_lambda;
     // Tolerance: the model is linear, so a unit perturbation is exact up to
     // round-off (~1e-15 |Y|); what is left is RK4 against the matrix
     // exponential, ~1e-10 relative (see `nonlinear`). 1e-8 relative.

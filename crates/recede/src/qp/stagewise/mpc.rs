@@ -736,6 +736,13 @@ impl StagewiseSolver {
         Ok(())
     }
 
+    /// Forgets the previous solution: the next solve starts cold (zero
+    /// inputs and states) unless [`StagewiseSolver::warm_start`] supplies a
+    /// plan.
+    pub fn cold_start(&mut self) {
+        self.last_ok = false;
+    }
+
     /// Shifts the previous solution (inputs and states, stage by stage) by
     /// `n` stages, holding the last stage, as the start of the next solve:
     /// the shifted warm start of 3.43 on the whole primal, so the dynamics

@@ -1,0 +1,442 @@
+//! The stagewise QP path of linear MPC: the controller's problem handed to
+//! [`crate::qp::stagewise`] with the states as variables, so nothing is
+//! condensed (no `O(l^3)` build, no `A^l` in the matrices: an unstable plant
+//! needs no pre-stabilisation).
+//!
+//! [`QpPath`] names the path and [`QpPath::resolve`] is the rule
+//! [`LinearMpc`](super::LinearMpc) applies; the path itself (same weights,
+//! limits, soft penalty, move blocking and disturbance preview as the
+//! condensed controller) is private to the controller.
+
+use super::controller::LinearMpcSettings;
+use super::cost::Weights;
+use crate::error::{MpcError, Result};
+use crate::model::LinearModel;
+use crate::qp::stagewise::{
+    StageBounds, StagewiseInfo, StagewiseProblem, StagewiseSolver,
+};
+use crate::qp::Backend;
+use nalgebra::DMatrix;
+
+/// Which QP a linear MPC solves (scenario key `controller.qp_path`:
+/// `"auto"`, `"condensed"`, `"stagewise"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum QpPath {
+    /// The path [`QpPath::resolve`] picks from the problem.
+    #[default]
+    Auto,
+    /// The condensed problem in the decision variable of
+    /// [`Formulation`](super::Formulation): prediction matrices built once,
+    /// the unconstrained gain by SVD, dense QP solvers (any basis,
+    /// pre-stabilisation, any [`Backend`]).
+    Condensed,
+    /// The stagewise problem (states as variables) solved by the Riccati
+    /// interior point of [`crate::qp::stagewise`]; without limits one
+    /// Riccati solve per step. Plain parametrisation only (no basis, no
+    /// pre-stabilisation), discrete model, built-in backend.
+    Stagewise,
+}
+
+/// [`QpPath::Auto`] picks the stagewise path from this many condensed
+/// decision variables `m·nu` on.
+///
+/// Measured on the helicopter Q3 problem (`nu = 2`, 40 Hz, `cargo bench -p
+/// recede --bench horizon`, see ARCHITECTURE.md "The stagewise QP"): at
+/// `m·nu = 160` (l = 80) the condensed step is faster (median 0.07 against
+/// about 0.4 ms) and builds in 50 ms; at `m·nu = 320` (l = 160) the condensed
+/// build takes about 0.4 s and its worst steps exceed the stagewise ones,
+/// and both grow as `O(l^3)` beyond.
+pub const STAGEWISE_FROM_SIZE: usize = 320;
+
+/// [`QpPath::Auto`] picks the stagewise path for every horizon from this
+/// one on, whatever the sizes (the condensed `Theta` alone has
+/// `l^2 ny nu` entries).
+pub const STAGEWISE_FROM_HORIZON: usize = 640;
+
+/// [`QpPath::Auto`] picks the stagewise path for a constrained controller
+/// of an unstable model once `rho(A)^l` exceeds this: the plain condensed
+/// `M` has a condition number of about `rho^l` (its `H = M'M` the square),
+/// so beyond `1e8` it is numerically rank-deficient in double precision
+/// (the pendulum at l = 160, ARCHITECTURE.md "Conditioning").
+pub const UNSTABLE_GROWTH_LIMIT: f64 = 1e8;
+
+impl QpPath {
+    /// The path this setting stands for with `model` and `settings`: an
+    /// explicit choice as is; [`QpPath::Auto`] is
+    ///
+    /// 1. condensed when the stagewise path cannot represent the problem (a
+    ///    basis, a pre-stabilising gain, a continuous model, a QP backend
+    ///    other than the built-in one) or its input weight `R + S` is not
+    ///    positive definite (the condensed path then takes the minimum-norm
+    ///    solution; the Riccati recursion needs a definite input block);
+    /// 2. else stagewise when `m·nu >= ` [`STAGEWISE_FROM_SIZE`] or
+    ///    `l >= ` [`STAGEWISE_FROM_HORIZON`] (the condensed build and step
+    ///    grow as `O(l^3)` and `O(l^2)`, the stagewise step as `O(l)`);
+    /// 3. else stagewise when the controller is constrained, the model is
+    ///    unstable and `rho(A)^l > ` [`UNSTABLE_GROWTH_LIMIT`];
+    /// 4. else condensed (faster per step at short horizons).
+    ///
+    /// `settings.weights` of `None` stands for the default `Q = I`, `R = I`.
+    pub fn resolve(self, model: &LinearModel, settings: &LinearMpcSettings) -> QpPath {
+        match self {
+            QpPath::Auto => auto_path(model, settings),
+            other => other,
+        }
+    }
+}
+
+fn auto_path(model: &LinearModel, settings: &LinearMpcSettings) -> QpPath {
+    if unsupported(model, settings).is_some() {
+        return QpPath::Condensed;
+    }
+    if let Some(w) = &settings.weights {
+        if !input_weight_definite(w) {
+            return QpPath::Condensed;
+        }
+    }
+    let (l, m) = (settings.horizon, settings.control_horizon);
+    if m.saturating_mul(model.nu()) >= STAGEWISE_FROM_SIZE || l >= STAGEWISE_FROM_HORIZON {
+        return QpPath::Stagewise;
+    }
+    if settings.constraints.is_some() {
+        if let Ok(rho) = crate::analysis::spectral_radius(&model.a) {
+            if rho > 1.0 && l as f64 * rho.ln() > UNSTABLE_GROWTH_LIMIT.ln() {
+                return QpPath::Stagewise;
+            }
+        }
+    }
+    QpPath::Condensed
+}
+
+/// Why the stagewise path cannot solve this problem, if it cannot.
+fn unsupported(model: &LinearModel, settings: &LinearMpcSettings) -> Option<&'static str> {
+    if settings.basis.is_some() {
+        return Some(
+            "the stagewise path decides the controls themselves: it has no basis of the control \
+             history (use qp_path = condensed)",
+        );
+    }
+    if settings.prestabilize.is_some() {
+        return Some(
+            "the stagewise path needs no pre-stabilisation and has none (drop prestabilize or \
+             use qp_path = condensed)",
+        );
+    }
+    if model.dt.is_none() {
+        return Some("the stagewise path needs a discrete model: discretise it first");
+    }
+    if settings
+        .constraints
+        .as_ref()
+        .is_some_and(|c| c.backend != Backend::Builtin)
+    {
+        return Some(
+            "constraints.backend selects a solver of the condensed QP (use qp_path = condensed)",
+        );
+    }
+    None
+}
+
+/// `R + S` (S when present) positive definite, by Cholesky.
+fn input_weight_definite(w: &Weights) -> bool {
+    let mut r = w.r.clone();
+    if let Some(s) = &w.s {
+        if s.shape() == r.shape() {
+            r += s;
+        }
+    }
+    r.cholesky().is_some()
+}
+
+/// The stagewise path of a [`LinearMpc`](super::LinearMpc): the problem, its
+/// solver and the step workspace (allocated at construction).
+#[derive(Debug, Clone)]
+pub(crate) struct StagewiseStage {
+    solver: StagewiseSolver,
+    nx: usize,
+    nu: usize,
+    ny: usize,
+    nv: usize,
+    l: usize,
+    applied: usize,
+    model: LinearModel,
+    /// `Bd v_k`, `k < l-1` (stage-major).
+    affine: Vec<f64>,
+    /// `Dd v_k`, `k < l`.
+    offset: Vec<f64>,
+    /// Whether `affine` and `offset` hold a preview (else zero).
+    previewed: bool,
+    /// The previous plan shifted by the applied controls (the plan kept
+    /// when a solve fails).
+    fallback: Vec<f64>,
+    /// Simulation workspace of the fallback plan.
+    xs: Vec<f64>,
+    xn: Vec<f64>,
+}
+
+impl StagewiseStage {
+    /// Builds the stagewise problem of `model` under `settings` with the
+    /// weights `weights` (the settings' with defaults filled in).
+    ///
+    /// # Errors
+    /// [`MpcError::Setting`] (name `qp_path`) for what the path cannot
+    /// represent (see [`QpPath::resolve`]); the errors of
+    /// [`StagewiseProblem::validate`] and [`RiccatiSettings::validate`].
+    pub(crate) fn new(
+        model: &LinearModel,
+        settings: &LinearMpcSettings,
+        weights: Weights,
+    ) -> Result<Self> {
+        if let Some(why) = unsupported(model, settings) {
+            return Err(MpcError::setting("qp_path", why));
+        }
+        let (nx, nu, ny, nv) = (model.nx(), model.nu(), model.ny(), model.nv());
+        let (l, m) = (settings.horizon, settings.control_horizon);
+        let mut p = StagewiseProblem::lti(
+            model.a.clone(),
+            model.b.clone(),
+            model.c.clone(),
+            model.d.clone(),
+            l,
+            weights,
+        );
+        p.control_horizon = m;
+        if let Some(c) = &settings.constraints {
+            c.validate(nu, ny)?;
+            p.bounds = StageBounds {
+                u_min: c.u_min.clone(),
+                u_max: c.u_max.clone(),
+                du_min: c.du_min.clone(),
+                du_max: c.du_max.clone(),
+                y_min: c.y_min.clone(),
+                y_max: c.y_max.clone(),
+            };
+            p.soft_outputs = c.soft_outputs;
+        }
+        Ok(StagewiseStage {
+            solver: StagewiseSolver::new(&p, settings.stagewise)?,
+            nx,
+            nu,
+            ny,
+            nv,
+            l,
+            applied: settings.applied,
+            model: model.clone(),
+            affine: vec![0.0; l.saturating_sub(1) * nx],
+            offset: vec![0.0; l * ny],
+            previewed: false,
+            fallback: vec![0.0; m * nu],
+            xs: vec![0.0; nx],
+            xn: vec![0.0; nx],
+        })
+    }
+
+    /// Replaces the limits, per stage (see [`StageBounds`]).
+    ///
+    /// # Errors
+    /// Those of [`StagewiseSolver::set_bounds`].
+    pub(crate) fn set_bounds(&mut self, b: &StageBounds) -> Result<()> {
+        self.solver.set_bounds(b)
+    }
+
+    /// One control step: state `x`, previous control `u_prev`, the
+    /// reference over the horizon `yref` (`l·ny`, checked by the caller) and
+    /// the disturbance preview (`l·nv`, checked by the caller, or `None`).
+    /// `plan` holds the previous plan on entry and this step's on return
+    /// (`m·nu`); `predicted` receives the outputs (`l·ny`). After a failed
+    /// solve the plan is the previous one shifted by the applied controls
+    /// (last control held) and `predicted` its simulation, as the condensed
+    /// path does. Does not allocate.
+    ///
+    /// # Errors
+    /// Dimension and finiteness errors of `x` and `u_prev`.
+    pub(crate) fn step(
+        &mut self,
+        x: &[f64],
+        u_prev: &[f64],
+        yref: &[f64],
+        preview: Option<&[f64]>,
+        plan: &mut [f64],
+        predicted: &mut [f64],
+    ) -> Result<StagewiseInfo> {
+        let (nx, nu, ny, nv, l) = (self.nx, self.nu, self.ny, self.nv, self.l);
+        match preview {
+            Some(v) => {
+                for k in 0..l {
+                    let vk = &v[k * nv..(k + 1) * nv];
+                    for r in 0..ny {
+                        self.offset[k * ny + r] =
+                            (0..nv).map(|j| self.model.dd[(r, j)] * vk[j]).sum();
+                    }
+                    if k + 1 < l {
+                        for r in 0..nx {
+                            self.affine[k * nx + r] =
+                                (0..nv).map(|j| self.model.bd[(r, j)] * vk[j]).sum();
+                        }
+                    }
+                }
+                self.solver.set_affine(&self.affine)?;
+                self.solver.set_output_offset(&self.offset)?;
+                self.previewed = true;
+            }
+            None if self.previewed => {
+                self.affine.fill(0.0);
+                self.offset.fill(0.0);
+                self.solver.set_affine(&[])?;
+                self.solver.set_output_offset(&[])?;
+                self.previewed = false;
+            }
+            None => {}
+        }
+        self.solver.set_initial(x, u_prev)?;
+        self.solver.set_reference(yref)?;
+        crate::mpc_common::shift_hold(plan, &mut self.fallback, self.applied * nu, nu);
+        self.solver.shift_warm_start(self.applied);
+        let info = self.solver.solve();
+        if info.status.is_solved() {
+            plan.copy_from_slice(self.solver.inputs());
+            predicted.copy_from_slice(self.solver.outputs());
+        } else {
+            plan.copy_from_slice(&self.fallback);
+            self.simulate(x, plan, predicted);
+        }
+        Ok(info)
+    }
+
+    /// The outputs of `plan` (held after `m`) from `x` on the model with the
+    /// current preview.
+    fn simulate(&mut self, x: &[f64], plan: &[f64], predicted: &mut [f64]) {
+        let (nx, nu, ny, l) = (self.nx, self.nu, self.ny, self.l);
+        let m = plan.len() / nu;
+        let md = &self.model;
+        self.xs.copy_from_slice(x);
+        for k in 0..l {
+            let u = &plan[k.min(m - 1) * nu..(k.min(m - 1) + 1) * nu];
+            for r in 0..ny {
+                let mut y = self.offset[k * ny + r];
+                for c in 0..nx {
+                    y += md.c[(r, c)] * self.xs[c];
+                }
+                for c in 0..nu {
+                    y += md.d[(r, c)] * u[c];
+                }
+                predicted[k * ny + r] = y;
+            }
+            if k + 1 < l {
+                for r in 0..nx {
+                    let mut v = self.affine[k * nx + r];
+                    for c in 0..nx {
+                        v += md.a[(r, c)] * self.xs[c];
+                    }
+                    for c in 0..nu {
+                        v += md.b[(r, c)] * u[c];
+                    }
+                    self.xn[r] = v;
+                }
+                std::mem::swap(&mut self.xs, &mut self.xn);
+            }
+        }
+    }
+
+    /// Forgets the warm start: the next solve starts cold.
+    pub(crate) fn reset(&mut self) {
+        self.solver.cold_start();
+    }
+
+    /// The solver (states, multipliers).
+    pub(crate) fn solver(&self) -> &StagewiseSolver {
+        &self.solver
+    }
+
+    /// The unconstrained plan for the state `x`, the reference `yref`
+    /// (`l·ny`) and `u(k-1) = 0` without preview, on a copy of this problem
+    /// without limits: the columns of the condensed gains. Allocates.
+    pub(crate) fn unconstrained(
+        model: &LinearModel,
+        settings: &LinearMpcSettings,
+        weights: &Weights,
+    ) -> Result<UnconstrainedStagewise> {
+        let mut s = settings.clone();
+        s.constraints = None;
+        s.applied = 1;
+        Ok(UnconstrainedStagewise {
+            stage: StagewiseStage::new(model, &s, weights.clone())?,
+        })
+    }
+}
+
+/// The unconstrained stagewise problem of a controller, for its gains.
+pub(crate) struct UnconstrainedStagewise {
+    stage: StagewiseStage,
+}
+
+impl UnconstrainedStagewise {
+    /// The plan (`m·nu`) for state `x` and reference `yref` (`l·ny`),
+    /// `u(k-1) = 0`, no preview.
+    ///
+    /// # Errors
+    /// [`MpcError::Numerical`] when the Riccati solve fails.
+    pub(crate) fn plan(&mut self, x: &[f64], yref: &[f64], out: &mut [f64]) -> Result<()> {
+        let st = &mut self.stage;
+        let (l, ny, nu) = (st.l, st.ny, st.nu);
+        let zero_u = vec![0.0; nu];
+        let mut predicted = vec![0.0; l * ny];
+        st.reset();
+        let info = st.step(x, &zero_u, yref, None, out, &mut predicted)?;
+        if !info.status.is_solved() {
+            return Err(MpcError::Numerical {
+                what: "the unconstrained stagewise solve of the controller's gains".into(),
+                reason: format!("ended {:?}", info.status),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// `u(k) = -K x(k)` of the unconstrained controller (`Yref = 0`, no
+/// disturbance, `u(k-1) = 0`) by `nx` Riccati solves.
+pub(crate) fn state_feedback(
+    model: &LinearModel,
+    settings: &LinearMpcSettings,
+    weights: &Weights,
+) -> Result<DMatrix<f64>> {
+    let (nx, nu, ny) = (model.nx(), model.nu(), model.ny());
+    let mut u = StagewiseStage::unconstrained(model, settings, weights)?;
+    let yref = vec![0.0; settings.horizon * ny];
+    let mut plan = vec![0.0; settings.control_horizon * nu];
+    let mut k = DMatrix::zeros(nu, nx);
+    let mut x = vec![0.0; nx];
+    for j in 0..nx {
+        x.fill(0.0);
+        x[j] = 1.0;
+        u.plan(&x, &yref, &mut plan)?;
+        for i in 0..nu {
+            k[(i, j)] = -plan[i];
+        }
+    }
+    Ok(k)
+}
+
+/// The map from `E = Yref` to the plan `U` at `x = 0`, `u(k-1) = 0` (the
+/// condensed gain of (3.62)) by `l·ny` Riccati solves.
+pub(crate) fn gain(
+    model: &LinearModel,
+    settings: &LinearMpcSettings,
+    weights: &Weights,
+) -> Result<DMatrix<f64>> {
+    let (nx, nu, ny) = (model.nx(), model.nu(), model.ny());
+    let (l, m) = (settings.horizon, settings.control_horizon);
+    let mut u = StagewiseStage::unconstrained(model, settings, weights)?;
+    let mut yref = vec![0.0; l * ny];
+    let mut plan = vec![0.0; m * nu];
+    let x = vec![0.0; nx];
+    let mut g = DMatrix::zeros(m * nu, l * ny);
+    for j in 0..l * ny {
+        yref.fill(0.0);
+        yref[j] = 1.0;
+        u.plan(&x, &yref, &mut plan)?;
+        g.column_mut(j).copy_from_slice(&plan);
+    }
+    Ok(g)
+}
