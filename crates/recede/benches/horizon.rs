@@ -1,6 +1,7 @@
-//! One constrained MPC step against the horizon, condensed (`LinearMpc`,
-//! built-in dual active set) and stagewise (Riccati interior point), on the
-//! helicopter Q3 problem and the pendulum (issue 15).
+//! One constrained MPC step of `LinearMpc` against the horizon on its two
+//! QP paths, `QpPath::Condensed` (built-in dual active set) and
+//! `QpPath::Stagewise` (Riccati interior point), on the helicopter Q3
+//! problem and the pendulum (issue 15).
 //!
 //! `cargo bench -p recede --bench horizon`
 //!
@@ -14,19 +15,21 @@
 //!   Q = I4, R = 1, |x| <= 6 ft, l = m, from 30 deg; no pre-stabilisation.
 //!
 //! Each case records a closed loop on the linear model (120 steps) once and
-//! then replays its states in order (warm starts as in the loop). Besides
-//! criterion's per-step mean, the bench prints the per-step median, p99
-//! and maximum over three replays (`horizon-stats` lines), in wall time
-//! and in the thread's CPU time (the machine is shared: wall time includes
-//! the time other processes hold the cores). The condensed
-//! path is run up to l = 320 (its build is O(l^3): 3 s at 320, about a
-//! minute at 640). `HORIZON_L=640` runs one horizon only.
+//! then replays its states in order on both paths, interleaved step by step
+//! (warm starts as in the loop). Besides criterion's per-step mean, the
+//! bench prints the build time and the per-step median, p99 and maximum
+//! over three replays (`horizon-stats` lines), in wall time and in the
+//! thread's CPU time (the machine is shared: wall time includes the time
+//! other processes hold the cores). The condensed path is run up to
+//! l = 320 for the helicopter (its build is O(l^3): 3 s at 320, about a
+//! minute at 640; `HORIZON_CONDENSED_MAX=640` raises it) and l = 80 for the
+//! pendulum. `HORIZON_L=640` runs one horizon only.
 #![allow(clippy::unwrap_used)] // bench code: a failed unwrap is a failed bench
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{DMatrix, DVector};
-use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, Weights};
-use recede::qp::stagewise::{RiccatiSettings, StageBounds, StagewiseProblem, StagewiseSolver};
+use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, QpPath, Weights};
+use recede::qp::stagewise::StageBounds;
 use recede::{Controller, LinearModel};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -134,21 +137,8 @@ struct Recording {
 
 const STEPS: usize = 120;
 
-fn stagewise(case: &Case, l: usize) -> StagewiseSolver {
-    let nx = case.a.nrows();
-    let mut p = StagewiseProblem::lti(
-        case.a.clone(),
-        case.b.clone(),
-        DMatrix::identity(nx, nx),
-        DMatrix::zeros(nx, case.b.ncols()),
-        l,
-        case.weights.clone(),
-    );
-    p.bounds = case.bounds.clone();
-    StagewiseSolver::new(&p, RiccatiSettings::default()).unwrap()
-}
-
-fn condensed(case: &Case, l: usize) -> LinearMpc {
+/// The controller of `case` at horizon `l = m` on `path`.
+fn controller(case: &Case, l: usize, path: QpPath) -> LinearMpc {
     let nx = case.a.nrows();
     let model = LinearModel::discrete(
         case.a.clone(),
@@ -167,11 +157,15 @@ fn condensed(case: &Case, l: usize) -> LinearMpc {
         y_max: b.y_max.clone(),
         ..Default::default()
     });
-    LinearMpc::new(model, s).unwrap()
+    s.qp_path = path;
+    let mpc = LinearMpc::new(model, s).unwrap();
+    assert_eq!(mpc.qp_path(), path);
+    mpc
 }
 
+/// A closed loop on the linear model driven by the stagewise controller.
 fn record(case: &Case, l: usize) -> Recording {
-    let mut s = stagewise(case, l);
+    let mut c = controller(case, l, QpPath::Stagewise);
     let nu = case.b.ncols();
     let mut x = DVector::from_column_slice(&case.x0);
     let mut u_prev = vec![0.0; nu];
@@ -185,30 +179,28 @@ fn record(case: &Case, l: usize) -> Recording {
         rec.x.push(x.as_slice().to_vec());
         rec.u_prev.push(u_prev.clone());
         rec.t.push(t);
-        s.set_initial(x.as_slice(), &u_prev).unwrap();
-        s.set_reference(&(case.reference)(t, case.dt, l)).unwrap();
-        s.shift_warm_start(1);
-        let info = s.solve();
-        assert!(info.status.is_solved(), "{} l = {l}: {info:?}", case.name);
-        u_prev.copy_from_slice(&s.inputs()[..nu]);
+        let out = c
+            .control(t, x.as_slice(), &(case.reference)(t, case.dt, l), &[])
+            .unwrap();
+        assert!(
+            out.stats.status.is_solved(),
+            "{} l = {l}: {:?}",
+            case.name,
+            out.stats
+        );
+        u_prev.copy_from_slice(&out.u[..nu]);
         x = &case.a * &x + &case.b * DVector::from_column_slice(&u_prev);
     }
     rec
 }
 
-/// Replays one step `k` of the recording on the stagewise solver.
-fn step_stagewise(s: &mut StagewiseSolver, rec: &Recording, refs: &[Vec<f64>], k: usize) -> usize {
-    s.set_initial(&rec.x[k], &rec.u_prev[k]).unwrap();
-    s.set_reference(&refs[k]).unwrap();
-    s.shift_warm_start(1);
-    let info = s.solve();
-    info.iterations
-}
-
-fn step_condensed(c: &mut LinearMpc, rec: &Recording, refs: &[Vec<f64>], k: usize) -> f64 {
+/// Replays step `k` of the recording (the previous control as recorded, the
+/// warm start from the controller's previous step); returns the QP
+/// iterations.
+fn step(c: &mut LinearMpc, rec: &Recording, refs: &[Vec<f64>], k: usize) -> usize {
     c.set_previous_control(&rec.u_prev[k]).unwrap();
     let out = c.control(rec.t[k], &rec.x[k], &refs[k], &[]).unwrap();
-    out.u[0]
+    out.stats.iterations
 }
 
 /// CPU time of this thread (s) from `/proc/thread-self/schedstat` (time
@@ -271,60 +263,45 @@ fn bench_case(c: &mut Criterion, case: &Case, horizons: &[usize], condensed_max:
             .iter()
             .map(|&t| (case.reference)(t, case.dt, l))
             .collect();
-        let mut s = stagewise(case, l);
-        let (mut times, mut cpu) = (Vec::new(), Vec::new());
-        let mut iters = Vec::new();
-        for _ in 0..3 {
-            for k in 0..STEPS {
-                let it = timed(&mut times, &mut cpu, || {
-                    step_stagewise(&mut s, &rec, &refs, k)
-                });
-                iters.push(it);
-            }
-        }
-        stats(
-            &format!("{}/stagewise/{l} wall", case.name),
-            &mut times,
-            Some(&iters),
-        );
-        cpu_mean(&format!("{}/stagewise/{l}", case.name), &cpu);
-        let mut k = 0;
-        group.bench_with_input(BenchmarkId::new("stagewise", l), &l, |b, _| {
-            b.iter(|| {
-                let it = step_stagewise(&mut s, &rec, &refs, k);
-                k = (k + 1) % STEPS;
-                black_box(it)
-            })
-        });
+        let mut paths = vec![QpPath::Stagewise];
         if l <= condensed_max {
+            paths.push(QpPath::Condensed);
+        }
+        let mut built = Vec::new();
+        for &path in &paths {
             let t0 = Instant::now();
-            let mut d = condensed(case, l);
+            let mpc = controller(case, l, path);
             println!(
-                "horizon-stats {}/condensed/{l}: build {:.3} s",
+                "horizon-stats {}/{path:?}/{l}: build {:.3} s",
                 case.name,
                 t0.elapsed().as_secs_f64()
             );
-            let (mut times, mut cpu) = (Vec::new(), Vec::new());
-            for _ in 0..3 {
-                for k in 0..STEPS {
-                    let u = timed(&mut times, &mut cpu, || {
-                        step_condensed(&mut d, &rec, &refs, k)
-                    });
-                    black_box(u);
+            built.push((path, mpc, Vec::new(), Vec::new(), Vec::new()));
+        }
+        // The paths interleaved step by step over three replays, so that
+        // the load of the shared machine falls on both alike.
+        for _ in 0..3 {
+            for k in 0..STEPS {
+                for (_, mpc, times, cpu, iters) in built.iter_mut() {
+                    let it = timed(times, cpu, || step(mpc, &rec, &refs, k));
+                    iters.push(it);
                 }
             }
+        }
+        for (path, mpc, times, cpu, iters) in built.iter_mut() {
             stats(
-                &format!("{}/condensed/{l} wall", case.name),
-                &mut times,
-                None,
+                &format!("{}/{path:?}/{l} wall", case.name),
+                times,
+                Some(iters),
             );
-            cpu_mean(&format!("{}/condensed/{l}", case.name), &cpu);
+            cpu_mean(&format!("{}/{path:?}/{l}", case.name), cpu);
             let mut k = 0;
-            group.bench_with_input(BenchmarkId::new("condensed", l), &l, |b, _| {
+            let id = format!("{path:?}").to_lowercase();
+            group.bench_with_input(BenchmarkId::new(id, l), &l, |b, _| {
                 b.iter(|| {
-                    let u = step_condensed(&mut d, &rec, &refs, k);
+                    let it = step(mpc, &rec, &refs, k);
                     k = (k + 1) % STEPS;
-                    black_box(u)
+                    black_box(it)
                 })
             });
         }
@@ -339,7 +316,13 @@ fn horizons(c: &mut Criterion) {
         .into_iter()
         .filter(|l| only.map_or(true, |o| o == *l))
         .collect();
-    bench_case(c, &helicopter(), &hs, 320);
+    // The condensed build is O(l^3) (3 s at 320, about a minute at 640):
+    // HORIZON_CONDENSED_MAX=640 includes it there.
+    let condensed_max: usize = std::env::var("HORIZON_CONDENSED_MAX")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(320);
+    bench_case(c, &helicopter(), &hs, condensed_max);
     // The plain condensed pendulum QP is rank-deficient from l = 160 (see
     // ARCHITECTURE.md, conditioning); the condensed path runs to l = 80.
     bench_case(c, &pendulum(), &hs, 80);

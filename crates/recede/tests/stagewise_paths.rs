@@ -172,8 +172,10 @@ fn unconstrained_with_and_without_a_move_penalty() {
 
 #[test]
 fn constrained_input_move_and_output_limits() {
-    // The limits of tests/linear_alloc.rs; from x = (0.9, 1.5) the output
-    // limit and the move limit bind.
+    // The limits of tests/linear_alloc.rs with |y1| <= 0.7: from x = (0.4,
+    // 0.5) full braking (moves of -1 down to u = -3) peaks at y1 = 0.674
+    // (computed by hand), so the problem is feasible and the output, move
+    // and input limits are all nearly or exactly active.
     let mut settings = LinearMpcSettings::new(
         20,
         Weights::diagonal(&[1.0, 0.1], &[0.1]).with_move_penalty(&[0.01]),
@@ -184,15 +186,15 @@ fn constrained_input_move_and_output_limits() {
         u_max: vec![3.0],
         du_min: vec![-1.0],
         du_max: vec![1.0],
-        y_min: vec![-1.0, f64::NEG_INFINITY],
-        y_max: vec![1.0, f64::INFINITY],
+        y_min: vec![-0.7, f64::NEG_INFINITY],
+        y_max: vec![0.7, f64::INFINITY],
         ..Default::default()
     });
     compare(&Case {
         name: "constrained",
         model: two_state(),
         settings,
-        x0: vec![0.9, 1.5],
+        x0: vec![0.4, 0.5],
         reference: |_, _| vec![0.0, 0.0],
         preview: zeros,
         steps: 40,
@@ -267,11 +269,7 @@ fn move_blocking_two_applied_and_a_disturbance_preview() {
         settings: s,
         x0: vec![0.4, -0.2],
         reference: |_, _| vec![0.2, 0.0],
-        preview: |k, l| {
-            (0..l)
-                .map(|i| 0.3 * ((k + i) as f64 * 0.2).sin())
-                .collect()
-        },
+        preview: |k, l| (0..l).map(|i| 0.3 * ((k + i) as f64 * 0.2).sin()).collect(),
         steps: 15,
     });
 }
@@ -383,17 +381,17 @@ fn auto_rule() {
     assert_eq!(resolve(&heli, &blocked), QpPath::Condensed, "m·nu = 20");
     let mut p = LinearMpcSettings::new(160, w4.clone());
     assert_eq!(resolve(&pend, &p), QpPath::Condensed, "unconstrained");
-    // Stability: constrained and rho^l > 1e8 (the pendulum's rho = 1.25,
-    // rho^80 = 5e7, rho^100 = 5e9).
+    // Stability: constrained and rho^l > 1e12 (the pendulum's rho = 1.316:
+    // rho^100 = 8e11, rho^110 = 1.4e13).
     p.constraints = Some(Constraints::input_limits(&[10.0]));
     assert_eq!(resolve(&pend, &p), QpPath::Stagewise);
     let rho = recede::analysis::spectral_radius(&pend.a).unwrap();
-    assert!(rho.powi(80) < 1e8 && rho.powi(100) > 1e8, "rho = {rho}");
-    p.horizon = 80;
-    p.control_horizon = 80;
-    assert_eq!(resolve(&pend, &p), QpPath::Condensed);
+    assert!(rho.powi(100) < 1e12 && rho.powi(110) > 1e12, "rho = {rho}");
     p.horizon = 100;
     p.control_horizon = 100;
+    assert_eq!(resolve(&pend, &p), QpPath::Condensed);
+    p.horizon = 110;
+    p.control_horizon = 110;
     assert_eq!(resolve(&pend, &p), QpPath::Stagewise);
     // What only the condensed path represents.
     let mut pre = p.clone();
@@ -417,10 +415,16 @@ fn auto_rule() {
     assert_eq!(QpPath::Stagewise.resolve(&pend, &s), QpPath::Stagewise);
     pre.qp_path = QpPath::Stagewise;
     let e = LinearMpc::new(pend.clone(), pre).unwrap_err();
-    assert!(matches!(&e, MpcError::Setting { name, .. } if name == "qp_path"), "{e}");
+    assert!(
+        matches!(&e, MpcError::Setting { name, .. } if name == "qp_path"),
+        "{e}"
+    );
     basis.qp_path = QpPath::Stagewise;
     let e = LinearMpc::new(pend, basis).unwrap_err();
-    assert!(matches!(&e, MpcError::Setting { name, .. } if name == "qp_path"), "{e}");
+    assert!(
+        matches!(&e, MpcError::Setting { name, .. } if name == "qp_path"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -435,7 +439,9 @@ fn long_horizon_builds_no_condensed_matrices() {
     let mut mpc = LinearMpc::new(full_state(&HELI_A, &HELI_B, 6, 2, 0.025), s).unwrap();
     assert_eq!(mpc.qp_path(), QpPath::Stagewise);
     let r = q3(0, 2000);
-    let out = mpc.control(0.0, &[0.1, 0.0, 0.0, 0.0, 0.0, 0.0], &r, &[]).unwrap();
+    let out = mpc
+        .control(0.0, &[0.1, 0.0, 0.0, 0.0, 0.0, 0.0], &r, &[])
+        .unwrap();
     assert!(out.stats.status.is_solved(), "{:?}", out.stats);
     assert!(out.u.iter().all(|u| u.abs() <= 1.25 + 1e-9));
 }

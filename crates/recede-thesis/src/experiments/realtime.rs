@@ -3,13 +3,20 @@
 //!
 //! Everything here is wall-clock timing on the machine that runs it; the
 //! numbers vary with load and are reported with their sample counts.
+//!
+//! The longest 40 Hz horizon is searched on both QP paths of `LinearMpc`
+//! (issue 15): condensed (the thesis's) and stagewise (Riccati interior
+//! point, `O(l)` per step), each search capped by its own time budget, not
+//! by memory.
 
 use super::common::DEG;
 use super::helicopter_ch6::{metrics, BASIS_Q_PSIDOT};
 use crate::error::Result;
 use crate::report::{num, Check, Experiment, Table, Tolerance};
 use recede::basis::{BasisKind, BasisSpec};
-use recede_sim::helicopter::{ch6_mpc, Ch6Settings, HelicopterPlant, Run, CH6_Q};
+use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, QpPath, SoftPenalty, Weights};
+use recede_plants::helicopter::Helicopter;
+use recede_sim::helicopter::{Ch6Settings, HelicopterPlant, Run, CH6_Q, CH6_R, CH6_U_MAX};
 use recede_sim::plot::{Figure, Panel};
 use recede_sim::realtime::{run_realtime, LocalPlant, RtReport, RtSettings, Stats};
 use recede_sim::sim::simulate;
@@ -17,8 +24,13 @@ use serde_json::{json, Value};
 
 /// The 40 Hz period (s): the compute budget of the horizon search.
 const PERIOD_40HZ: f64 = 0.025;
-/// Largest horizon tried (memory: the condensed matrices grow as l^2).
-const L_CAP: usize = 640;
+/// Wall-clock budget of one horizon search (s): a probe whose predicted
+/// cost (the last probe's, scaled by `(l / l_last)^3` on the condensed
+/// path, whose build is `O(l^3)`, and by `l / l_last` on the stagewise
+/// one) would exceed what is left is not run, and the search reports that
+/// it stopped at its time cap.
+const BUDGET_CONDENSED_S: f64 = 8.0;
+const BUDGET_STAGEWISE_S: f64 = 15.0;
 /// Simulated seconds per offline probe of the horizon search.
 const PROBE_S: f64 = 6.0;
 /// Seconds of each real-time run.
@@ -41,9 +53,30 @@ fn long_settings(l: usize, dt: f64, basis: bool) -> Ch6Settings {
     }
 }
 
+/// `recede_sim::helicopter::ch6_mpc` on the QP path `path` (the same
+/// model, weights and limits).
+fn long_mpc(s: &Ch6Settings, path: QpPath) -> Result<LinearMpc> {
+    let model = Helicopter::new(s.params)?.hover_model(s.dt)?;
+    let mut c = Constraints::input_limits(&[CH6_U_MAX, CH6_U_MAX]);
+    if let Some(deg) = s.roll_limit_deg {
+        let r = deg.to_radians();
+        let inf = f64::INFINITY;
+        c.y_min = vec![-inf, -inf, -inf, -inf, -r, -inf];
+        c.y_max = vec![inf, inf, inf, inf, r, inf];
+        c.soft_outputs = Some(SoftPenalty::default());
+    }
+    let settings = LinearMpcSettings {
+        constraints: Some(c),
+        basis: s.basis.clone(),
+        qp_path: path,
+        ..LinearMpcSettings::new(s.horizon, Weights::diagonal(&s.q, &[CH6_R, CH6_R]))
+    };
+    Ok(LinearMpc::new(model, settings)?)
+}
+
 /// p99.9 of the per-step compute time of Q3 simulated offline for `PROBE_S`.
-fn offline_p999(s: &Ch6Settings) -> Result<(Stats, f64)> {
-    let mut mpc = ch6_mpc(s)?;
+fn offline_p999(s: &Ch6Settings, path: QpPath) -> Result<(Stats, f64)> {
+    let mut mpc = long_mpc(s, path)?;
     let mut plant = HelicopterPlant::at_rest();
     let reference = |t: f64, r: &mut [f64]| Run::Q3.reference(t, r);
     let res = simulate(&mut plant, &mut mpc, &reference, PROBE_S)?;
@@ -53,8 +86,8 @@ fn offline_p999(s: &Ch6Settings) -> Result<(Stats, f64)> {
 }
 
 /// The real-time loop at `rate` Hz for `RT_S` seconds of Q3 with a local plant.
-fn rt_run(s: &Ch6Settings) -> Result<RtReport> {
-    let mpc = ch6_mpc(s)?;
+fn rt_run(s: &Ch6Settings, path: QpPath) -> Result<RtReport> {
+    let mpc = long_mpc(s, path)?;
     let mut plant = LocalPlant::new(HelicopterPlant::at_rest());
     let reference = |t: f64, r: &mut [f64]| Run::Q3.reference(t, r);
     let settings = RtSettings {
@@ -73,48 +106,75 @@ fn rt_run(s: &Ch6Settings) -> Result<RtReport> {
 struct Search {
     tried: Vec<(usize, Stats, f64)>,
     longest: usize,
+    /// The search stopped at its time budget, not at a failing horizon.
     capped: bool,
+    /// Wall time of the search (s).
+    seconds: f64,
 }
 
-/// Doubling from l = 10 until the offline p99.9 reaches the period (or the
-/// cap), then two bisection steps between the last pass and the first fail.
-fn search(basis: bool) -> Result<Search> {
+/// Doubling from l = 10 until the offline p99.9 reaches the period, then two
+/// bisection steps between the last pass and the first fail; every probe
+/// is skipped when its predicted cost exceeds the time left of `budget`.
+fn search(basis: bool, path: QpPath, budget: f64) -> Result<Search> {
+    let start = std::time::Instant::now();
+    let growth = if path == QpPath::Condensed { 3 } else { 1 };
     let mut tried = Vec::new();
-    let probe = |l: usize, tried: &mut Vec<(usize, Stats, f64)>| -> Result<bool> {
-        let (st, roll) = offline_p999(&long_settings(l, PERIOD_40HZ, basis))?;
+    // (l, seconds) of the last probe.
+    let mut last: Option<(usize, f64)> = None;
+    let mut probe = |l: usize, tried: &mut Vec<(usize, Stats, f64)>| -> Result<Option<bool>> {
+        let left = budget - start.elapsed().as_secs_f64();
+        let predicted = last.map_or(0.0, |(l0, t0)| t0 * (l as f64 / l0 as f64).powi(growth));
+        if predicted > left {
+            return Ok(None);
+        }
+        let t0 = std::time::Instant::now();
+        let (st, roll) = offline_p999(&long_settings(l, PERIOD_40HZ, basis), path)?;
+        last = Some((l, t0.elapsed().as_secs_f64()));
         tried.push((l, st, roll));
-        Ok(st.p999 < PERIOD_40HZ)
+        Ok(Some(st.p999 < PERIOD_40HZ))
     };
     let (mut good, mut bad) = (0usize, None);
+    let mut capped = false;
     let mut l = 10;
-    while l <= L_CAP {
-        if probe(l, &mut tried)? {
-            good = l;
-            l *= 2;
-        } else {
-            bad = Some(l);
-            break;
-        }
-    }
-    if let Some(mut hi) = bad {
-        let mut lo = good;
-        for _ in 0..2 {
-            let mid = (lo + hi) / 2;
-            if mid <= lo || mid >= hi {
+    loop {
+        match probe(l, &mut tried)? {
+            Some(true) => {
+                good = l;
+                l *= 2;
+            }
+            Some(false) => {
+                bad = Some(l);
                 break;
             }
-            if probe(mid, &mut tried)? {
-                lo = mid;
-            } else {
-                hi = mid;
+            None => {
+                capped = true;
+                break;
             }
         }
-        good = lo;
+    }
+    // Bisect between the last pass and the first fail (or the probe the
+    // budget skipped) while the budget allows.
+    let mut hi = bad.unwrap_or(l);
+    let mut lo = good;
+    for _ in 0..2 {
+        let mid = (lo + hi) / 2;
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        match probe(mid, &mut tried)? {
+            Some(true) => lo = mid,
+            Some(false) => hi = mid,
+            None => {
+                capped = true;
+                break;
+            }
+        }
     }
     Ok(Search {
         tried,
-        longest: good,
-        capped: bad.is_none(),
+        longest: lo,
+        capped,
+        seconds: start.elapsed().as_secs_f64(),
     })
 }
 
@@ -136,17 +196,28 @@ fn rt_values(r: &RtReport) -> Value {
 /// # Errors
 /// Controller construction or simulation errors.
 pub fn realtime() -> Result<Experiment> {
-    let plain = search(false)?;
-    let basis = search(true)?;
-    let rt_plain = rt_run(&long_settings(plain.longest.max(10), PERIOD_40HZ, false))?;
-    let rt_basis = rt_run(&long_settings(basis.longest.max(10), PERIOD_40HZ, true))?;
+    let plain = search(false, QpPath::Condensed, BUDGET_CONDENSED_S)?;
+    let stagewise = search(false, QpPath::Stagewise, BUDGET_STAGEWISE_S)?;
+    let basis = search(true, QpPath::Condensed, BUDGET_CONDENSED_S)?;
+    let rt_plain = rt_run(
+        &long_settings(plain.longest.max(10), PERIOD_40HZ, false),
+        QpPath::Condensed,
+    )?;
+    let rt_stagewise = rt_run(
+        &long_settings(stagewise.longest.max(10), PERIOD_40HZ, false),
+        QpPath::Stagewise,
+    )?;
+    let rt_basis = rt_run(
+        &long_settings(basis.longest.max(10), PERIOD_40HZ, true),
+        QpPath::Condensed,
+    )?;
     let mut rates = Vec::new();
     for hz in [40.0, 200.0, 1000.0] {
         let s = Ch6Settings {
             dt: 1.0 / hz,
             ..Default::default()
         };
-        rates.push((hz, rt_run(&s)?));
+        rates.push((hz, rt_run(&s, QpPath::Condensed)?));
     }
     let mut e = Experiment::new("realtime", "Real-time loop: long horizons and higher rates")
         .summary(format!(
@@ -154,14 +225,34 @@ pub fn realtime() -> Result<Experiment> {
              simulated in the same process in wall-clock time (Q3 from rest). Longest horizon: \
              l = m doubled from 10 (then bisected twice) while the p99.9 of the per-step \
              compute time over {PROBE_S} s of Q3 simulated offline ({} steps) stays under the \
-             25 ms period, capped at l = {L_CAP}; the winner is then run {RT_S} s in the real \
-             loop. Long-horizon runs use Q(psidot) = {BASIS_Q_PSIDOT} and a soft roll limit of \
-             35 deg; the basis is Legendre, 10 per input. Rates: l = m = 10 at 40, 200 and \
-             1000 Hz (prediction 0.25, 0.05, 0.01 s), {RT_S} s each. With fewer than 1000 \
-             samples the p99.9 is the maximum (conservative).",
+             25 ms period, on each QP path of LinearMpc: condensed (the thesis's; pulses and \
+             the basis) and stagewise (pulses; Riccati interior point, nothing condensed). \
+             Each search has a time budget ({BUDGET_CONDENSED_S} s condensed, \
+             {BUDGET_STAGEWISE_S} s stagewise): a probe whose predicted cost exceeds what is \
+             left is skipped and the search reports its time cap. Each winner is then run \
+             {RT_S} s in the real loop. Long-horizon runs use Q(psidot) = {BASIS_Q_PSIDOT} and \
+             a soft roll limit of 35 deg; the basis is Legendre, 10 per input. Rates: l = m = \
+             10 at 40, 200 and 1000 Hz (prediction 0.25, 0.05, 0.01 s), {RT_S} s each. With \
+             fewer than 1000 samples the p99.9 is the maximum (conservative).",
             (PROBE_S / PERIOD_40HZ).round() as usize + 1
         ))
-        .value("longest_horizon_40hz", Value::from(plain.longest))
+        .value(
+            "longest_horizon_40hz",
+            Value::from(plain.longest.max(stagewise.longest)),
+        )
+        .value("longest_horizon_40hz_condensed", Value::from(plain.longest))
+        .value(
+            "longest_horizon_40hz_stagewise",
+            Value::from(stagewise.longest),
+        )
+        .value(
+            "longest_horizon_40hz_stagewise_capped",
+            Value::from(stagewise.capped),
+        )
+        .value(
+            "search_seconds",
+            json!({"condensed": plain.seconds, "stagewise": stagewise.seconds, "basis": basis.seconds}),
+        )
         .value("longest_horizon_40hz_basis", Value::from(basis.longest))
         .value("longest_horizon_40hz_capped", Value::from(plain.capped))
         .value(
@@ -169,6 +260,7 @@ pub fn realtime() -> Result<Experiment> {
             Value::from(basis.capped),
         )
         .value("rt_at_longest_horizon", rt_values(&rt_plain))
+        .value("rt_at_longest_horizon_stagewise", rt_values(&rt_stagewise))
         .value("rt_at_longest_horizon_basis", rt_values(&rt_basis))
         .thesis("longest_horizon_40hz", Value::from(10))
         .thesis("longest_horizon_40hz_basis", Value::from(15));
@@ -177,7 +269,11 @@ pub fn realtime() -> Result<Experiment> {
         e = e.value(key, rt_values(r));
     }
     let mut rows = Vec::new();
-    for (what, s) in [("pulses", &plain), ("Legendre basis", &basis)] {
+    for (what, s) in [
+        ("pulses, condensed", &plain),
+        ("pulses, stagewise", &stagewise),
+        ("Legendre basis, condensed", &basis),
+    ] {
         for (l, st, roll) in &s.tried {
             rows.push(vec![
                 what.to_string(),
@@ -206,6 +302,10 @@ pub fn realtime() -> Result<Experiment> {
     let mut rrows = Vec::new();
     let mut label_runs: Vec<(String, &RtReport)> = vec![
         (format!("l = {} pulses, 40 Hz", plain.longest), &rt_plain),
+        (
+            format!("l = {} pulses, stagewise, 40 Hz", stagewise.longest),
+            &rt_stagewise,
+        ),
         (format!("l = {} basis, 40 Hz", basis.longest), &rt_basis),
     ];
     for (hz, r) in &rates {
@@ -261,8 +361,8 @@ pub fn realtime() -> Result<Experiment> {
     let e = e
         .value("period_40hz_s", num(PERIOD_40HZ))
         .check(Check::at(
-            "longest 40 Hz horizon, pulses",
-            "/longest_horizon_40hz",
+            "longest 40 Hz horizon, pulses (condensed)",
+            "/longest_horizon_40hz_condensed",
             10,
             Tolerance::NotComparable,
             "not comparable: the thesis's limit was its 500 MHz PC under MATLAB/WinCon; ours is this \
@@ -285,6 +385,16 @@ pub fn realtime() -> Result<Experiment> {
             )
             .labels(["pulses", "basis"]),
         )
+        .check(Check::beyond(
+            "longest 40 Hz horizon, pulses, stagewise QP",
+            "/longest_horizon_40hz_stagewise",
+            "the thesis had only the condensed QP (issue 15: target at least 1500 steps)",
+        ))
+        .check(Check::beyond(
+            "real-time p99.9 compute at the longest stagewise horizon",
+            "/rt_at_longest_horizon_stagewise/compute_p999_s",
+            "the thesis had only the condensed QP (must stay under the 25 ms period)",
+        ))
         .check(Check::beyond(
             "deadline misses at 1 kHz",
             "/rate_1000hz/deadline_misses",

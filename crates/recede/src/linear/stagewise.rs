@@ -12,9 +12,7 @@ use super::controller::LinearMpcSettings;
 use super::cost::Weights;
 use crate::error::{MpcError, Result};
 use crate::model::LinearModel;
-use crate::qp::stagewise::{
-    StageBounds, StagewiseInfo, StagewiseProblem, StagewiseSolver,
-};
+use crate::qp::stagewise::{StageBounds, StagewiseInfo, StagewiseProblem, StagewiseSolver};
 use crate::qp::Backend;
 use nalgebra::DMatrix;
 
@@ -56,10 +54,14 @@ pub const STAGEWISE_FROM_HORIZON: usize = 640;
 
 /// [`QpPath::Auto`] picks the stagewise path for a constrained controller
 /// of an unstable model once `rho(A)^l` exceeds this: the plain condensed
-/// `M` has a condition number of about `rho^l` (its `H = M'M` the square),
-/// so beyond `1e8` it is numerically rank-deficient in double precision
-/// (the pendulum at l = 160, ARCHITECTURE.md "Conditioning").
-pub const UNSTABLE_GROWTH_LIMIT: f64 = 1e8;
+/// `M` carries `A^l`, its condition number grows with `rho^l`, and the
+/// condensed QP fails where it is numerically rank-deficient. Measured on
+/// the thesis pendulum (`rho = 1.316` at Ts = 0.1): `cond(M) = 5.5e7` at
+/// l = 80 (`rho^80 = 3.5e9`, solved from the QR of `M`), rank-deficient at
+/// l = 160 (`rho^160 = 1.2e19`, ARCHITECTURE.md "Conditioning"). The limit
+/// `1e12` (l = 101 for the pendulum) keeps the condensed path where it was
+/// measured to work.
+pub const UNSTABLE_GROWTH_LIMIT: f64 = 1e12;
 
 impl QpPath {
     /// The path this setting stands for with `model` and `settings`: an
