@@ -60,3 +60,64 @@ fn setters_and_solves_do_not_allocate() {
     assert!(statuses.iter().all(|s| s.is_solved()), "{statuses:?}");
     assert!(softened, "x0 = [2, 0] needs the soft limits");
 }
+
+#[test]
+fn linear_mpc_steps_on_the_stagewise_path_do_not_allocate() {
+    // LinearMpc with QpPath::Stagewise: soft output limits (an infeasible
+    // start), move limits, m < l, two applied controls, a disturbance
+    // preview, and the unconstrained path; counted around `control` (the
+    // counter is per thread, so the other test in this binary does not
+    // disturb it).
+    use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, QpPath};
+    use recede::{Controller, LinearModel};
+    let mut model = LinearModel::discrete(
+        dmatrix![1.1, 0.1; 0.0, 1.0],
+        dmatrix![0.005; 0.1],
+        DMatrix::identity(2, 2),
+        DMatrix::zeros(2, 1),
+        0.1,
+    )
+    .unwrap();
+    model.bd = dmatrix![0.0; 0.05];
+    model.dd = dmatrix![0.0; 0.0];
+    for constrained in [true, false] {
+        let mut s = LinearMpcSettings::new(
+            20,
+            Weights::diagonal(&[1.0, 0.1], &[0.1]).with_move_penalty(&[0.01]),
+        );
+        s.control_horizon = 10;
+        s.applied = 2;
+        s.qp_path = QpPath::Stagewise;
+        s.constraints = constrained.then(|| Constraints {
+            u_min: vec![-3.0],
+            u_max: vec![3.0],
+            du_min: vec![-1.0],
+            du_max: vec![1.0],
+            y_min: vec![-1.0, f64::NEG_INFINITY],
+            y_max: vec![1.0, f64::INFINITY],
+            soft_outputs: Some(SoftPenalty::default()),
+            ..Default::default()
+        });
+        let mut mpc = LinearMpc::new(model.clone(), s).unwrap();
+        let r = vec![0.0; 2 * 20];
+        let v = vec![0.2; 20];
+        let mut softened = 0;
+        let before = counting_alloc::this_thread();
+        for (k, x) in [[1.5, 0.0], [0.5, 0.2], [0.1, -0.1], [0.0, 0.0]]
+            .iter()
+            .enumerate()
+        {
+            let preview: &[f64] = if k % 2 == 0 { &v } else { &[] };
+            let out = mpc.control(0.0, x, &r, preview).unwrap();
+            assert!(out.stats.status.is_solved(), "{:?}", out.stats);
+            softened += out.stats.relaxed;
+        }
+        let after = counting_alloc::this_thread();
+        assert_eq!(
+            after - before,
+            0,
+            "allocations in control (constrained {constrained})"
+        );
+        assert_eq!(softened > 0, constrained, "x = [1.5, 0] violates |y1| <= 1");
+    }
+}
