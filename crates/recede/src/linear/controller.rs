@@ -126,8 +126,8 @@ enum Path {
     Stagewise {
         stage: Box<StagewiseStage>,
         /// The state feedback of the unconstrained problem.
-        k: DMatrix<f64>,
-        weights: Weights,
+        k: Box<DMatrix<f64>>,
+        weights: Box<Weights>,
     },
 }
 
@@ -229,8 +229,8 @@ impl LinearMpc {
                 settings,
                 path: Path::Stagewise {
                     stage: Box::new(stage),
-                    k,
-                    weights,
+                    k: Box::new(k),
+                    weights: Box::new(weights),
                 },
                 plain: true,
             });
@@ -388,7 +388,7 @@ impl LinearMpc {
                 let ux = &c.form.ux + &c.form.gu * zx;
                 -ux.rows(0, nu).into_owned()
             }
-            Path::Stagewise { k, .. } => k.clone(),
+            Path::Stagewise { k, .. } => (**k).clone(),
         }
     }
 

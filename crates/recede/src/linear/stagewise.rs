@@ -316,25 +316,25 @@ impl StagewiseStage {
         for k in 0..l {
             let u = &plan[k.min(m - 1) * nu..(k.min(m - 1) + 1) * nu];
             for r in 0..ny {
-                let mut y = self.offset[k * ny + r];
-                for c in 0..nx {
-                    y += md.c[(r, c)] * self.xs[c];
-                }
-                for c in 0..nu {
-                    y += md.d[(r, c)] * u[c];
-                }
-                predicted[k * ny + r] = y;
+                let cx: f64 = self
+                    .xs
+                    .iter()
+                    .enumerate()
+                    .map(|(c, xc)| md.c[(r, c)] * xc)
+                    .sum();
+                let du: f64 = u.iter().enumerate().map(|(c, uc)| md.d[(r, c)] * uc).sum();
+                predicted[k * ny + r] = self.offset[k * ny + r] + cx + du;
             }
             if k + 1 < l {
                 for r in 0..nx {
-                    let mut v = self.affine[k * nx + r];
-                    for c in 0..nx {
-                        v += md.a[(r, c)] * self.xs[c];
-                    }
-                    for c in 0..nu {
-                        v += md.b[(r, c)] * u[c];
-                    }
-                    self.xn[r] = v;
+                    let ax: f64 = self
+                        .xs
+                        .iter()
+                        .enumerate()
+                        .map(|(c, xc)| md.a[(r, c)] * xc)
+                        .sum();
+                    let bu: f64 = u.iter().enumerate().map(|(c, uc)| md.b[(r, c)] * uc).sum();
+                    self.xn[r] = self.affine[k * nx + r] + ax + bu;
                 }
                 std::mem::swap(&mut self.xs, &mut self.xn);
             }
