@@ -184,7 +184,7 @@ impl StagewiseStage {
     /// # Errors
     /// [`MpcError::Setting`] (name `qp_path`) for what the path cannot
     /// represent (see [`QpPath::resolve`]); the errors of
-    /// [`StagewiseProblem::validate`] and [`RiccatiSettings::validate`].
+    /// [`StagewiseProblem::validate`] and [`RiccatiSettings::validate`](crate::qp::stagewise::RiccatiSettings::validate).
     pub(crate) fn new(
         model: &LinearModel,
         settings: &LinearMpcSettings,
@@ -326,15 +326,12 @@ impl StagewiseStage {
                 predicted[k * ny + r] = self.offset[k * ny + r] + cx + du;
             }
             if k + 1 < l {
-                for r in 0..nx {
-                    let ax: f64 = self
-                        .xs
-                        .iter()
-                        .enumerate()
-                        .map(|(c, xc)| md.a[(r, c)] * xc)
-                        .sum();
+                let xs = &self.xs;
+                let affine = &self.affine[k * nx..(k + 1) * nx];
+                for (r, (xn, c0)) in self.xn.iter_mut().zip(affine).enumerate() {
+                    let ax: f64 = xs.iter().enumerate().map(|(c, xc)| md.a[(r, c)] * xc).sum();
                     let bu: f64 = u.iter().enumerate().map(|(c, uc)| md.b[(r, c)] * uc).sum();
-                    self.xn[r] = self.affine[k * nx + r] + ax + bu;
+                    *xn = c0 + ax + bu;
                 }
                 std::mem::swap(&mut self.xs, &mut self.xn);
             }
@@ -413,8 +410,8 @@ pub(crate) fn state_feedback(
         x.fill(0.0);
         x[j] = 1.0;
         u.plan(&x, &yref, &mut plan)?;
-        for i in 0..nu {
-            k[(i, j)] = -plan[i];
+        for (i, p) in plan.iter().take(nu).enumerate() {
+            k[(i, j)] = -p;
         }
     }
     Ok(k)
