@@ -107,6 +107,9 @@ pub(crate) struct StepBuffers {
     pub(crate) y_pred: DVector<f64>,
     /// `u(k-1)` of the move penalty (nu).
     pub(crate) u_prev: DVector<f64>,
+    /// Reference preview: a stacked `l·ny` reference is used as given
+    /// (true), or only its first `ny` values, held over the horizon (false).
+    pub(crate) preview: bool,
 }
 
 impl StepBuffers {
@@ -128,11 +131,19 @@ impl StepBuffers {
             u_full: DVector::zeros(m * nu),
             y_pred: DVector::zeros(l * ny),
             u_prev: DVector::zeros(nu),
+            preview: true,
         }
     }
 
+    /// The buffers with reference preview on or off (see [`StepBuffers::preview`]).
+    pub(crate) fn with_preview(mut self, preview: bool) -> Self {
+        self.preview = preview;
+        self
+    }
+
     /// Checks the state `x` (nx, finite) and loads the reference: `ny`
-    /// values held over the horizon, or `l·ny` stacked.
+    /// values held over the horizon, or `l·ny` stacked (of which, with
+    /// preview off, only the present `ny` values are used, held).
     ///
     /// # Errors
     /// [`MpcError::Dimension`] or [`MpcError::NonFinite`] naming `state x` or
@@ -141,9 +152,10 @@ impl StepBuffers {
         let (ny, l) = (self.ny, self.horizon);
         check::len("state x", x, self.nx)?;
         check::finite("state x", x)?;
-        if reference.len() == ny {
+        if reference.len() == ny || (!self.preview && reference.len() == l * ny) {
+            let now = &reference[..ny];
             for i in 0..l {
-                self.yref.rows_mut(i * ny, ny).copy_from_slice(reference);
+                self.yref.rows_mut(i * ny, ny).copy_from_slice(now);
             }
         } else if reference.len() == l * ny {
             self.yref.copy_from_slice(reference);
@@ -231,6 +243,14 @@ mod tests {
         assert!(b.load_reference(&[0.0], &[1.0, 2.0]).is_err());
         assert!(b.load_reference(&[0.0, 0.0], &[1.0, 2.0, 3.0]).is_err());
         assert!(b.load_reference(&[0.0, 0.0], &[f64::NAN, 2.0]).is_err());
+        // Preview off: the present value of a stacked reference, held.
+        let stacked = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+        b.load_reference(&[0.0, 0.0], &stacked).unwrap();
+        assert_eq!(b.yref.as_slice(), &stacked);
+        let mut b = b.with_preview(false);
+        b.load_reference(&[0.0, 0.0], &stacked).unwrap();
+        assert_eq!(b.yref.as_slice(), &[1.0, 2.0, 1.0, 2.0, 1.0, 2.0]);
+        assert!(b.load_reference(&[0.0, 0.0], &[1.0, 2.0, f64::NAN, 4.0, 5.0, 6.0]).is_err());
         let mut v = [0.0; 3];
         assert!(!b.load_preview(&[], &mut v).unwrap());
         assert!(b.load_preview(&[1.0, 2.0, 3.0], &mut v).unwrap());

@@ -12,9 +12,18 @@ use crate::qp::{
 };
 use nalgebra::{DMatrix, DVector};
 
+mod schedule;
+pub use schedule::{BoundSchedule, PerStepChannels};
+
 /// Limits of a constrained controller. An empty vector means "no limit";
 /// otherwise one value per input (`u_*`, `du_*`) or output (`y_*`), held over
 /// the horizon. Infinite entries are allowed and mean no limit.
+///
+/// Limits that change over the horizon (a different `y_min` at every
+/// predicted step, beyond the thesis's constant `Ymin`, `Ymax` of (3.41)) are
+/// set per control step with a [`BoundSchedule`]
+/// ([`LinearMpc::set_bounds`](super::LinearMpc::set_bounds)); the channels
+/// they may bound are declared here in [`Constraints::per_step`].
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Constraints {
     /// Input lower limits `Umin` (nu or empty).
@@ -33,6 +42,10 @@ pub struct Constraints {
     pub soft_outputs: Option<SoftPenalty>,
     /// The QP backend (default: the built-in dual active-set solver).
     pub backend: Backend,
+    /// Channels (besides those limited above) that a [`BoundSchedule`] may
+    /// bound at individual predicted steps: the QP reserves a row for every
+    /// step of each (default: none).
+    pub per_step: PerStepChannels,
 }
 
 /// Penalty of a softened output limit: `l1 · s + 1/2 quadratic · s^2` per
@@ -83,6 +96,7 @@ impl Constraints {
         pair("u", &self.u_min, &self.u_max, nu)?;
         pair("du", &self.du_min, &self.du_max, nu)?;
         pair("y", &self.y_min, &self.y_max, ny)?;
+        self.per_step.validate(nu, ny)?;
         if let Some(p) = self.soft_outputs {
             if !(p.l1.is_finite() && p.l1 >= 0.0 && p.quadratic.is_finite() && p.quadratic > 0.0) {
                 return Err(MpcError::setting(
@@ -167,12 +181,20 @@ pub(crate) struct QpStage {
     in_rows: Vec<usize>,
     rate_rows: Vec<usize>,
     gamma_ux: DMatrix<f64>,
+    /// The limits of this step over the horizon (`l·ny`, `m·nu`): the
+    /// static ones tiled, or a [`BoundSchedule`]'s.
     y_lo: DVector<f64>,
     y_hi: DVector<f64>,
     u_lo: DVector<f64>,
     u_hi: DVector<f64>,
     du_lo: DVector<f64>,
     du_hi: DVector<f64>,
+    /// The static limits tiled over the horizon (what an empty field of a
+    /// schedule, or no schedule, means).
+    fixed: schedule::Tiled,
+    /// Entries that have a row (or a simple bound): statically limited or
+    /// declared in [`Constraints::per_step`].
+    reserved: schedule::Reserved,
     h: DMatrix<f64>,
     a: DMatrix<f64>,
     // Per-step buffers.
@@ -186,6 +208,7 @@ pub(crate) struct QpStage {
     z_soft: Vec<f64>,
     relax: Vec<f64>,
     nu: usize,
+    ny: usize,
     /// Time shift of the horizon between solves, in output (`applied ny`)
     /// and input (`applied nu`) entries.
     shift_y: usize,
@@ -234,21 +257,26 @@ impl QpStage {
         let u_hi = tile(&c.u_max, nu, m, f64::INFINITY);
         let du_lo = tile(&c.du_min, nu, m, f64::NEG_INFINITY);
         let du_hi = tile(&c.du_max, nu, m, f64::INFINITY);
-        let bounded =
-            |lo: &DVector<f64>, hi: &DVector<f64>, i: usize| lo[i].is_finite() || hi[i].is_finite();
+        let fixed = schedule::Tiled {
+            y_lo: y_lo.clone(),
+            y_hi: y_hi.clone(),
+            u_lo: u_lo.clone(),
+            u_hi: u_hi.clone(),
+            du_lo: du_lo.clone(),
+            du_hi: du_hi.clone(),
+        };
+        let reserved = schedule::Reserved::new(&fixed, &c.per_step, gu_identity, (nu, ny));
         // Output rows the controls can move (a zero row of G, e.g. y(k) with
         // D = 0, is either satisfied or infeasible whatever U is: dropped).
         let out_rows: Vec<usize> = (0..l * ny)
-            .filter(|&i| bounded(&y_lo, &y_hi, i) && form.g.row(i).iter().any(|&v| v != 0.0))
+            .filter(|&i| reserved.y[i] && form.g.row(i).iter().any(|&v| v != 0.0))
             .collect();
         let in_rows: Vec<usize> = if gu_identity {
             Vec::new()
         } else {
-            (0..m * nu).filter(|&i| bounded(&u_lo, &u_hi, i)).collect()
+            (0..m * nu).filter(|&i| reserved.u[i]).collect()
         };
-        let rate_rows: Vec<usize> = (0..m * nu)
-            .filter(|&i| bounded(&du_lo, &du_hi, i))
-            .collect();
+        let rate_rows: Vec<usize> = (0..m * nu).filter(|&i| reserved.du[i]).collect();
         let gamma = super::condense::difference_matrix(nu, m);
         let gamma_gu = &gamma * &form.gu;
         let nrows = out_rows.len() + in_rows.len() + rate_rows.len();
@@ -344,6 +372,8 @@ impl QpStage {
             u_hi,
             du_lo,
             du_hi,
+            fixed,
+            reserved,
             h,
             a,
             f: DVector::zeros(nz),
@@ -356,6 +386,7 @@ impl QpStage {
             z_soft: vec![0.0; z_len],
             relax: vec![0.0; n_out],
             nu,
+            ny,
             shift_y: applied * ny,
             shift_u: applied * nu,
             shift_active: true,

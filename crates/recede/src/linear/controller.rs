@@ -2,7 +2,7 @@
 //! or constrained by a QP) behind the [`Controller`](crate::Controller) trait.
 
 use super::condense::{stack, Prediction};
-use super::constraints::{Constraints, QpStage};
+use super::constraints::{BoundSchedule, Constraints, QpStage};
 use super::cost::{Formulation, Weights};
 use crate::basis::{Basis, BasisSpec};
 use crate::check;
@@ -43,6 +43,12 @@ pub struct LinearMpcSettings {
     /// Combined with `prestabilize`, the basis parametrises the
     /// pre-stabilised `c` history.
     pub basis: Option<BasisSpec>,
+    /// Reference preview (beyond the thesis's fixed choice, its Section
+    /// 10.1): with `true` (default) a stacked `l·ny` reference is tracked as
+    /// given, so the controller anticipates its changes; with `false` only
+    /// the present value is used, held over the horizon (a reference that is
+    /// not known ahead, e.g. a pilot's stick).
+    pub preview: bool,
 }
 
 impl Default for LinearMpcSettings {
@@ -55,6 +61,7 @@ impl Default for LinearMpcSettings {
             prestabilize: None,
             constraints: None,
             basis: None,
+            preview: true,
         }
     }
 }
@@ -212,7 +219,8 @@ impl LinearMpc {
         };
         Ok(LinearMpc {
             x: DVector::zeros(nx),
-            io: StepBuffers::new((nx, nu, ny, nv), l, m, settings.applied),
+            io: StepBuffers::new((nx, nu, ny, nv), l, m, settings.applied)
+                .with_preview(settings.preview),
             v: DVector::zeros(l * nv),
             free: DVector::zeros(l * ny),
             e: DVector::zeros(l * ny),
@@ -299,6 +307,53 @@ impl LinearMpc {
         })
     }
 
+    /// Sets limits that change over the horizon for the following control
+    /// steps (until the next call or [`LinearMpc::clear_bounds`]): call it
+    /// before each [`Controller::control`](crate::Controller::control) with
+    /// the limits of that step's horizon, as the reference is passed. The
+    /// soft output limits, the warm start and every backend apply to them.
+    /// Does not allocate.
+    ///
+    /// ```
+    /// use nalgebra::dmatrix;
+    /// use recede::{Controller, LinearModel};
+    /// use recede::linear::{BoundSchedule, Constraints, LinearMpc, LinearMpcSettings,
+    ///     PerStepChannels, Weights};
+    /// let model = LinearModel::discrete(dmatrix![1.0], dmatrix![0.1], dmatrix![1.0],
+    ///     dmatrix![0.0], 0.1).unwrap();
+    /// let mut s = LinearMpcSettings::new(10, Weights::diagonal(&[1.0], &[0.01]));
+    /// s.constraints = Some(Constraints { per_step: PerStepChannels::outputs(&[0]),
+    ///     ..Default::default() });
+    /// let mut mpc = LinearMpc::new(model, s).unwrap();
+    /// // Track 1, but stay below 0.5 from the fifth predicted step on.
+    /// let mut b = BoundSchedule::unbounded(10, 10, 1, 1);
+    /// b.y_max[4..].fill(0.5);
+    /// mpc.set_bounds(&b).unwrap();
+    /// let out = mpc.control(0.0, &[0.0], &[1.0], &[]).unwrap();
+    /// assert!(out.predicted[4..].iter().all(|&y| y <= 0.5 + 1e-9));
+    /// ```
+    ///
+    /// # Errors
+    /// [`MpcError::Setting`] for an unconstrained controller (no QP to bound)
+    /// or a finite limit on a channel without rows (not limited statically and
+    /// not in [`Constraints::per_step`]); [`MpcError::Dimension`] for a field
+    /// that is neither empty nor `l·ny` (outputs) or `m·nu` (inputs) long;
+    /// [`MpcError::NonFinite`] for NaN; [`MpcError::Bounds`] for a lower limit
+    /// above its upper. On error the previous limits stay.
+    pub fn set_bounds(&mut self, schedule: &BoundSchedule) -> Result<()> {
+        match &mut self.qp {
+            Some(q) => q.set_bounds(schedule),
+            None => Err(unconstrained_schedule()),
+        }
+    }
+
+    /// Returns to the static limits of [`LinearMpcSettings::constraints`].
+    pub fn clear_bounds(&mut self) {
+        if let Some(q) = &mut self.qp {
+            q.clear_bounds();
+        }
+    }
+
     /// Sets the previous control `u(k-1)` used by the move penalty.
     ///
     /// # Errors
@@ -315,6 +370,15 @@ struct Parametrisation {
     gu: DMatrix<f64>,
     ux: DMatrix<f64>,
     psi: DMatrix<f64>,
+}
+
+/// The error of a bound schedule given to a controller without limits.
+pub(crate) fn unconstrained_schedule() -> MpcError {
+    MpcError::setting(
+        "constraints",
+        "a bound schedule needs a constrained controller: set constraints \
+         (Constraints::per_step for channels without static limits)",
+    )
 }
 
 /// Names a basis error as a setting of the `basis` field.

@@ -12,6 +12,6 @@ pub mod cost;
 /// Re-exported from [`crate::qp`], where it lives (kept for downstream code).
 pub use crate::qp::QpView;
 pub use condense::Prediction;
-pub use constraints::{Constraints, SoftPenalty};
+pub use constraints::{BoundSchedule, Constraints, PerStepChannels, SoftPenalty};
 pub use controller::{LinearMpc, LinearMpcSettings};
 pub use cost::{Formulation, Weights};

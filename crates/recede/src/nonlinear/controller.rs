@@ -200,6 +200,27 @@ impl<M: PredictionModel, P: DisturbancePreview> NonlinearMpc<M, P> {
         self.w.last_cost
     }
 
+    /// Sets limits that change over the horizon for the following control
+    /// steps, as [`LinearMpc::set_bounds`](crate::linear::LinearMpc::set_bounds)
+    /// (output limits act on the linearised prediction `Ybar + Theta c`).
+    /// [`NonlinearMpc::reconfigure`] drops the schedule. Does not allocate.
+    ///
+    /// # Errors
+    /// As [`LinearMpc::set_bounds`](crate::linear::LinearMpc::set_bounds).
+    pub fn set_bounds(&mut self, schedule: &crate::linear::BoundSchedule) -> Result<()> {
+        match &mut self.w.qp {
+            Some(q) => q.set_bounds(schedule),
+            None => Err(crate::linear::controller::unconstrained_schedule()),
+        }
+    }
+
+    /// Returns to the static limits of the settings' constraints.
+    pub fn clear_bounds(&mut self) {
+        if let Some(q) = &mut self.w.qp {
+            q.clear_bounds();
+        }
+    }
+
     /// The QP stage of the constrained controller (tests check its KKT conditions).
     #[cfg(test)]
     pub(crate) fn qp_stage(&self) -> Option<&QpStage> {
@@ -302,7 +323,8 @@ impl<S> Work<S> {
         };
         let rows = form.m.nrows();
         Ok(Work {
-            io: StepBuffers::new((nx, nu, ny, nv), l, m, settings.applied),
+            io: StepBuffers::new((nx, nu, ny, nv), l, m, settings.applied)
+                .with_preview(settings.preview),
             pulses,
             sq,
             sq_last,

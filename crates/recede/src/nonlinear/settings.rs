@@ -109,6 +109,10 @@ pub struct NonlinearMpcSettings {
     pub iterations: Iterations,
     /// Threads for the perturbed trajectories. Default [`Parallelism::Auto`].
     pub parallel: Parallelism,
+    /// Reference preview: `true` (default) tracks a stacked `l·ny` reference
+    /// as given; `false` uses only its present value, held over the horizon
+    /// (as [`LinearMpcSettings::preview`](crate::linear::LinearMpcSettings::preview)).
+    pub preview: bool,
 }
 
 impl Default for NonlinearMpcSettings {
@@ -128,6 +132,7 @@ impl Default for NonlinearMpcSettings {
             angle_outputs: Vec::new(),
             iterations: Iterations::default(),
             parallel: Parallelism::Auto,
+            preview: true,
         }
     }
 }
