@@ -8,7 +8,9 @@
 
 use nalgebra::{dmatrix, DMatrix};
 use recede::basis::{BasisKind, BasisSpec};
-use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
+use recede::linear::{
+    BoundSchedule, Constraints, LinearMpc, LinearMpcSettings, PerStepChannels, SoftPenalty, Weights,
+};
 use recede::{Controller, LinearModel};
 
 #[path = "support/counting_alloc.rs"]
@@ -110,5 +112,46 @@ fn control_steps_do_not_allocate() {
                 "{name}, basis {basis}: {n} allocation(s) in 60 control steps"
             );
         }
+    }
+}
+
+#[test]
+fn steps_with_a_bound_schedule_do_not_allocate() {
+    // A schedule refilled in place and set before every step (output 0's
+    // upper limit a ramp that moves along the horizon, per-step move
+    // limits), hard and soft, without and with a basis.
+    for (soft, basis) in [(false, false), (true, false), (false, true)] {
+        let mut c = limits(soft);
+        c.per_step = PerStepChannels {
+            u: vec![0],
+            du: vec![0],
+            y: vec![0],
+        };
+        let mut mpc = LinearMpc::new(model(), settings(Some(c), false, basis)).unwrap();
+        let mut b = BoundSchedule::unbounded(20, 10, 1, 2);
+        let m = model();
+        let mut x = [0.8, 0.0];
+        let r = vec![0.0; 2 * 20];
+        let before = counting_alloc::this_thread();
+        for t in 0..60 {
+            for k in 0..20 {
+                b.y_max[2 * k] = if k + t % 10 > 12 { 0.5 } else { 1.0 };
+                b.y_min[2 * k] = -1.0;
+            }
+            for k in 0..10 {
+                b.u_min[k] = -3.0;
+                b.u_max[k] = 3.0 - 0.1 * k as f64;
+                b.du_min[k] = -1.0;
+                b.du_max[k] = 1.0 - 0.02 * (t % 5) as f64;
+            }
+            mpc.set_bounds(&b).unwrap();
+            let u = mpc.control(t as f64 * 0.1, &x, &r, &[]).unwrap().u[0];
+            x = [
+                m.a[(0, 0)] * x[0] + m.a[(0, 1)] * x[1] + m.b[0] * u,
+                m.a[(1, 0)] * x[0] + m.a[(1, 1)] * x[1] + m.b[1] * u,
+            ];
+        }
+        let n = counting_alloc::this_thread() - before;
+        assert_eq!(n, 0, "soft {soft}, basis {basis}: {n} allocation(s) in 60 steps");
     }
 }

@@ -102,6 +102,14 @@ pub struct LinearSpec {
     /// Operating point of the linearisation (default zero state and input).
     #[serde(default)]
     pub operating_point: Option<OperatingPoint>,
+    /// Reference preview (default true): the controller sees the reference
+    /// over its horizon; false: only its present value, held.
+    #[serde(default = "yes")]
+    pub preview: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 fn pc4() -> IntegratorKind {
@@ -165,6 +173,9 @@ pub struct NonlinearSpec {
     /// (default zero).
     #[serde(default)]
     pub initial_input: Option<Vec<f64>>,
+    /// Reference preview (default true), as for the linear controller.
+    #[serde(default = "yes")]
+    pub preview: bool,
 }
 
 /// Limits of a constrained controller; `inf`/`-inf` and absent mean none.
@@ -219,6 +230,7 @@ impl ConstraintSpec {
             y_max: shift(&self.y_max, y_op),
             soft_outputs: self.soft.then(SoftPenalty::default),
             backend: self.backend,
+            per_step: Default::default(),
         }
     }
 }
@@ -501,6 +513,8 @@ pub fn build(
     spec: &ControllerSpec,
     doc: &Doc<'_>,
     model: &PlantModel,
+    bounds: Option<&super::BoundsSpec>,
+    limits: &super::limits::Limits,
 ) -> Result<Box<dyn Controller>> {
     let c = spec.common();
     let (nx, nu, ny) = model.kind.dims();
@@ -565,16 +579,58 @@ pub fn build(
                 prestabilize: None,
                 constraints: c.constraints.map(|cs| cs.build(&u_op, &y_op)),
                 basis: c.basis.cloned(),
+                preview: s.preview,
+            };
+            let steps = match bounds {
+                None => None,
+                Some(b) => {
+                    let fixed = settings.constraints.clone().unwrap_or_default();
+                    let full = |v: &[f64], n: usize, none: f64| {
+                        if v.is_empty() {
+                            vec![none; n]
+                        } else {
+                            v.to_vec()
+                        }
+                    };
+                    let inf = f64::INFINITY;
+                    let st = b.build(
+                        doc,
+                        (ny, nu),
+                        [
+                            full(&fixed.y_min, ny, -inf),
+                            full(&fixed.y_max, ny, inf),
+                            full(&fixed.u_min, nu, -inf),
+                            full(&fixed.u_max, nu, inf),
+                        ],
+                        [&y_op, &u_op],
+                        limits,
+                    )?;
+                    let (y, u) = st.channels();
+                    let cons = settings.constraints.get_or_insert_with(Default::default);
+                    cons.per_step.y = y;
+                    cons.per_step.u = u;
+                    Some(st)
+                }
             };
             let mpc = LinearMpc::new(discrete, settings)
                 .map_err(|e| doc.error(&mpc_key(&e), e.to_string()))?;
             let zero = x_op.iter().chain(&u_op).chain(&y_op).all(|v| *v == 0.0);
-            if zero {
-                Ok(Box::new(mpc))
-            } else {
-                Ok(Box::new(Offset::new(mpc, x_op, u_op, y_op)))
+            match (steps, zero) {
+                (None, true) => Ok(Box::new(mpc)),
+                (None, false) => Ok(Box::new(Offset::new(mpc, x_op, u_op, y_op))),
+                (Some(st), true) => Ok(Box::new(super::Scheduled::new(mpc, c.control_horizon, st))),
+                (Some(st), false) => Ok(Box::new(Offset::new(
+                    super::Scheduled::new(mpc, c.control_horizon, st),
+                    x_op,
+                    u_op,
+                    y_op,
+                ))),
             }
         }
+        ControllerSpec::Nonlinear(_) if bounds.is_some() => Err(doc.error(
+            "bounds",
+            "a bound schedule needs a linear controller (kind = \"linear\")",
+        )),
         ControllerSpec::Nonlinear(s) => {
             let defaults = NonlinearMpcSettings::default();
             let angle_default = match model.kind {
@@ -593,6 +649,7 @@ pub fn build(
                 sensitivity: s.sensitivity,
                 constraints: c.constraints.map(|cs| cs.build(&[], &[])),
                 angle_outputs: s.angle_outputs.clone().unwrap_or(angle_default),
+                preview: s.preview,
                 basis: c.basis.cloned(),
                 iterations: Iterations {
                     max_iterations: s.max_iterations,

@@ -39,7 +39,10 @@ pub use plant::{
     HelicopterSpec, MatrixSource, ModelKind, OdeToml, PendulumSpec, PlantModel, PlantSpec,
     StateSpaceSpec,
 };
-pub use reference::{PiecewiseLinear, ReferenceSpec, Schedule, TimedValue};
+pub use reference::{
+    BoundSteps, BoundsSpec, PiecewiseLinear, ReferenceSpec, Schedule, Scheduled, TimedBounds,
+    TimedValue,
+};
 
 use crate::error::{Result, SimError};
 use crate::output::Columns;
@@ -186,6 +189,9 @@ pub struct Scenario {
     /// The output reference (default: zero).
     #[serde(default)]
     pub reference: ReferenceSpec,
+    /// Limits that change with time (`[bounds]`, linear controllers).
+    #[serde(default)]
+    pub bounds: Option<BoundsSpec>,
     /// Unmeasured input disturbance and measurement noise.
     #[serde(default)]
     pub disturbance: Option<DisturbanceSpec>,
@@ -396,7 +402,7 @@ impl Scenario {
                 ),
             ));
         }
-        let controller = controller::build(&self.controller, &doc, &ctrl_model)?;
+        let controller = controller::build(&self.controller, &doc, &ctrl_model, self.bounds.as_ref(), lim)?;
         let reference = self.reference.build(&doc, cny, base, lim)?;
         let plant: Box<dyn Plant> = match &self.disturbance {
             None => plant,

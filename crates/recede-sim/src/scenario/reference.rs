@@ -1,11 +1,14 @@
 //! The `[reference]` table: constant, a schedule of steps, piecewise-linear
-//! breakpoints (ramps), or a CSV file of samples.
+//! breakpoints (ramps), or a CSV file of samples; and the `[bounds]`
+//! table, limits that change with time (per-step limits over the horizon).
 
 use super::doc::Doc;
 use super::limits::Limits;
 use super::plant::read_bounded;
 use crate::error::Result;
 use crate::sim::{Constant, Reference};
+use recede::linear::{BoundSchedule, LinearMpc};
+use recede::{ControlOutput, Controller};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -281,6 +284,230 @@ impl ReferenceSpec {
     }
 }
 
+/// The `[bounds]` table: limits that change with time, passed to the
+/// controller over its horizon each step (like the reference schedule).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundsSpec {
+    /// From time `t` on the limits of the entry hold (times non-decreasing);
+    /// before the first entry the static `[controller.constraints]` ones.
+    pub schedule: Vec<TimedBounds>,
+}
+
+/// One entry of a bound schedule: from `t` on, these limits (a key left
+/// out keeps the static limit of `[controller.constraints]`; `-inf`/`inf`
+/// for none).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimedBounds {
+    /// Time (s).
+    pub t: f64,
+    /// Output lower limits (ny).
+    #[serde(default)]
+    pub y_min: Option<Vec<f64>>,
+    /// Output upper limits (ny).
+    #[serde(default)]
+    pub y_max: Option<Vec<f64>>,
+    /// Input lower limits (nu).
+    #[serde(default)]
+    pub u_min: Option<Vec<f64>>,
+    /// Input upper limits (nu).
+    #[serde(default)]
+    pub u_max: Option<Vec<f64>>,
+}
+
+/// A checked bound schedule in the controller's coordinates: per entry the
+/// full limits `[y_min, y_max, u_min, u_max]` (static ones filled in).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoundSteps {
+    /// `(start time, [y_min (ny), y_max (ny), u_min (nu), u_max (nu)])`.
+    pub steps: Vec<(f64, [Vec<f64>; 4])>,
+    /// The static limits `[y_min, y_max, u_min, u_max]` (before the first entry).
+    pub fixed: [Vec<f64>; 4],
+}
+
+impl BoundsSpec {
+    /// Checks the schedule for `ny` outputs and `nu` inputs and fills in the
+    /// static limits `fixed` (`[y_min, y_max, u_min, u_max]`, infinite where
+    /// none); `op` (`[y_op, u_op]`) is subtracted from every limit.
+    ///
+    /// # Errors
+    /// [`crate::SimError::Scenario`] at the offending key.
+    pub fn build(
+        &self,
+        doc: &Doc<'_>,
+        (ny, nu): (usize, usize),
+        fixed: [Vec<f64>; 4],
+        op: [&[f64]; 2],
+        limits: &Limits,
+    ) -> Result<BoundSteps> {
+        let pts = &self.schedule;
+        if pts.is_empty() {
+            return Err(doc.error("bounds.schedule", "needs at least one entry"));
+        }
+        if pts.len() as u64 > limits.max_reference_rows {
+            return Err(doc.error(
+                "bounds.schedule",
+                format!("{} entries, more than limits.max_reference_rows", pts.len()),
+            ));
+        }
+        let mut steps = Vec::with_capacity(pts.len());
+        for (i, p) in pts.iter().enumerate() {
+            let k = format!("bounds.schedule[{i}]");
+            if !p.t.is_finite() || (i > 0 && p.t < pts[i - 1].t) {
+                return Err(doc.error(
+                    &format!("{k}.t"),
+                    format!("times must be finite and non-decreasing, got {}", p.t),
+                ));
+            }
+            let mut full: [Vec<f64>; 4] = fixed.clone();
+            for (j, (name, given, n)) in [
+                ("y_min", &p.y_min, ny),
+                ("y_max", &p.y_max, ny),
+                ("u_min", &p.u_min, nu),
+                ("u_max", &p.u_max, nu),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let Some(v) = given else { continue };
+                if v.len() != n {
+                    return Err(doc.error(
+                        &format!("{k}.{name}"),
+                        format!("expected {n} values, got {}", v.len()),
+                    ));
+                }
+                if v.iter().any(|x| x.is_nan()) {
+                    return Err(doc.error(&format!("{k}.{name}"), "NaN is never a limit"));
+                }
+                let o = op[j / 2];
+                full[j] = v
+                    .iter()
+                    .enumerate()
+                    .map(|(c, x)| x - o.get(c).copied().unwrap_or(0.0))
+                    .collect();
+            }
+            for (lo, hi, name) in [(0, 1, "y"), (2, 3, "u")] {
+                if let Some(c) = (0..full[lo].len()).find(|&c| full[lo][c] > full[hi][c]) {
+                    return Err(doc.error(
+                        &k,
+                        format!("{name}_min[{c}] = {} is above {name}_max[{c}] = {}", full[lo][c], full[hi][c]),
+                    ));
+                }
+            }
+            steps.push((p.t, full));
+        }
+        Ok(BoundSteps { steps, fixed })
+    }
+}
+
+impl BoundSteps {
+    /// The limits `[y_min, y_max, u_min, u_max]` in force at `t`.
+    pub fn at(&self, t: f64) -> &[Vec<f64>; 4] {
+        self.steps
+            .iter()
+            .rev()
+            .find(|(t0, _)| t >= *t0)
+            .map_or(&self.fixed, |(_, v)| v)
+    }
+
+    /// The channels that are limited somewhere in the schedule (finite on
+    /// either side): `(outputs, inputs)`, for `Constraints::per_step`.
+    pub fn channels(&self) -> (Vec<usize>, Vec<usize>) {
+        let any = |j: usize, c: usize| {
+            self.steps
+                .iter()
+                .any(|(_, v)| v[j][c].is_finite() || v[j + 1][c].is_finite())
+        };
+        let ny = self.fixed[0].len();
+        let nu = self.fixed[2].len();
+        (
+            (0..ny).filter(|&c| any(0, c)).collect(),
+            (0..nu).filter(|&c| any(2, c)).collect(),
+        )
+    }
+
+    /// Fills `b` (full fields: `l·ny` outputs, `m·nu` inputs) for the step
+    /// at `t` with sample time `dt`: predicted step `k` gets the limits in
+    /// force at `t + k dt`. Does not allocate.
+    pub fn fill(&self, t: f64, dt: f64, b: &mut BoundSchedule) {
+        let ny = self.fixed[0].len();
+        let nu = self.fixed[2].len();
+        for k in 0..b.y_min.len() / ny.max(1) {
+            let v = self.at(t + k as f64 * dt);
+            b.y_min[k * ny..(k + 1) * ny].copy_from_slice(&v[0]);
+            b.y_max[k * ny..(k + 1) * ny].copy_from_slice(&v[1]);
+        }
+        for k in 0..b.u_min.len() / nu.max(1) {
+            let v = self.at(t + k as f64 * dt);
+            b.u_min[k * nu..(k + 1) * nu].copy_from_slice(&v[2]);
+            b.u_max[k * nu..(k + 1) * nu].copy_from_slice(&v[3]);
+        }
+    }
+}
+
+/// A linear controller whose limits follow a [`BoundSteps`] schedule: each
+/// step it passes the limits over the horizon, then controls.
+pub struct Scheduled {
+    inner: LinearMpc,
+    steps: BoundSteps,
+    schedule: BoundSchedule,
+}
+
+impl Scheduled {
+    /// Wraps `inner` (horizon `l`, control horizon `m`), built with the
+    /// channels of [`BoundSteps::channels`] in `Constraints::per_step`.
+    pub fn new(inner: LinearMpc, m: usize, steps: BoundSteps) -> Self {
+        let (l, nu, ny) = (inner.horizon(), inner.nu(), inner.ny());
+        let mut schedule = BoundSchedule::unbounded(l, m, nu, ny);
+        schedule.du_min.clear();
+        schedule.du_max.clear();
+        Scheduled {
+            inner,
+            steps,
+            schedule,
+        }
+    }
+}
+
+impl Controller for Scheduled {
+    fn nx(&self) -> usize {
+        self.inner.nx()
+    }
+    fn nu(&self) -> usize {
+        self.inner.nu()
+    }
+    fn ny(&self) -> usize {
+        self.inner.ny()
+    }
+    fn horizon(&self) -> usize {
+        self.inner.horizon()
+    }
+    fn dt(&self) -> f64 {
+        self.inner.dt()
+    }
+    fn applied(&self) -> usize {
+        self.inner.applied()
+    }
+    fn control(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        reference: &[f64],
+        disturbance: &[f64],
+    ) -> recede::Result<ControlOutput<'_>> {
+        self.steps.fill(t, self.inner.dt(), &mut self.schedule);
+        self.inner.set_bounds(&self.schedule)?;
+        self.inner.control(t, x, reference, disturbance)
+    }
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+    fn last_qp(&self) -> Option<recede::linear::QpView<'_>> {
+        self.inner.last_qp()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -302,5 +529,27 @@ mod tests {
         assert_eq!(at(3.0), 5.0);
         assert_eq!(at(3.5), 5.5);
         assert_eq!(at(9.0), 6.0);
+    }
+}
+
+#[cfg(test)]
+mod bound_tests {
+    use super::*;
+
+    #[test]
+    fn a_bound_schedule_fills_each_predicted_step_from_its_time() {
+        let inf = f64::INFINITY;
+        let steps = BoundSteps {
+            fixed: [vec![-inf], vec![inf], vec![-2.0], vec![2.0]],
+            steps: vec![(1.0, [vec![0.5], vec![inf], vec![-2.0], vec![1.0]])],
+        };
+        assert_eq!(steps.channels(), (vec![0], vec![0]));
+        let mut b = BoundSchedule::unbounded(4, 2, 1, 1);
+        // Steps at t = 0.7, 0.9, 1.1, 1.3 with dt = 0.2 from t = 0.7.
+        steps.fill(0.7, 0.2, &mut b);
+        assert_eq!(b.y_min, vec![-inf, -inf, 0.5, 0.5]);
+        assert_eq!(b.u_max, vec![2.0, 2.0]);
+        steps.fill(1.0, 0.2, &mut b);
+        assert_eq!(b.u_max, vec![1.0, 1.0]);
     }
 }

@@ -10,6 +10,11 @@ pub mod basis_ch4;
 pub mod basis_timing;
 pub mod common;
 pub mod constrained;
+pub mod future_anticipation;
+pub mod future_basis_choice;
+pub mod future_common;
+pub mod future_obstacle;
+pub mod future_pilot;
 pub mod helicopter_ch6;
 pub mod linear_ch3;
 pub mod nonlinear_ch7;
@@ -191,6 +196,26 @@ pub fn registry() -> Vec<Entry> {
             id: "parafoil-basis",
             about: "parafoil miss against look-ahead for pulses and Legendre bases of round(l/2), round(l/4)",
             run: parafoil_studies::parafoil_basis,
+        },
+        Entry {
+            id: "future-anticipation",
+            about: "helicopter pitch and travel steps with reference preview on/off, l = 10, 40, 80 (10.1)",
+            run: future_anticipation::future_anticipation,
+        },
+        Entry {
+            id: "future-obstacle",
+            about: "helicopter travel past an obstacle as a per-step pitch limit, pulse and ramp (10.1)",
+            run: future_obstacle::future_obstacle,
+        },
+        Entry {
+            id: "future-pilot",
+            about: "a pilot's stick as reference: predicted constant, extrapolated, known (10.1)",
+            run: future_pilot::future_pilot,
+        },
+        Entry {
+            id: "future-basis-choice",
+            about: "each basis family at 8 coefficients, pendulum and helicopter, step/ramp/sinusoid (10.1)",
+            run: future_basis_choice::future_basis_choice,
         },
     ]
 }

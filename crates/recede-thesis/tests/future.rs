@@ -1,0 +1,38 @@
+//! The set-ups of the future-work experiments (thesis Section 10.1).
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
+
+use recede_thesis::experiments::future_anticipation::{step_run_for, HORIZONS, STEP_AT_S};
+use recede_thesis::experiments::future_obstacle::Shape;
+
+#[test]
+fn with_preview_the_response_leads_the_step_and_the_lead_grows_with_the_horizon() {
+    // The runs end 0.5 s after the step: the lead time is decided before it.
+    let dur = STEP_AT_S + 0.5;
+    let mut leads = Vec::new();
+    for &l in &HORIZONS {
+        let r = step_run_for(0, l, true, dur).unwrap();
+        leads.push(r.lead_s);
+    }
+    assert!(leads[0] > 0.0, "lead at l = 10: {leads:?}");
+    assert!(
+        leads.windows(2).all(|w| w[1] > w[0]),
+        "lead times do not grow with the horizon: {leads:?}"
+    );
+    // The controller cannot react to what it does not see: the lead is at
+    // most the horizon l Ts (plus one sample of the 1 % threshold).
+    for (&l, &lead) in HORIZONS.iter().zip(&leads) {
+        assert!(lead <= l as f64 * 0.025 + 1e-9, "l = {l}: lead {lead}");
+    }
+    // Preview off: nothing moves before the step.
+    let off = step_run_for(0, 40, false, dur).unwrap();
+    assert!(off.lead_s <= 0.0, "preview off led by {} s", off.lead_s);
+}
+
+#[test]
+fn the_ramp_limit_rises_to_the_obstacle_and_the_pulse_jumps() {
+    let h = 8f64.to_radians();
+    assert_eq!(Shape::Pulse.limit(4.9), f64::NEG_INFINITY);
+    assert!((Shape::Ramp.limit(4.0) - h / 2.0).abs() < 1e-12);
+    assert_eq!(Shape::Pulse.limit(5.0), h);
+    assert_eq!(Shape::Ramp.limit(7.1), f64::NEG_INFINITY);
+}
