@@ -83,7 +83,7 @@ fn schedule(t: usize, b: &mut BoundSchedule) {
     for k in 0..M {
         // A full field replaces the static limit: u_min restates it.
         b.u_min[k] = -4.0;
-        b.u_max[k] = 3.0 - 0.15 * k as f64;
+        b.u_max[k] = 1.2 - 0.05 * k as f64;
         b.du_min[k] = -0.6 - 0.05 * k as f64;
         b.du_max[k] = 0.6 + 0.05 * k as f64;
     }
@@ -197,21 +197,31 @@ fn per_step_limits_agree_with_clarabel_over_a_closed_loop() {
                 u_active += usize::from(plan[k] > b.u_max[k] - 1e-6);
                 du_active += usize::from(du.abs() > b.du_max[k] - 1e-6);
             }
-            // Same QP, independent constraints and solver. Tolerance: both
-            // solve to about 1e-9; H is well conditioned (cond < 1e4 here),
-            // so the minimisers agree to 1e-6 and the objectives to 1e-8
-            // of the scale of H.
+            // Same QP, independent constraints and solver. Tolerance: the
+            // built-in active-set solver is exact to round-off and the
+            // reference Clarabel runs at 1e-10, so on this well-conditioned
+            // H the minimisers agree to 1e-6 and the objectives to 1e-8 of
+            // the scale of H. The controller's own Clarabel backend stops at
+            // Clarabel's default gap 1e-8: seen 8e-6 on the plan, so 1e-4
+            // and 1e-6 for it.
             let (zc, jc, scale) = clarabel_plan(&mpc, x.as_slice(), u_prev, &b);
             let d = plan
                 .iter()
                 .zip(&zc)
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0, f64::max);
-            assert!(d < 1e-6, "{backend:?} step {t}: plans differ by {d}");
+            let (tol_z, tol_j) = match backend {
+                Backend::Builtin => (1e-6, 1e-8),
+                _ => (1e-4, 1e-6),
+            };
+            assert!(d < tol_z, "{backend:?} step {t}: plans differ by {d}");
             let qp = mpc.last_qp().unwrap();
             let zp = DVector::from_column_slice(&plan);
             let jp = 0.5 * zp.dot(&(qp.h * &zp)) + DVector::from_column_slice(qp.f).dot(&zp);
-            assert!((jp - jc).abs() < 1e-8 * scale.max(1.0), "step {t}: {jp} vs {jc}");
+            assert!(
+                (jp - jc).abs() < tol_j * scale.max(1.0),
+                "{backend:?} step {t}: {jp} vs {jc}"
+            );
             x = &md.a * &x + &md.b * DVector::from_element(1, u0);
             u_prev = u0;
         }
@@ -292,7 +302,7 @@ fn invalid_schedules_are_typed_errors_and_keep_the_previous_limits() {
     let e = mpc.set_bounds(&unreserved).unwrap_err();
     assert!(matches!(e, MpcError::Setting { .. }), "{e}");
     assert!(e.to_string().contains("per_step"), "{e}");
-    // The previous (good) schedule still acts: u(k) <= 3 - 0.15 k.
+    // The previous (good) schedule still acts: u(k) <= 1.2 - 0.05 k.
     let out = mpc.control(0.0, &[0.0, 0.0], &[10.0, 0.0], &[]).unwrap();
     for k in 0..M {
         assert!(out.plan[k] <= good.u_max[k] + 1e-7);
