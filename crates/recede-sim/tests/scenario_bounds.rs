@@ -102,9 +102,8 @@ fn bad_bound_schedules_name_their_key() {
     };
     let short = format!("{BASE}[bounds]\nschedule = [{{ t = 1.0, y_max = [1.0] }}]\n");
     assert_eq!(key_of(&short), "bounds.schedule[0].y_max");
-    let crossed = format!(
-        "{BASE}[bounds]\nschedule = [{{ t = 1.0, u_min = [2.0], u_max = [1.0] }}]\n"
-    );
+    let crossed =
+        format!("{BASE}[bounds]\nschedule = [{{ t = 1.0, u_min = [2.0], u_max = [1.0] }}]\n");
     assert_eq!(key_of(&crossed), "bounds.schedule[0]");
     let order = format!("{BASE}[bounds]\nschedule = [{{ t = 2.0 }}, {{ t = 1.0 }}]\n");
     assert_eq!(key_of(&order), "bounds.schedule[1].t");

@@ -250,7 +250,9 @@ mod tests {
         let mut b = b.with_preview(false);
         b.load_reference(&[0.0, 0.0], &stacked).unwrap();
         assert_eq!(b.yref.as_slice(), &[1.0, 2.0, 1.0, 2.0, 1.0, 2.0]);
-        assert!(b.load_reference(&[0.0, 0.0], &[1.0, 2.0, f64::NAN, 4.0, 5.0, 6.0]).is_err());
+        assert!(b
+            .load_reference(&[0.0, 0.0], &[1.0, 2.0, f64::NAN, 4.0, 5.0, 6.0])
+            .is_err());
         let mut v = [0.0; 3];
         assert!(!b.load_preview(&[], &mut v).unwrap());
         assert!(b.load_preview(&[1.0, 2.0, 3.0], &mut v).unwrap());

@@ -152,6 +152,9 @@ fn steps_with_a_bound_schedule_do_not_allocate() {
             ];
         }
         let n = counting_alloc::this_thread() - before;
-        assert_eq!(n, 0, "soft {soft}, basis {basis}: {n} allocation(s) in 60 steps");
+        assert_eq!(
+            n, 0,
+            "soft {soft}, basis {basis}: {n} allocation(s) in 60 steps"
+        );
     }
 }

@@ -10,8 +10,7 @@
 
 use nalgebra::{dmatrix, DMatrix, DVector};
 use recede::linear::{
-    BoundSchedule, Constraints, LinearMpc, LinearMpcSettings, PerStepChannels, SoftPenalty,
-    Weights,
+    BoundSchedule, Constraints, LinearMpc, LinearMpcSettings, PerStepChannels, SoftPenalty, Weights,
 };
 use recede::qp::Backend;
 use recede::{Controller, LinearModel, MpcError};
@@ -176,7 +175,11 @@ fn per_step_limits_agree_with_clarabel_over_a_closed_loop() {
             schedule(t, &mut b);
             mpc.set_bounds(&b).unwrap();
             let out = mpc.control(t as f64 * 0.1, x.as_slice(), &r, &[]).unwrap();
-            assert!(out.stats.status.is_solved(), "step {t}: {:?}", out.stats.status);
+            assert!(
+                out.stats.status.is_solved(),
+                "step {t}: {:?}",
+                out.stats.status
+            );
             let plan = out.plan[..M].to_vec();
             let u0 = out.u[0];
             let predicted = out.predicted.to_vec();
@@ -226,8 +229,10 @@ fn per_step_limits_agree_with_clarabel_over_a_closed_loop() {
             u_prev = u0;
         }
         // The comparison covers steps where each kind of limit was active.
-        assert!(y_active > 0 && u_active > 0 && du_active > 0,
-            "{backend:?}: active y {y_active}, u {u_active}, du {du_active}");
+        assert!(
+            y_active > 0 && u_active > 0 && du_active > 0,
+            "{backend:?}: active y {y_active}, u {u_active}, du {du_active}"
+        );
     }
 }
 
@@ -288,14 +293,23 @@ fn invalid_schedules_are_typed_errors_and_keep_the_previous_limits() {
     mpc.set_bounds(&good).unwrap();
     let mut short = good.clone();
     short.y_max.pop();
-    assert!(matches!(mpc.set_bounds(&short), Err(MpcError::Dimension { .. })));
+    assert!(matches!(
+        mpc.set_bounds(&short),
+        Err(MpcError::Dimension { .. })
+    ));
     let mut nan = good.clone();
     nan.u_max[3] = f64::NAN;
-    assert!(matches!(mpc.set_bounds(&nan), Err(MpcError::NonFinite { .. })));
+    assert!(matches!(
+        mpc.set_bounds(&nan),
+        Err(MpcError::NonFinite { .. })
+    ));
     let mut crossed = good.clone();
     crossed.du_min[2] = 1.0;
     crossed.du_max[2] = 0.5;
-    assert!(matches!(mpc.set_bounds(&crossed), Err(MpcError::Bounds { .. })));
+    assert!(matches!(
+        mpc.set_bounds(&crossed),
+        Err(MpcError::Bounds { .. })
+    ));
     // Output 1 is neither statically limited nor in per_step: no rows.
     let mut unreserved = good.clone();
     unreserved.y_max[3] = 1.0;
@@ -311,14 +325,20 @@ fn invalid_schedules_are_typed_errors_and_keep_the_previous_limits() {
     let mut s = LinearMpcSettings::new(L, Weights::diagonal(&[1.0, 0.1], &[0.05]));
     s.control_horizon = M;
     let mut free = LinearMpc::new(model(), s).unwrap();
-    assert!(matches!(free.set_bounds(&good), Err(MpcError::Setting { .. })));
+    assert!(matches!(
+        free.set_bounds(&good),
+        Err(MpcError::Setting { .. })
+    ));
     // An out-of-range channel in per_step is a setting error at construction.
     let mut s = LinearMpcSettings::new(L, Weights::diagonal(&[1.0, 0.1], &[0.05]));
     s.constraints = Some(Constraints {
         per_step: PerStepChannels::outputs(&[2]),
         ..Default::default()
     });
-    assert!(matches!(LinearMpc::new(model(), s), Err(MpcError::Setting { .. })));
+    assert!(matches!(
+        LinearMpc::new(model(), s),
+        Err(MpcError::Setting { .. })
+    ));
 }
 
 fn preview_controller(preview: bool) -> LinearMpc {
@@ -340,9 +360,16 @@ fn preview_off_holds_the_present_reference_and_on_anticipates() {
     let mut held = preview_controller(true);
     let p_off = off.control(0.0, &x, &stacked, &[]).unwrap().plan.to_vec();
     // Present value 0 held: the same plan as the reference 0 given as ny values.
-    let p_held = held.control(0.0, &x, &[0.0, 0.0], &[]).unwrap().plan.to_vec();
+    let p_held = held
+        .control(0.0, &x, &[0.0, 0.0], &[])
+        .unwrap()
+        .plan
+        .to_vec();
     assert_eq!(p_off, p_held);
-    assert!(p_off.iter().all(|&u| u.abs() < 1e-12), "at rest on its reference");
+    assert!(
+        p_off.iter().all(|&u| u.abs() < 1e-12),
+        "at rest on its reference"
+    );
     // Preview on: the controller moves before the step (the unconstrained
     // optimum of a cost that weights y(8..) against 1 has u(0) > 0).
     let mut on = preview_controller(true);

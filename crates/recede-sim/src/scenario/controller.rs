@@ -571,7 +571,7 @@ pub fn build(
             } else {
                 model.output_at(&x_op, &u_op)
             };
-            let settings = LinearMpcSettings {
+            let mut settings = LinearMpcSettings {
                 horizon: c.horizon,
                 control_horizon: c.control_horizon,
                 weights: Some(w),

@@ -402,7 +402,13 @@ impl Scenario {
                 ),
             ));
         }
-        let controller = controller::build(&self.controller, &doc, &ctrl_model, self.bounds.as_ref(), lim)?;
+        let controller = controller::build(
+            &self.controller,
+            &doc,
+            &ctrl_model,
+            self.bounds.as_ref(),
+            lim,
+        )?;
         let reference = self.reference.build(&doc, cny, base, lim)?;
         let plant: Box<dyn Plant> = match &self.disturbance {
             None => plant,

@@ -391,7 +391,10 @@ impl BoundsSpec {
                 if let Some(c) = (0..full[lo].len()).find(|&c| full[lo][c] > full[hi][c]) {
                     return Err(doc.error(
                         &k,
-                        format!("{name}_min[{c}] = {} is above {name}_max[{c}] = {}", full[lo][c], full[hi][c]),
+                        format!(
+                            "{name}_min[{c}] = {} is above {name}_max[{c}] = {}",
+                            full[lo][c], full[hi][c]
+                        ),
                     ));
                 }
             }

@@ -136,14 +136,29 @@ pub fn future_anticipation() -> Result<Experiment> {
         yaw_on.push(y_on.rms_deg);
         yaw_off.push(y_off.rms_deg);
         pitch_panel = pitch_panel
-            .line(format!("l = {l}, preview"), p_on.run.t.clone(), p_on.run.deg(0))
-            .dotted(format!("l = {l}, held"), p_off.run.t.clone(), p_off.run.deg(0));
+            .line(
+                format!("l = {l}, preview"),
+                p_on.run.t.clone(),
+                p_on.run.deg(0),
+            )
+            .dotted(
+                format!("l = {l}, held"),
+                p_off.run.t.clone(),
+                p_off.run.deg(0),
+            );
         yaw_panel = yaw_panel
-            .line(format!("l = {l}, preview"), y_on.run.t.clone(), y_on.run.deg(2))
-            .dotted(format!("l = {l}, held"), y_off.run.t.clone(), y_off.run.deg(2));
+            .line(
+                format!("l = {l}, preview"),
+                y_on.run.t.clone(),
+                y_on.run.deg(2),
+            )
+            .dotted(
+                format!("l = {l}, held"),
+                y_off.run.t.clone(),
+                y_off.run.deg(2),
+            );
         if l == HORIZONS[0] {
-            pitch_panel =
-                pitch_panel.dashed("reference", p_on.run.t.clone(), p_on.run.ref_deg(0));
+            pitch_panel = pitch_panel.dashed("reference", p_on.run.t.clone(), p_on.run.ref_deg(0));
             yaw_panel = yaw_panel.dashed("reference", y_on.run.t.clone(), y_on.run.ref_deg(2));
         }
     }
@@ -168,7 +183,10 @@ pub fn future_anticipation() -> Result<Experiment> {
     .value("horizons", json!(HORIZONS))
     .value("lead_time_s", nums(&lead))
     .value("lead_time_yaw_s", nums(&lead_yaw))
-    .value("rms_deg", json!({"preview": nums(&rms_on), "no_preview": nums(&rms_off)}))
+    .value(
+        "rms_deg",
+        json!({"preview": nums(&rms_on), "no_preview": nums(&rms_off)}),
+    )
     .value(
         "rms_pitch_deg",
         json!({"preview": nums(&pitch_on), "no_preview": nums(&pitch_off)}),
@@ -178,8 +196,12 @@ pub fn future_anticipation() -> Result<Experiment> {
         json!({"preview": nums(&yaw_on), "no_preview": nums(&yaw_off)}),
     )
     .check(Check::beyond("lead time, pitch step (s)", "/lead_time_s", why).labels(labels.clone()))
-    .check(Check::beyond("lead time, travel step (s)", "/lead_time_yaw_s", why).labels(labels.clone()))
-    .check(Check::beyond("RMS error, preview (deg)", "/rms_deg/preview", why).labels(labels.clone()))
+    .check(
+        Check::beyond("lead time, travel step (s)", "/lead_time_yaw_s", why).labels(labels.clone()),
+    )
+    .check(
+        Check::beyond("RMS error, preview (deg)", "/rms_deg/preview", why).labels(labels.clone()),
+    )
     .check(Check::beyond("RMS error, held (deg)", "/rms_deg/no_preview", why).labels(labels))
     .figure(fig)
     .note(format!(

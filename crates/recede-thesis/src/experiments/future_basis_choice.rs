@@ -5,7 +5,7 @@
 //! closed-loop cost against pulses (the full `m` coefficients) and the
 //! controller time per step.
 
-use super::common::{pendulum_mpc, pendulum_model, pendulum_plant};
+use super::common::{pendulum_model, pendulum_mpc, pendulum_plant};
 use super::future_common::{fly, heli_mpc, Feed};
 use crate::error::Result;
 use crate::report::{num, nums, Check, Experiment};
@@ -219,16 +219,18 @@ pub fn future_basis_choice() -> Result<Experiment> {
                     }
                 }
             }
-            let (bi, bv) = r
-                .iter()
-                .enumerate()
-                .filter(|(_, v)| v.is_finite())
-                .fold((usize::MAX, f64::INFINITY), |a, (i, &v)| if v < a.1 { (i, v) } else { a });
+            let (bi, bv) = r.iter().enumerate().filter(|(_, v)| v.is_finite()).fold(
+                (usize::MAX, f64::INFINITY),
+                |a, (i, &v)| if v < a.1 { (i, v) } else { a },
+            );
             if bi != usize::MAX {
                 best.push(format!("{plant} {sname}: {} ({bv:.3})", fams[bi].0));
             }
             let xs: Vec<f64> = (0..fams.len()).map(|i| i as f64 + 1.0).collect();
-            let shown: Vec<f64> = r.iter().map(|v| if v.is_finite() { *v } else { 0.0 }).collect();
+            let shown: Vec<f64> = r
+                .iter()
+                .map(|v| if v.is_finite() { *v } else { 0.0 })
+                .collect();
             panel = panel.points(*sname, xs, shown);
             ratio.insert((*sname).into(), nums(&r));
             time.insert((*sname).into(), nums(&tm));
@@ -259,9 +261,15 @@ pub fn future_basis_choice() -> Result<Experiment> {
          cost sum (y-r)'Q(y-r) + u'Ru over the run against the same run with pulses \
          ({HORIZON} coefficients per input)."
     ))
-    .value("families", json!(fams.iter().map(|f| f.0).collect::<Vec<_>>()))
+    .value(
+        "families",
+        json!(fams.iter().map(|f| f.0).collect::<Vec<_>>()),
+    )
     .value("coefficients", json!(COEFFS))
-    .value("shapes", json!(SHAPES.iter().map(|s| s.0).collect::<Vec<_>>()))
+    .value(
+        "shapes",
+        json!(SHAPES.iter().map(|s| s.0).collect::<Vec<_>>()),
+    )
     .value("cost_ratio", Value::Object(all_ratio))
     .value("step_time_s", Value::Object(all_time))
     .value("pulse_step_time_s", Value::Object(all_pulse));

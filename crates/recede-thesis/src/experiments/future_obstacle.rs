@@ -57,7 +57,7 @@ impl Shape {
         let h = OBSTACLE_DEG.to_radians();
         if (OBSTACLE_FROM_S..=OBSTACLE_TO_S).contains(&t) {
             h
-        } else if self == Shape::Ramp && t >= OBSTACLE_FROM_S - RAMP_S && t < OBSTACLE_FROM_S {
+        } else if self == Shape::Ramp && (OBSTACLE_FROM_S - RAMP_S..OBSTACLE_FROM_S).contains(&t) {
             h * (t - (OBSTACLE_FROM_S - RAMP_S)) / RAMP_S
         } else {
             f64::NEG_INFINITY
@@ -170,8 +170,14 @@ pub fn future_obstacle() -> Result<Experiment> {
         runs.push((shape, rs));
     }
     let values: Vec<(&str, Value)> = vec![
-        ("min_clearance_deg", by_shape(&|r| r.min_clearance_deg, &runs)),
-        ("max_violation_deg", by_shape(&|r| r.max_violation_deg, &runs)),
+        (
+            "min_clearance_deg",
+            by_shape(&|r| r.min_clearance_deg, &runs),
+        ),
+        (
+            "max_violation_deg",
+            by_shape(&|r| r.max_violation_deg, &runs),
+        ),
         ("peak_input", by_shape(&|r| r.peak_input, &runs)),
         ("manoeuvre_time_s", by_shape(&|r| r.manoeuvre_s, &runs)),
         ("mean_solve_s", by_shape(&|r| r.run.mean_solve_s(), &runs)),

@@ -196,7 +196,10 @@ pub fn future_pilot() -> Result<Experiment> {
     ))
     .value("horizon", json!(HORIZON))
     .value("tracking_rms_deg", serde_json::Value::Object(rms))
-    .value("tracking_rms_pitch_deg", serde_json::Value::Object(rms_pitch))
+    .value(
+        "tracking_rms_pitch_deg",
+        serde_json::Value::Object(rms_pitch),
+    )
     .value("tracking_rms_yaw_deg", serde_json::Value::Object(rms_yaw));
     for how in preds {
         e = e.check(Check::beyond(
