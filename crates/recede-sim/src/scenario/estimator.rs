@@ -590,6 +590,8 @@ pub struct Context<'a> {
     pub ctrl_model: &'a PlantModel,
     /// The simulated plant (before noise and input disturbances).
     pub plant: Box<dyn Plant>,
+    /// Size limits of the scenario.
+    pub limits: &'a super::limits::Limits,
     /// `[disturbance] noise_std`, if given.
     pub noise_std: Option<&'a [f64]>,
 }
@@ -843,6 +845,8 @@ pub fn build(spec: &EstimatorSpec, doc: &Doc<'_>, cx: Context<'_>) -> Result<Est
         &ControllerSpec::Linear(inner_spec),
         doc,
         &ctrl_pm,
+        None,
+        cx.limits,
     )?);
     let form = match spec.form {
         FormSpec::Filter => EstimatorForm::Filter,

@@ -41,7 +41,10 @@ pub use plant::{
     HelicopterSpec, MatrixSource, ModelKind, OdeToml, PendulumSpec, PlantModel, PlantSpec,
     StateSpaceSpec,
 };
-pub use reference::{PiecewiseLinear, ReferenceSpec, Schedule, TimedValue};
+pub use reference::{
+    BoundSteps, BoundsSpec, PiecewiseLinear, ReferenceSpec, Schedule, Scheduled, TimedBounds,
+    TimedValue,
+};
 
 use crate::error::{Result, SimError};
 use crate::output::Columns;
@@ -188,6 +191,9 @@ pub struct Scenario {
     /// The output reference (default: zero).
     #[serde(default)]
     pub reference: ReferenceSpec,
+    /// Limits that change with time (`[bounds]`, linear controllers).
+    #[serde(default)]
+    pub bounds: Option<BoundsSpec>,
     /// Unmeasured input disturbance and measurement noise.
     #[serde(default)]
     pub disturbance: Option<DisturbanceSpec>,
@@ -408,6 +414,14 @@ impl Scenario {
                 ),
             ));
         }
+        if self.bounds.is_some() && self.estimator.as_ref().is_some_and(|e| e.kind != EstimatorKind::None) {
+            return Err(doc.error(
+                "bounds",
+                "a [bounds] schedule is not supported together with an [estimator] yet: \
+                 give fixed limits in [controller.constraints] or drop the estimator"
+                    .to_string(),
+            ));
+        }
         let (controller, plant, estimates, sensed, est_summary) = match &self.estimator {
             Some(e) if e.kind != EstimatorKind::None => {
                 let built = estimator::build(
@@ -418,6 +432,7 @@ impl Scenario {
                         plant_model: &plant_model,
                         ctrl_model: &ctrl_model,
                         plant,
+                        limits: lim,
                         noise_std: self
                             .disturbance
                             .as_ref()
@@ -433,7 +448,13 @@ impl Scenario {
                 )
             }
             _ => (
-                controller::build(&self.controller, &doc, &ctrl_model)?,
+                controller::build(
+                    &self.controller,
+                    &doc,
+                    &ctrl_model,
+                    self.bounds.as_ref(),
+                    lim,
+                )?,
                 plant,
                 None,
                 None,

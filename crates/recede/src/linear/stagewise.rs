@@ -125,6 +125,14 @@ fn unsupported(model: &LinearModel, settings: &LinearMpcSettings) -> Option<&'st
              use qp_path = condensed)",
         );
     }
+    if settings.constraints.as_ref().is_some_and(|c| {
+        !(c.per_step.u.is_empty() && c.per_step.du.is_empty() && c.per_step.y.is_empty())
+    }) {
+        return Some(
+            "per-step bound schedules (Constraints::per_step) are honoured on the condensed path \
+             only so far (use qp_path = condensed)",
+        );
+    }
     if model.dt.is_none() {
         return Some("the stagewise path needs a discrete model: discretise it first");
     }
