@@ -33,6 +33,7 @@ fn swingup_settings() -> NonlinearMpcSettings {
         weights: Some(Weights::diagonal(&[1.0, 1.0, 100.0, 1.0], &[1.0])),
         integrator: IntegratorKind::Pc4,
         perturbation: 1.0,
+        perturbation_units: recede::nonlinear::PerturbationUnits::Absolute,
         angle_outputs: vec![2],
         ..Default::default()
     }

@@ -27,6 +27,22 @@ pub enum MpcError {
         /// Where, e.g. `(2, 3)` or `[5]`.
         index: String,
     },
+    /// A predicted trajectory of a nonlinear controller became NaN or
+    /// infinite (e.g. a runaway prediction with too few integrator substeps).
+    #[error(
+        "{trajectory}: predicted output {output} is not finite at step {step} of the horizon \
+         (input plan {plan:?})"
+    )]
+    NonFinitePrediction {
+        /// Which trajectory: the nominal one, or the perturbed one of column h.
+        trajectory: String,
+        /// The prediction step (0 is the present sample).
+        step: usize,
+        /// The first non-finite output at that step.
+        output: usize,
+        /// The input plan the trajectory was propagated with (m·nu, time-major).
+        plan: Vec<f64>,
+    },
     /// A weighting matrix is not (semi-)definite as required.
     #[error("weight {what} is not {required}: {reason}")]
     Weight {

@@ -127,6 +127,7 @@ impl NmpcGuidanceSettings {
             integrator: self.integrator,
             substeps: 1,
             perturbation: self.perturbation,
+            perturbation_units: recede::nonlinear::PerturbationUnits::Absolute,
             basis,
             constraints: self.constrained.then(|| Constraints::input_limits(&[1.0])),
             angle_outputs: vec![1],

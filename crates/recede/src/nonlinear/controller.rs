@@ -4,7 +4,12 @@
 use super::lsq::LeastSquares;
 use super::model::{DisturbancePreview, NoPreview, PredictionModel};
 use super::predict::Lane;
-use super::settings::{NonlinearMpcSettings, Parallelism, Sensitivity, AUTO_PARALLEL_WORK};
+use super::settings::{
+    InitialControl, NonlinearMpcSettings, Parallelism, PerturbationUnits, Sensitivity,
+    AUTO_PARALLEL_WORK,
+};
+use super::status::IterationStatus;
+use super::trim::Trim;
 use crate::basis::Basis;
 use crate::check;
 use crate::error::{MpcError, Result};
@@ -91,6 +96,79 @@ struct Work<S> {
     plan_is_nominal: bool,
     linearisations: usize,
     last_cost: f64,
+    /// The perturbation of each direction (in its coefficient's units).
+    eps: Vec<f64>,
+    /// Input and state scales (resolved).
+    u_scale: Vec<f64>,
+    x_scale: Vec<f64>,
+    /// The held initial control (nu), resolved by the trim at the first step
+    /// when `trim_pending`.
+    u_init: Vec<f64>,
+    trim: Option<Trim>,
+    trim_pending: bool,
+    /// `u(k-1)` was set by the user (the trim does not override it).
+    prev_given: bool,
+    status: IterationStatus,
+    /// Limits for the merit function (padded with infinities), if any.
+    limits: Option<Limits>,
+    /// Penalty parameter of the merit function (kept across steps).
+    mu: f64,
+    /// `M c` (rows) and `M'M c` (n), for the predicted decrease and the residual.
+    mz: DVector<f64>,
+    mtmz: DVector<f64>,
+}
+
+/// Input, move and output limits expanded to full vectors (infinite: none).
+struct Limits {
+    u_min: Vec<f64>,
+    u_max: Vec<f64>,
+    du_min: Vec<f64>,
+    du_max: Vec<f64>,
+    y_min: Vec<f64>,
+    y_max: Vec<f64>,
+}
+
+impl Limits {
+    fn new(c: &crate::linear::Constraints, nu: usize, ny: usize) -> Self {
+        let pad = |v: &[f64], n: usize, fill: f64| {
+            if v.len() == n {
+                v.to_vec()
+            } else {
+                vec![fill; n]
+            }
+        };
+        let inf = f64::INFINITY;
+        Limits {
+            u_min: pad(&c.u_min, nu, -inf),
+            u_max: pad(&c.u_max, nu, inf),
+            du_min: pad(&c.du_min, nu, -inf),
+            du_max: pad(&c.du_max, nu, inf),
+            y_min: pad(&c.y_min, ny, -inf),
+            y_max: pad(&c.y_max, ny, inf),
+        }
+    }
+
+    /// Total (L1) violation of the limits by the plan `u` (m·nu) after
+    /// `u_prev` and the prediction `y` (l·ny).
+    fn violation(&self, u: &[f64], u_prev: &[f64], y: &[f64]) -> f64 {
+        let over = |x: f64, lo: f64, hi: f64| (lo - x).max(0.0) + (x - hi).max(0.0);
+        let nu = u_prev.len();
+        let ny = self.y_min.len();
+        let mut v = 0.0;
+        for (i, ui) in u.chunks_exact(nu).enumerate() {
+            for j in 0..nu {
+                v += over(ui[j], self.u_min[j], self.u_max[j]);
+                let before = if i == 0 { u_prev[j] } else { u[(i - 1) * nu + j] };
+                v += over(ui[j] - before, self.du_min[j], self.du_max[j]);
+            }
+        }
+        for yi in y.chunks_exact(ny.max(1)) {
+            for j in 0..ny {
+                v += over(yi[j], self.y_min[j], self.y_max[j]);
+            }
+        }
+        v
+    }
 }
 
 impl<M: PredictionModel> NonlinearMpc<M, NoPreview> {
@@ -194,10 +272,31 @@ impl<M: PredictionModel, P: DisturbancePreview> NonlinearMpc<M, P> {
         self.w.linearisations
     }
 
-    /// The cost of the last nominal trajectory the controller evaluated (the
+    /// The cost of the nominal trajectory of the returned plan's last
+    /// linearisation, or of the last accepted plan of a line search (the
     /// squared norm of the least-squares right-hand side at `dU = 0`).
     pub fn nominal_cost(&self) -> f64 {
         self.w.last_cost
+    }
+
+    /// What the linearisation loop of the last control step achieved
+    /// (converged, iteration limit, stalled, failed), with the step norm and
+    /// the first-order residual.
+    pub fn status(&self) -> IterationStatus {
+        self.w.status
+    }
+
+    /// The perturbation of each direction (the columns of
+    /// [`NonlinearMpc::directions`]), resolved from the settings' perturbation,
+    /// its units and the input scales.
+    pub fn perturbations(&self) -> &[f64] {
+        &self.w.eps
+    }
+
+    /// The input scales in use (given or derived, see
+    /// [`NonlinearMpcSettings::input_scale`]).
+    pub fn input_scale(&self) -> &[f64] {
+        &self.w.u_scale
     }
 
     /// The QP stage of the constrained controller (tests check its KKT conditions).
@@ -217,7 +316,9 @@ impl<M: PredictionModel, P: DisturbancePreview> NonlinearMpc<M, P> {
     /// # Errors
     /// [`MpcError::Dimension`] if `u` does not have `nu` entries.
     pub fn set_previous_control(&mut self, u: &[f64]) -> Result<()> {
-        self.w.io.set_previous_control(u)
+        self.w.io.set_previous_control(u)?;
+        self.w.prev_given = true;
+        Ok(())
     }
 
     /// Sets the nominal control history of the next step (m·nu, time-major),
@@ -301,8 +402,50 @@ impl<S> Work<S> {
             Parallelism::Auto => rayon::current_num_threads() > 1 && work >= AUTO_PARALLEL_WORK,
         };
         let rows = form.m.nrows();
+        let u_init = match &settings.initial_control {
+            InitialControl::Hold(u) => {
+                check::len("initial_control (held controls)", u, nu)?;
+                u.clone()
+            }
+            _ => vec![0.0; nu],
+        };
+        let u_scale = resolve_input_scale(&settings, nu)?;
+        let x_scale = if settings.state_scale.is_empty() {
+            vec![1.0; nx]
+        } else {
+            check::len("state_scale", &settings.state_scale, nx)?;
+            settings.state_scale.clone()
+        };
+        let eps = (0..nz)
+            .map(|h| match settings.perturbation_units {
+                PerturbationUnits::Absolute => settings.perturbation,
+                PerturbationUnits::InputScale => {
+                    let s = (0..m * nu)
+                        .filter(|&r| dirs[(r, h)] != 0.0)
+                        .fold(0.0f64, |a, r| a.max(u_scale[r % nu]));
+                    settings.perturbation * if s > 0.0 { s } else { 1.0 }
+                }
+            })
+            .collect();
+        let trim = matches!(settings.initial_control, InitialControl::Trim);
+        let mut io = StepBuffers::new((nx, nu, ny, nv), l, m, settings.applied);
+        if let InitialControl::Hold(_) = settings.initial_control {
+            io.u_prev.copy_from_slice(&u_init);
+        }
         Ok(Work {
-            io: StepBuffers::new((nx, nu, ny, nv), l, m, settings.applied),
+            eps,
+            u_scale,
+            x_scale,
+            u_init,
+            trim: trim.then(|| Trim::new(nx, nu, nv)),
+            trim_pending: trim,
+            prev_given: false,
+            status: IterationStatus::NotRun,
+            limits: settings.constraints.as_ref().map(|c| Limits::new(c, nu, ny)),
+            mu: 0.0,
+            mz: DVector::zeros(rows),
+            mtmz: DVector::zeros(nz),
+            io,
             pulses,
             sq,
             sq_last,
@@ -334,4 +477,25 @@ impl<S> Work<S> {
             settings,
         })
     }
+}
+
+/// The input scales: given, or half the range of finite input limits, else
+/// `max(|u0|, 1)` for a held initial control, else 1.
+fn resolve_input_scale(settings: &NonlinearMpcSettings, nu: usize) -> Result<Vec<f64>> {
+    if !settings.input_scale.is_empty() {
+        check::len("input_scale", &settings.input_scale, nu)?;
+        return Ok(settings.input_scale.clone());
+    }
+    let limit = |v: &[f64], j: usize| v.get(j).copied().filter(|x| x.is_finite());
+    Ok((0..nu)
+        .map(|j| {
+            let c = settings.constraints.as_ref();
+            let range = c.and_then(|c| Some(limit(&c.u_max, j)? - limit(&c.u_min, j)?));
+            match (range, &settings.initial_control) {
+                (Some(r), _) if r > 0.0 => 0.5 * r,
+                (_, InitialControl::Hold(u)) if j < u.len() => u[j].abs().max(1.0),
+                _ => 1.0,
+            }
+        })
+        .collect())
 }

@@ -74,6 +74,8 @@ mod lsq;
 mod model;
 mod predict;
 mod settings;
+mod status;
+mod trim;
 #[cfg(test)]
 mod tests;
 
@@ -83,5 +85,7 @@ pub use model::{
     StateLayout,
 };
 pub use settings::{
-    Iterations, NonlinearMpcSettings, Parallelism, Sensitivity, AUTO_PARALLEL_WORK,
+    InitialControl, Iterations, NonlinearMpcSettings, Parallelism, PerturbationUnits,
+    Sensitivity, AUTO_PARALLEL_WORK,
 };
+pub use status::IterationStatus;

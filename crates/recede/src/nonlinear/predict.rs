@@ -28,10 +28,10 @@ pub(crate) struct Shared<'a, M: PredictionModel, P: DisturbancePreview> {
 
 /// The workspace of one trajectory.
 pub(crate) struct Lane<S> {
-    stepper: S,
-    x: Vec<f64>,
-    u: Vec<f64>,
-    v: Vec<f64>,
+    pub(crate) stepper: S,
+    pub(crate) x: Vec<f64>,
+    pub(crate) u: Vec<f64>,
+    pub(crate) v: Vec<f64>,
     /// The second trajectory of a central difference (l·ny).
     y_minus: Vec<f64>,
     /// The state (l·nx) and the integrator workspace (l) saved at the start
@@ -125,7 +125,11 @@ fn run<M: PredictionModel, P: DisturbancePreview>(
         } else {
             &sh.v_fixed[i * nv..(i + 1) * nv]
         };
-        model.output(t, x, ui, vi, &mut y[i * ny..(i + 1) * ny]);
+        let yi = &mut y[i * ny..(i + 1) * ny];
+        model.output(t, x, ui, vi, yi);
+        if let Some(o) = yi.iter().position(|v| !v.is_finite()) {
+            return Err(non_finite(sh, dir, i, o));
+        }
         if i + 1 < sh.horizon {
             for s in 0..sh.substeps {
                 let ts = t + s as f64 * h;
@@ -134,6 +138,35 @@ fn run<M: PredictionModel, P: DisturbancePreview>(
         }
     }
     Ok(())
+}
+
+/// The error of a trajectory whose output `o` at step `i` is not finite:
+/// names the trajectory (nominal or perturbed, with its perturbation) and
+/// carries the input plan it was propagated with (allocates: error path).
+#[cold]
+fn non_finite<M: PredictionModel, P: DisturbancePreview>(
+    sh: &Shared<'_, M, P>,
+    dir: Option<(&[f64], f64)>,
+    i: usize,
+    o: usize,
+) -> MpcError {
+    let mut plan = sh.ubar.to_vec();
+    let trajectory = match dir {
+        None => "nominal trajectory".to_string(),
+        Some((d, eps)) => {
+            for (p, dk) in plan.iter_mut().zip(d) {
+                *p += eps * dk;
+            }
+            let first = first_changed_sample(d, sh.model.nu(), sh.horizon);
+            format!("perturbed trajectory (eps {eps}, first changed sample {first})")
+        }
+    };
+    MpcError::NonFinitePrediction {
+        trajectory,
+        step: i,
+        output: o,
+        plan,
+    }
 }
 
 /// The first sample whose control `dir` changes (m·nu, time-major), or
@@ -220,13 +253,15 @@ fn trajectory<M: PredictionModel, P: DisturbancePreview>(
 /// columns of `dirs` (m·nu x n), on the rayon pool when `parallel`, every
 /// perturbed trajectory from the beginning. `lanes` has one lane per column.
 /// Does not allocate (the parallel path allocates nothing of its own;
-/// rayon's scheduler may).
+/// rayon's scheduler may). The controller restarts them instead
+/// ([`sensitivities_from`]); this is the reference the tests compare with.
+#[cfg(test)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn sensitivities<M: PredictionModel, P: DisturbancePreview>(
     sh: &Shared<'_, M, P>,
     lanes: &mut [Lane<M::Stepper>],
     dirs: &DMatrix<f64>,
-    eps: f64,
+    eps: &[f64],
     how: Sensitivity,
     ybar: &[f64],
     theta: &mut DMatrix<f64>,
@@ -241,16 +276,14 @@ pub(crate) fn sensitivities<M: PredictionModel, P: DisturbancePreview>(
 /// changes (for unit pulses about half the integration steps), or all from
 /// the beginning (`nominal` none).
 ///
-/// Not yet called with a nominal by the controller: that is a one-line
-/// change in `nonlinear/controller.rs` (pass `Some(&self.nominal)`), held back
-/// while that file is being refactored (issue 18 notes).
+/// `eps` holds the perturbation of each column.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn sensitivities_from<M: PredictionModel, P: DisturbancePreview>(
     sh: &Shared<'_, M, P>,
     nominal: Option<&Lane<M::Stepper>>,
     lanes: &mut [Lane<M::Stepper>],
     dirs: &DMatrix<f64>,
-    eps: f64,
+    eps: &[f64],
     how: Sensitivity,
     ybar: &[f64],
     theta: &mut DMatrix<f64>,
@@ -270,13 +303,13 @@ pub(crate) fn sensitivities_from<M: PredictionModel, P: DisturbancePreview>(
             .enumerate()
             .try_for_each(|(h, (col, lane))| {
                 let dir = &d[h * dlen..(h + 1) * dlen];
-                column(sh, nominal, lane, dir, eps, how, ybar, col)
+                column(sh, nominal, lane, dir, eps[h], how, ybar, col)
             })
     } else {
         let cols = theta.as_mut_slice().chunks_mut(rows);
         for (h, (col, lane)) in cols.zip(lanes.iter_mut()).enumerate() {
             let dir = &d[h * dlen..(h + 1) * dlen];
-            column(sh, nominal, lane, dir, eps, how, ybar, col)?;
+            column(sh, nominal, lane, dir, eps[h], how, ybar, col)?;
         }
         Ok(())
     }
@@ -393,8 +426,9 @@ mod tests {
                         .collect();
                     let mut full = DMatrix::zeros(l * model.ny(), dirs.ncols());
                     let mut fast = full.clone();
+                    let eps = vec![0.01; dirs.ncols()];
                     sensitivities(
-                        &sh, &mut lanes, &dirs, 0.01, how, &ybar, &mut full, parallel,
+                        &sh, &mut lanes, &dirs, &eps, how, &ybar, &mut full, parallel,
                     )
                     .unwrap();
                     sensitivities_from(
@@ -402,7 +436,7 @@ mod tests {
                         Some(&nominal),
                         &mut lanes,
                         &dirs,
-                        0.01,
+                        &eps,
                         how,
                         &ybar,
                         &mut fast,

@@ -43,23 +43,48 @@ pub enum Parallelism {
 pub const AUTO_PARALLEL_WORK: usize = 10_000;
 
 /// More than one linearisation per control step (beyond the thesis): a
-/// Gauss-Newton loop on the nonlinear cost.
+/// globalised Gauss-Newton / SQP loop on the nonlinear cost.
 ///
-/// After a solve, the controller re-linearises about `U = Ubar + dU` and
-/// solves again, until the step is small
-/// (`max|dU| <= step_tolerance · (1 + max|U|)`), `max_iterations`
-/// linearisations were made, or the true cost of the new nominal does not
-/// drop below the previous one (then the step is halved up to three times;
-/// if that fails the previous nominal is kept). The cost is the one the
-/// controller minimises (tracking with wrapped angles, input and move
-/// penalties); output limits enter only through their linearisation.
+/// Each iteration linearises about the present plan `U`, solves the
+/// least-squares problem or QP for the step `dU`, and
+///
+/// - stops as **converged** when the step is small in scaled inputs,
+///   `max_i |dU_i| / s_i <= step_tolerance · (1 + max_i |U_i| / s_i)`
+///   (`s` the input scale), and the first-order residual (the gradient of
+///   the Lagrangian of the subproblem at `dU = 0`, see
+///   [`IterationStatus`](super::IterationStatus)) is at most
+///   `residual_tolerance · (1 + J)`; the plan is `U + dU`;
+/// - otherwise searches along `dU` for a decrease of the exact-penalty merit
+///   function `phi(U) = J(U) + mu · v(U)`, `J` the cost the controller
+///   minimises evaluated on the exact nonlinear prediction (tracking with
+///   wrapped angles, input and move penalties), `v` the total violation of
+///   the input, move and output limits (L1, in their units), `mu` raised as
+///   needed so that `dU` is a descent direction of `phi` (Nocedal and
+///   Wright, 18.36): `alpha = 1, 1/2, ...` (at most `max_backtracks`
+///   halvings) until `phi(U + alpha dU) <= phi(U) + 1e-4 alpha D`, `D` the
+///   predicted decrease of `phi`; the accepted plan becomes the new `U`;
+/// - stops as **stalled** when no step length is accepted (the plan is then
+///   the last accepted one, or the one-linearisation step if none was), at
+///   the **iteration limit** after `max_iterations` linearisations (the plan
+///   is the last accepted one with its exact prediction), or as **failed**
+///   when the QP is not solved.
+///
+/// With `max_iterations = 1` (the default, the thesis's real-time
+/// iteration) the step is applied as it is, without a line search: the
+/// status is then converged only if the step test passes, else the
+/// iteration limit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Iterations {
     /// Largest number of linearisations per control step. Default 1 (the thesis).
     pub max_iterations: usize,
-    /// Relative step size at which the loop stops. Default 1e-6.
+    /// Relative step size (scaled inputs) at which the loop stops. Default 1e-6.
     pub step_tolerance: f64,
+    /// Largest first-order residual, relative to `1 + J`, of a converged
+    /// plan. Default 1e-6.
+    pub residual_tolerance: f64,
+    /// Largest number of step halvings of the line search. Default 30.
+    pub max_backtracks: usize,
 }
 
 impl Default for Iterations {
@@ -67,8 +92,42 @@ impl Default for Iterations {
         Iterations {
             max_iterations: 1,
             step_tolerance: 1e-6,
+            residual_tolerance: 1e-6,
+            max_backtracks: 30,
         }
     }
+}
+
+/// The units of [`NonlinearMpcSettings::perturbation`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PerturbationUnits {
+    /// Relative to each input's scale (the default): the perturbation of a
+    /// pulse on input `j` is `perturbation · s_j`; of a basis column,
+    /// `perturbation` times the largest scale of the inputs it moves.
+    #[default]
+    InputScale,
+    /// In control units (basis coefficients with a basis), whatever the
+    /// input's scale (the thesis: a unit pulse).
+    Absolute,
+}
+
+/// The nominal control history of the first control step (and after
+/// [`Controller::reset`](crate::Controller::reset)).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum InitialControl {
+    /// Zero (the thesis).
+    #[default]
+    Zero,
+    /// These `nu` controls, held over the control horizon (also the
+    /// previous control `u(k-1)` of the move penalty and move limits).
+    Hold(Vec<f64>),
+    /// The trim of the first measured state: the controls `u` that hold
+    /// `x(k)` steady, `min_u ||(x(k + Ts) - x(k)) / s_x||` over one sample
+    /// of the prediction model with `u` held (Gauss-Newton with difference
+    /// Jacobians from zero, or from the midpoint of finite input limits, at
+    /// most 50 iterations; `s_x` the state scale), then as `Hold`.
+    Trim,
 }
 
 /// Settings of [`NonlinearMpc`](super::NonlinearMpc) (plain data).
@@ -91,9 +150,22 @@ pub struct NonlinearMpcSettings {
     pub integrator: IntegratorKind,
     /// Integrator steps per sample (finer predictions). Default 1 (the thesis).
     pub substeps: usize,
-    /// Perturbation size `eps` in control units (basis coefficients with a
-    /// basis). Default 1 (the thesis's unit pulse).
+    /// Perturbation size `eps` of the difference quotients, in the units
+    /// `perturbation_units`. Default 1e-3 (of each input's scale).
     pub perturbation: f64,
+    /// Relative to the input scale (default) or in control units (the
+    /// thesis experiments set this with `perturbation = 1`).
+    pub perturbation_units: PerturbationUnits,
+    /// Input scales `s_u` (nu positive entries), or empty (the default) for
+    /// derived ones: half the range of finite input limits, else
+    /// `max(|u0|, 1)` for a held initial control `u0`, else 1. They set the
+    /// relative perturbation and the step test of the iterations.
+    pub input_scale: Vec<f64>,
+    /// State scales `s_x` (nx positive entries), or empty for 1: they weight
+    /// the equations of the trim solve ([`InitialControl::Trim`]).
+    pub state_scale: Vec<f64>,
+    /// The first nominal control history. Default zero (the thesis).
+    pub initial_control: InitialControl,
     /// Forward (thesis) or central differences. Default forward.
     pub sensitivity: Sensitivity,
     /// Parametrisation of the perturbation `dU = Phi_b c` (7.29-7.32, B.30-B.38);
@@ -121,7 +193,11 @@ impl Default for NonlinearMpcSettings {
             applied: 1,
             integrator: IntegratorKind::Pc4,
             substeps: 1,
-            perturbation: 1.0,
+            perturbation: 1e-3,
+            perturbation_units: PerturbationUnits::InputScale,
+            input_scale: Vec::new(),
+            state_scale: Vec::new(),
+            initial_control: InitialControl::Zero,
             sensitivity: Sensitivity::Forward,
             basis: None,
             constraints: None,
@@ -167,6 +243,28 @@ impl NonlinearMpcSettings {
                 "iterations.step_tolerance",
                 format!("must be finite and >= 0, got {}", it.step_tolerance),
             ));
+        }
+        if !(it.residual_tolerance.is_finite() && it.residual_tolerance >= 0.0) {
+            return Err(MpcError::setting(
+                "iterations.residual_tolerance",
+                format!("must be finite and >= 0, got {}", it.residual_tolerance),
+            ));
+        }
+        for (name, v) in [("input_scale", &self.input_scale), ("state_scale", &self.state_scale)] {
+            if let Some(s) = v.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+                return Err(MpcError::setting(
+                    name,
+                    format!("scales must be positive and finite, got {s}"),
+                ));
+            }
+        }
+        if let InitialControl::Hold(u) = &self.initial_control {
+            if let Some(x) = u.iter().find(|x| !x.is_finite()) {
+                return Err(MpcError::setting(
+                    "initial_control",
+                    format!("held controls must be finite, got {x}"),
+                ));
+            }
         }
         if let Some(b) = &self.basis {
             b.validate()?;

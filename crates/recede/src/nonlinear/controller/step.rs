@@ -4,12 +4,14 @@
 
 use super::{NonlinearMpc, Work};
 use crate::controller::{ControlOutput, Controller, SolveStats};
-use crate::error::Result;
+use crate::error::{MpcError, Result};
 use crate::linear::constraints::QpOutcome;
 use crate::linear::cost::Formulation;
 use crate::mpc_common::shift_hold;
 use crate::nonlinear::model::{DisturbancePreview, PredictionModel};
-use crate::nonlinear::predict::{finite, propagate, sensitivities, Shared};
+use crate::nonlinear::predict::{finite, propagate, sensitivities_from, Shared};
+use crate::nonlinear::status::IterationStatus;
+use crate::nonlinear::trim::TrimProblem;
 use crate::nonlinear::wrap_angle;
 use crate::qp::QpStatus;
 use std::time::Instant;
@@ -42,11 +44,62 @@ impl<S> Work<S> {
         Ok(())
     }
 
+    /// The trim of the measured state as the initial control
+    /// ([`InitialControl::Trim`](crate::nonlinear::InitialControl)).
+    fn trim_now<M: PredictionModel<Stepper = S>, P: DisturbancePreview>(
+        &mut self,
+        model: &M,
+        preview: &P,
+        t: f64,
+    ) -> Result<()> {
+        let Some(mut trim) = self.trim.take() else {
+            self.trim_pending = false;
+            return Ok(());
+        };
+        let nv = self.io.nv;
+        if self.use_fixed_v {
+            trim.v.copy_from_slice(&self.v_fixed[..nv]);
+        } else {
+            preview.disturbance(t, &self.x, &mut trim.v);
+        }
+        // Start from the midpoint of finite input limits, else zero.
+        for (j, u) in self.u_init.iter_mut().enumerate() {
+            *u = match &self.limits {
+                Some(l) if l.u_min[j].is_finite() && l.u_max[j].is_finite() => {
+                    0.5 * (l.u_min[j] + l.u_max[j])
+                }
+                _ => 0.0,
+            };
+        }
+        let v = std::mem::take(&mut trim.v);
+        let p = TrimProblem {
+            t,
+            dt: self.settings.dt,
+            substeps: self.settings.substeps,
+            x0: &self.x,
+            v: &v,
+            x_scale: &self.x_scale,
+            u_scale: &self.u_scale,
+        };
+        let r = trim.solve(model, &mut self.nominal, &p, &mut self.u_init);
+        trim.v = v;
+        self.trim = Some(trim);
+        r?;
+        if !self.prev_given {
+            self.io.u_prev.copy_from_slice(&self.u_init);
+        }
+        self.trim_pending = false;
+        Ok(())
+    }
+
     /// The nominal control history: the previous plan shifted by N, the
-    /// last control held (zero at the start).
+    /// last control held (the initial control at the start).
     fn shift_plan(&mut self) {
         if !self.has_plan {
-            self.ubar.fill(0.0);
+            let nu = self.io.nu;
+            for (i, u) in self.ubar.iter_mut().enumerate() {
+                *u = self.u_init[i % nu];
+            }
             return;
         }
         if self.plan_is_nominal {
@@ -108,11 +161,14 @@ impl<S> Work<S> {
     where
         S: Send,
     {
-        sensitivities(
+        // Perturbed trajectories restart from the nominal's recording at
+        // their first changed sample (bit for bit the full trajectories).
+        sensitivities_from(
             &shared!(self, model, preview, t),
+            Some(&self.nominal),
             &mut self.lanes,
             &self.dirs,
-            self.settings.perturbation,
+            &self.eps,
             self.settings.sensitivity,
             self.ybar.as_slice(),
             &mut self.form.g,
@@ -187,6 +243,158 @@ impl<S> Work<S> {
     }
 }
 
+impl<S> Work<S> {
+    /// The scaled step `max |dU_i| / s_i` and the scaled size of `U + dU`.
+    fn scaled_step(&self) -> (f64, f64) {
+        let nu = self.io.nu;
+        let (mut step, mut size) = (0.0f64, 0.0f64);
+        for (i, (u, d)) in self.ubar.iter().zip(self.du.iter()).enumerate() {
+            let s = self.u_scale[i % nu];
+            step = step.max(d.abs() / s);
+            size = size.max((u + d).abs() / s);
+        }
+        (step, size)
+    }
+
+    /// `M c`, `M'M c`; returns the first-order residual `max |M'M c|`.
+    fn residual(&mut self) -> f64 {
+        self.mz.gemv(1.0, &self.form.m, &self.z, 0.0);
+        self.mtmz.gemv_tr(1.0, &self.form.m, &self.mz, 0.0);
+        self.mtmz.amax()
+    }
+
+    /// The violation of the limits by the nominal plan and its prediction.
+    fn violation(&self) -> f64 {
+        match &self.limits {
+            Some(l) => l.violation(
+                self.ubar.as_slice(),
+                self.io.u_prev.as_slice(),
+                self.ybar.as_slice(),
+            ),
+            None => 0.0,
+        }
+    }
+
+    /// Linearisations from the shifted plan until a stop (see
+    /// [`Iterations`](crate::nonlinear::Iterations)); sets the plan, the
+    /// prediction and the status.
+    fn iterate<M: PredictionModel<Stepper = S>, P: DisturbancePreview>(
+        &mut self,
+        model: &M,
+        preview: &P,
+        t: f64,
+        stats: &mut SolveStats,
+    ) -> Result<()>
+    where
+        S: Send,
+    {
+        let it = self.settings.iterations;
+        let gn = it.max_iterations > 1;
+        let mut cost = self.nominal(model, preview, t)?;
+        let mut n = 0;
+        loop {
+            n += 1;
+            self.linearise(model, preview, t)?;
+            let out = self.solve()?;
+            out.record(stats);
+            let (step_norm, size) = self.scaled_step();
+            let first_order_residual = self.residual();
+            let small = step_norm <= it.step_tolerance * (1.0 + size)
+                && first_order_residual <= it.residual_tolerance * (1.0 + cost);
+            if !out.status.is_solved() {
+                self.finish(false);
+                self.status = IterationStatus::Failed {
+                    iterations: n,
+                    qp: out.status,
+                };
+                break;
+            }
+            if small {
+                self.finish(false);
+                self.status = IterationStatus::Converged {
+                    iterations: n,
+                    step_norm,
+                    first_order_residual,
+                };
+                break;
+            }
+            if !gn {
+                // The real-time iteration (the thesis): the step as it is.
+                self.finish(false);
+                self.status = IterationStatus::IterationLimit {
+                    iterations: n,
+                    step_norm,
+                    first_order_residual,
+                };
+                break;
+            }
+            // Line search on phi = J + mu v along dU.
+            let predicted = (&self.mz - &self.b).norm_squared() - cost;
+            let v0 = self.violation();
+            if v0 > 0.0 && predicted > 0.0 {
+                self.mu = self.mu.max(predicted / (0.9 * v0));
+            }
+            let phi0 = cost + self.mu * v0;
+            let slope = (predicted - self.mu * v0).min(0.0);
+            self.ubar_prev.copy_from(&self.ubar);
+            self.ybar_prev.copy_from(&self.ybar);
+            let mut alpha = 1.0;
+            let mut accepted = false;
+            for _ in 0..=it.max_backtracks {
+                self.ubar.copy_from(&self.ubar_prev);
+                self.ubar.axpy(alpha, &self.du, 1.0);
+                match self.nominal(model, preview, t) {
+                    Ok(c) => {
+                        let phi = c + self.mu * self.violation();
+                        if phi <= phi0 + 1e-4 * alpha * slope && phi < phi0 {
+                            cost = c;
+                            accepted = true;
+                            break;
+                        }
+                    }
+                    // A runaway trial prediction: a shorter step.
+                    Err(MpcError::NonFinitePrediction { .. }) => {}
+                    Err(e) => return Err(e),
+                }
+                alpha *= 0.5;
+            }
+            if !accepted {
+                if n > 1 {
+                    // Keep the last accepted plan and its exact prediction.
+                    self.du.fill(0.0);
+                    self.z.fill(0.0);
+                }
+                // (After the first linearisation: the real-time step.)
+                self.finish(true);
+                self.last_cost = cost;
+                self.status = IterationStatus::Stalled {
+                    iterations: n,
+                    step_norm,
+                    first_order_residual,
+                };
+                break;
+            }
+            if n >= it.max_iterations {
+                // The accepted plan with its exact prediction.
+                self.du.fill(0.0);
+                self.z.fill(0.0);
+                self.finish(false);
+                self.status = IterationStatus::IterationLimit {
+                    iterations: n,
+                    step_norm,
+                    first_order_residual,
+                };
+                break;
+            }
+        }
+        self.linearisations = n;
+        if gn && !self.status.is_converged() && stats.status.is_solved() {
+            stats.status = QpStatus::MaxIterations;
+        }
+        Ok(())
+    }
+}
+
 impl<M, P> Controller for NonlinearMpc<M, P>
 where
     M: PredictionModel + Send,
@@ -222,57 +430,18 @@ where
         let start = Instant::now();
         let (model, preview, w) = (&self.model, &self.preview, &mut self.w);
         w.load(x, reference, disturbance)?;
-        w.shift_plan();
-        let mut cost = w.nominal(model, preview, t)?;
-        let mut stats = SolveStats::default();
-        let it = w.settings.iterations;
-        let mut n = 0;
-        loop {
-            n += 1;
-            w.linearise(model, preview, t)?;
-            let out = w.solve()?;
-            out.record(&mut stats);
-            let step = w.du.amax();
-            let size = w
-                .ubar
-                .iter()
-                .zip(w.du.iter())
-                .fold(0.0f64, |m, (a, b)| m.max((a + b).abs()));
-            if n >= it.max_iterations || step <= it.step_tolerance * (1.0 + size) {
-                w.finish(false);
-                break;
-            }
-            // Gauss-Newton: re-linearise about Ubar + alpha dU if the true
-            // cost drops (alpha = 1, 1/2, 1/4, 1/8).
-            w.ubar_prev.copy_from(&w.ubar);
-            w.ybar_prev.copy_from(&w.ybar);
-            let mut accepted = false;
-            let mut alpha = 1.0;
-            for _ in 0..4 {
-                w.ubar.copy_from(&w.ubar_prev);
-                w.ubar.axpy(alpha, &w.du, 1.0);
-                let c = w.nominal(model, preview, t)?;
-                if c < cost {
-                    cost = c;
-                    accepted = true;
-                    break;
-                }
-                alpha *= 0.5;
-            }
-            if !accepted {
-                if n == 1 {
-                    // The thesis step, from the first linearisation.
-                    w.finish(true);
-                } else {
-                    // Keep the last accepted nominal and its exact prediction.
-                    w.du.fill(0.0);
-                    w.z.fill(0.0);
-                    w.finish(true);
-                }
-                break;
-            }
+        if w.trim_pending {
+            w.trim_now(model, preview, t)?;
         }
-        w.linearisations = n;
+        w.shift_plan();
+        let mut stats = SolveStats::default();
+        if let Err(e) = w.iterate(model, preview, t, &mut stats) {
+            w.status = IterationStatus::Failed {
+                iterations: w.linearisations,
+                qp: QpStatus::NumericalError,
+            };
+            return Err(e);
+        }
         w.has_plan = true;
         finite("control history", w.io.u_full.as_slice())?;
         Ok(w.io.output(stats, start.elapsed().as_secs_f64()))
@@ -280,9 +449,15 @@ where
 
     fn reset(&mut self) {
         let w = &mut self.w;
-        w.io.u_prev.fill(0.0);
         w.io.u_full.fill(0.0);
         w.has_plan = false;
         w.plan_is_nominal = false;
+        w.prev_given = false;
+        w.status = IterationStatus::NotRun;
+        w.trim_pending = w.trim.is_some();
+        match w.settings.initial_control {
+            crate::nonlinear::InitialControl::Hold(_) => w.io.u_prev.copy_from_slice(&w.u_init),
+            _ => w.io.u_prev.fill(0.0),
+        }
     }
 }

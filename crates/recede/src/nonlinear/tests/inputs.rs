@@ -62,7 +62,9 @@ fn disturbance_preview_by_slice_by_time_and_by_state() {
     c.control(2.0, &[0.5], &[1.0], &[]).unwrap();
     let ybar = c.nominal_outputs().to_vec();
     let seen = seen.lock().unwrap();
-    assert_eq!(seen.len(), 10 * 11, "nominal plus one trajectory per pulse");
+    // The nominal (10 calls) and, per pulse h, a trajectory restarted from
+    // the nominal's state at sample h (10 - h calls): 10 + 55.
+    assert_eq!(seen.len(), 10 + 55, "nominal plus restarted perturbed trajectories");
     for (i, &(t, x)) in seen[..10].iter().enumerate() {
         assert!(
             (t - (2.0 + 0.1 * i as f64)).abs() < 1e-12 && x == ybar[i],
@@ -206,8 +208,27 @@ fn a_diverging_prediction_is_an_error_not_a_panic() {
     )
     .unwrap();
     let err = c.control(0.0, &[5.0], &[0.0], &[]).unwrap_err();
-    assert!(matches!(err, MpcError::NonFinite { .. }), "{err}");
-    assert!(err.to_string().contains("nominal trajectory"), "{err}");
+    // x(t) = 5 / (1 - 5 t) blows up at t = 0.2: the RK4 step of 0.5 from
+    // x = 5 gives a finite value (the stages overshoot), so the first
+    // non-finite output is at some later step; whichever, the error names
+    // the trajectory, the step and the output, and carries the plan.
+    match &err {
+        MpcError::NonFinitePrediction {
+            trajectory,
+            step,
+            output,
+            plan,
+        } => {
+            assert_eq!(trajectory, "nominal trajectory");
+            assert!(*step >= 1 && *step < 30, "step {step}");
+            assert_eq!(*output, 0);
+            assert_eq!(plan, &vec![0.0; 30], "the zero initial plan");
+        }
+        _ => panic!("wrong error {err}"),
+    }
+    let text = err.to_string();
+    assert!(text.contains("nominal trajectory") && text.contains("step"), "{text}");
+    assert!(c.status() == IterationStatus::Failed { iterations: 0, qp: crate::qp::QpStatus::NumericalError });
 }
 
 #[test]

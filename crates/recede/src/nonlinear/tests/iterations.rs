@@ -69,6 +69,26 @@ fn gauss_newton_iterations_reach_a_stationary_point_of_the_nonlinear_cost() {
         .to_vec();
     let n = cg.linearisations();
     assert!(n > 1 && n < 30, "stopped after {n} linearisations");
+    // The status says so, with the numbers of the stop.
+    match cg.status() {
+        IterationStatus::Converged {
+            iterations,
+            step_norm,
+            first_order_residual,
+        } => {
+            assert_eq!(iterations, n);
+            assert!(step_norm <= 1e-9 * (1.0 + max_abs(&plan)), "{step_norm}");
+            assert!(first_order_residual <= 1e-6 * (1.0 + j_gn), "{first_order_residual}");
+        }
+        s => panic!("not converged: {s:?}"),
+    }
+    // The one-linearisation controller does not claim convergence.
+    match c1.status() {
+        IterationStatus::IterationLimit { iterations: 1, step_norm, .. } => {
+            assert!(step_norm > 1e-3, "{step_norm}")
+        }
+        s => panic!("{s:?}"),
+    }
     let j_gn = true_cost(&one, &x0, &plan);
     let j1 = true_cost(&one, &x0, &plan1);
     assert!(j_gn < j1, "Gauss-Newton {j_gn} should beat one step {j1}");
@@ -135,4 +155,97 @@ fn parallel_and_sequential_lanes_give_identical_results() {
     // Each column is computed by the same code on one thread: bit-identical.
     assert_eq!(us, up);
     assert_eq!(ts, tp);
+}
+
+#[test]
+fn gauss_newton_at_the_iteration_limit_says_so_and_keeps_an_accepted_plan() {
+    // Two linearisations are not enough from x0 = 2.5 (the converged loop
+    // above needs more): the status is the limit, the QP status is not
+    // `Solved`, and the plan is the line search's accepted plan with its
+    // exact prediction (no linearised extrapolation), so its cost is below
+    // the shifted plan's.
+    let x0 = [2.5, 0.0];
+    let s = NonlinearMpcSettings {
+        iterations: Iterations {
+            max_iterations: 2,
+            step_tolerance: 1e-12,
+            ..Iterations::default()
+        },
+        perturbation: 1e-4,
+        sensitivity: Sensitivity::Central,
+        ..swing_settings()
+    };
+    let mut c = NonlinearMpc::new(Swing, s.clone()).unwrap();
+    let out = c.control(0.0, &x0, &[0.0, 0.0], &[]).unwrap();
+    assert_eq!(out.stats.status, crate::qp::QpStatus::MaxIterations);
+    let (plan, pred) = (out.plan.to_vec(), out.predicted.to_vec());
+    assert!(
+        matches!(c.status(), IterationStatus::IterationLimit { iterations: 2, .. }),
+        "{:?}",
+        c.status()
+    );
+    // The prediction of the plan is the model's own (bit for bit: the same
+    // propagation).
+    let mut check = NonlinearMpc::new(Swing, s).unwrap();
+    check.set_plan(&plan).unwrap();
+    check.control(0.0, &x0, &[0.0, 0.0], &[]).unwrap();
+    assert_eq!(check.nominal_outputs(), &pred[..]);
+    let one = swing_settings();
+    assert!(true_cost(&one, &x0, &plan) < true_cost(&one, &x0, &vec![0.0; 15]));
+}
+
+#[test]
+fn perturbations_are_relative_to_the_input_scale_by_default() {
+    // Input limits [-2, 6]: scale 4, default perturbation 1e-3 of it; a
+    // given scale wins; absolute units ignore the scale.
+    let lim = Constraints {
+        u_min: vec![-2.0],
+        u_max: vec![6.0],
+        ..Default::default()
+    };
+    let base = NonlinearMpcSettings {
+        constraints: Some(lim),
+        ..swing_settings()
+    };
+    let c = NonlinearMpc::new(Swing, base.clone()).unwrap();
+    assert_eq!(c.input_scale(), &[4.0]);
+    assert!(c.perturbations().iter().all(|&e| e == 1e-3 * 4.0));
+    let given = NonlinearMpcSettings {
+        input_scale: vec![0.5],
+        ..base.clone()
+    };
+    let c = NonlinearMpc::new(Swing, given).unwrap();
+    assert!(c.perturbations().iter().all(|&e| e == 1e-3 * 0.5));
+    let abs = NonlinearMpcSettings {
+        perturbation: 1.0,
+        perturbation_units: PerturbationUnits::Absolute,
+        ..base
+    };
+    let c = NonlinearMpc::new(Swing, abs).unwrap();
+    assert!(c.perturbations().iter().all(|&e| e == 1.0));
+    // A held initial control sets the scale without limits, and the first
+    // nominal plan and u(k-1).
+    let held = NonlinearMpcSettings {
+        initial_control: InitialControl::Hold(vec![-3.0]),
+        ..swing_settings()
+    };
+    let mut c = NonlinearMpc::new(Swing, held).unwrap();
+    assert_eq!(c.input_scale(), &[3.0]);
+    c.control(0.0, &[0.0, 0.0], &[0.0, 0.0], &[]).unwrap();
+    // From rest, the nominal trajectory under u = -3 swings negative.
+    let y = c.nominal_outputs();
+    assert!(y[0] == 0.0 && y[2 * 5] < -0.1, "{y:?}");
+    // Wrong lengths and bad scales are setting errors naming the field.
+    let bad = NonlinearMpcSettings {
+        input_scale: vec![1.0, 2.0],
+        ..swing_settings()
+    };
+    let e = NonlinearMpc::new(Swing, bad).err().unwrap();
+    assert!(e.to_string().contains("input_scale"), "{e}");
+    let bad = NonlinearMpcSettings {
+        state_scale: vec![0.0, 1.0],
+        ..swing_settings()
+    };
+    let e = NonlinearMpc::new(Swing, bad).err().unwrap();
+    assert!(e.to_string().contains("state_scale"), "{e}");
 }
