@@ -60,7 +60,11 @@ fn settings(max_iterations: usize) -> NonlinearMpcSettings {
 }
 
 fn mpc(max_iterations: usize) -> NonlinearMpc<Cstr> {
-    NonlinearMpc::new(Cstr::new(CstrParams::default()).unwrap(), settings(max_iterations)).unwrap()
+    NonlinearMpc::new(
+        Cstr::new(CstrParams::default()).unwrap(),
+        settings(max_iterations),
+    )
+    .unwrap()
 }
 
 /// The cost the controller minimises at `plan` from `x0` with `u(k-1) = up`.
@@ -84,7 +88,10 @@ fn first_step_converged_plan_costs_the_reference_optimum() {
     let IterationStatus::Converged { iterations, .. } = status else {
         panic!("not converged: {status:?}");
     };
-    println!("first step: {status:?}, cost {}", cost_of(&LOW, 300.0, &plan));
+    println!(
+        "first step: {status:?}, cost {}",
+        cost_of(&LOW, 300.0, &plan)
+    );
     assert!(out.stats.status.is_solved());
     // The plan respects the limits (the QP's, to its tolerance 1e-9).
     let mut prev = 300.0;
@@ -119,9 +126,16 @@ fn trim_of_the_low_steady_state_is_300_k() {
     // Regulating at LOW: the trimmed nominal is already the optimum, so the
     // step is zero to the difference-quotient noise and the plan is 300 K.
     let out = c.control(0.0, &LOW, &LOW, &[]).unwrap();
-    assert!(out.plan.iter().all(|&u| (u - 300.0).abs() < 1e-6), "{:?}", out.plan);
+    assert!(
+        out.plan.iter().all(|&u| (u - 300.0).abs() < 1e-6),
+        "{:?}",
+        out.plan
+    );
     // The nominal stayed at LOW: the prediction of an equilibrium.
-    assert!(c.nominal_outputs().chunks(2).all(|y| (y[1] - LOW[1]).abs() < 1e-8));
+    assert!(c
+        .nominal_outputs()
+        .chunks(2)
+        .all(|y| (y[1] - LOW[1]).abs() < 1e-8));
 }
 
 #[test]
@@ -139,13 +153,23 @@ fn closed_loop_peak_is_within_5_k_of_the_reference_controller() {
         // The plant: RK4 at Ts/200 (error ~ (|lambda| h)^4 ~ 1e-12 K per
         // sample against LSODA at rtol 1e-11 in the script).
         for s in 0..200 {
-            rk.step(&plant, k as f64 * 0.05 + s as f64 * 2.5e-4, 2.5e-4, &mut x, &[u], &[])
-                .unwrap();
+            rk.step(
+                &plant,
+                k as f64 * 0.05 + s as f64 * 2.5e-4,
+                2.5e-4,
+                &mut x,
+                &[u],
+                &[],
+            )
+            .unwrap();
         }
         peak = peak.max(x[1]);
     }
     println!("closed loop: peak {peak} K (reference {REF_PEAK}), final {x:?}, linearisations {iterations:?}");
-    assert!(peak < REF_PEAK + 5.0, "peak {peak} K vs reference {REF_PEAK} K");
+    assert!(
+        peak < REF_PEAK + 5.0,
+        "peak {peak} K vs reference {REF_PEAK} K"
+    );
     // And it gets there: within 1 K of the middle steady state at the end.
     assert!((x[1] - MID[1]).abs() < 1.0, "final {x:?}");
 }

@@ -158,7 +158,11 @@ impl Limits {
         for (i, ui) in u.chunks_exact(nu).enumerate() {
             for j in 0..nu {
                 v += over(ui[j], self.u_min[j], self.u_max[j]);
-                let before = if i == 0 { u_prev[j] } else { u[(i - 1) * nu + j] };
+                let before = if i == 0 {
+                    u_prev[j]
+                } else {
+                    u[(i - 1) * nu + j]
+                };
                 v += over(ui[j] - before, self.du_min[j], self.du_max[j]);
             }
         }
@@ -441,7 +445,10 @@ impl<S> Work<S> {
             trim_pending: trim,
             prev_given: false,
             status: IterationStatus::NotRun,
-            limits: settings.constraints.as_ref().map(|c| Limits::new(c, nu, ny)),
+            limits: settings
+                .constraints
+                .as_ref()
+                .map(|c| Limits::new(c, nu, ny)),
             mu: 0.0,
             mz: DVector::zeros(rows),
             mtmz: DVector::zeros(nz),

@@ -4,7 +4,8 @@
 //! Each control step, from the present state `x(k)`:
 //!
 //! 1. the **nominal** control history `Ubar` is the previous plan shifted by
-//!    the N applied controls (last value held; zero at the start); the model
+//!    the N applied controls (last value held; at the start the
+//!    [`InitialControl`]: zero, held controls, or the trim); the model
 //!    is propagated with the chosen integrator to the nominal outputs
 //!    `Ybar = [y(k); ...; y(k+l-1)]` (7.18-7.22; the control is held after
 //!    step m-1);
@@ -19,7 +20,15 @@
 //!    `Ymin - Ybar <= Theta c <= Ymax - Ybar`, `Umin - Ubar <= Phi_b c <= Umax - Ubar`
 //!    (plus move limits, and soft output limits as in linear MPC);
 //! 4. `U = Ubar + dU`; the first N controls are applied. Optionally the
-//!    loop 1-3 is repeated about `U` (Gauss-Newton, [`Iterations`]).
+//!    loop 1-3 is repeated about `U` with a line search on an exact-penalty
+//!    merit function (globalised Gauss-Newton / SQP, [`Iterations`]);
+//!    [`NonlinearMpc::status`] says whether it converged ([`IterationStatus`]).
+//!
+//! Perturbations are relative to each input's scale by default
+//! ([`PerturbationUnits`]); a prediction that becomes NaN or infinite is a
+//! [`MpcError::NonFinitePrediction`](crate::MpcError::NonFinitePrediction)
+//! naming the trajectory, the step, the output and the input plan (inside a
+//! line search, a rejected step length).
 //!
 //! The cost and the QP are those of [`crate::linear::cost::Formulation`]
 //! with the decision variable `c`, `G = Theta`, `Gu = Phi_b` and `Ubar` in
@@ -75,9 +84,9 @@ mod model;
 mod predict;
 mod settings;
 mod status;
-mod trim;
 #[cfg(test)]
 mod tests;
+mod trim;
 
 pub use controller::{wrap_angle, NonlinearMpc};
 pub use model::{
@@ -85,7 +94,7 @@ pub use model::{
     StateLayout,
 };
 pub use settings::{
-    InitialControl, Iterations, NonlinearMpcSettings, Parallelism, PerturbationUnits,
-    Sensitivity, AUTO_PARALLEL_WORK,
+    InitialControl, Iterations, NonlinearMpcSettings, Parallelism, PerturbationUnits, Sensitivity,
+    AUTO_PARALLEL_WORK,
 };
 pub use status::IterationStatus;

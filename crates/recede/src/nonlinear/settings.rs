@@ -250,7 +250,10 @@ impl NonlinearMpcSettings {
                 format!("must be finite and >= 0, got {}", it.residual_tolerance),
             ));
         }
-        for (name, v) in [("input_scale", &self.input_scale), ("state_scale", &self.state_scale)] {
+        for (name, v) in [
+            ("input_scale", &self.input_scale),
+            ("state_scale", &self.state_scale),
+        ] {
             if let Some(s) = v.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
                 return Err(MpcError::setting(
                     name,

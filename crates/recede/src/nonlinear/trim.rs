@@ -60,7 +60,14 @@ impl Trim {
         lane.x.copy_from_slice(p.x0);
         let h = p.dt / p.substeps as f64;
         for s in 0..p.substeps {
-            model.advance(&mut lane.stepper, p.t + s as f64 * h, h, &mut lane.x, u, p.v)?;
+            model.advance(
+                &mut lane.stepper,
+                p.t + s as f64 * h,
+                h,
+                &mut lane.x,
+                u,
+                p.v,
+            )?;
         }
         let mut n = 0.0;
         for i in 0..r.len() {

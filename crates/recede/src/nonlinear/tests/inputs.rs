@@ -64,7 +64,11 @@ fn disturbance_preview_by_slice_by_time_and_by_state() {
     let seen = seen.lock().unwrap();
     // The nominal (10 calls) and, per pulse h, a trajectory restarted from
     // the nominal's state at sample h (10 - h calls): 10 + 55.
-    assert_eq!(seen.len(), 10 + 55, "nominal plus restarted perturbed trajectories");
+    assert_eq!(
+        seen.len(),
+        10 + 55,
+        "nominal plus restarted perturbed trajectories"
+    );
     for (i, &(t, x)) in seen[..10].iter().enumerate() {
         assert!(
             (t - (2.0 + 0.1 * i as f64)).abs() < 1e-12 && x == ybar[i],
@@ -227,8 +231,17 @@ fn a_diverging_prediction_is_an_error_not_a_panic() {
         _ => panic!("wrong error {err}"),
     }
     let text = err.to_string();
-    assert!(text.contains("nominal trajectory") && text.contains("step"), "{text}");
-    assert!(c.status() == IterationStatus::Failed { iterations: 0, qp: crate::qp::QpStatus::NumericalError });
+    assert!(
+        text.contains("nominal trajectory") && text.contains("step"),
+        "{text}"
+    );
+    assert!(
+        c.status()
+            == IterationStatus::Failed {
+                iterations: 0,
+                qp: crate::qp::QpStatus::NumericalError
+            }
+    );
 }
 
 #[test]

@@ -78,13 +78,20 @@ fn gauss_newton_iterations_reach_a_stationary_point_of_the_nonlinear_cost() {
         } => {
             assert_eq!(iterations, n);
             assert!(step_norm <= 1e-9 * (1.0 + max_abs(&plan)), "{step_norm}");
-            assert!(first_order_residual <= 1e-6 * (1.0 + j_gn), "{first_order_residual}");
+            assert!(
+                first_order_residual <= 1e-6 * (1.0 + j_gn),
+                "{first_order_residual}"
+            );
         }
         s => panic!("not converged: {s:?}"),
     }
     // The one-linearisation controller does not claim convergence.
     match c1.status() {
-        IterationStatus::IterationLimit { iterations: 1, step_norm, .. } => {
+        IterationStatus::IterationLimit {
+            iterations: 1,
+            step_norm,
+            ..
+        } => {
             assert!(step_norm > 1e-3, "{step_norm}")
         }
         s => panic!("{s:?}"),
@@ -180,7 +187,10 @@ fn gauss_newton_at_the_iteration_limit_says_so_and_keeps_an_accepted_plan() {
     assert_eq!(out.stats.status, crate::qp::QpStatus::MaxIterations);
     let (plan, pred) = (out.plan.to_vec(), out.predicted.to_vec());
     assert!(
-        matches!(c.status(), IterationStatus::IterationLimit { iterations: 2, .. }),
+        matches!(
+            c.status(),
+            IterationStatus::IterationLimit { iterations: 2, .. }
+        ),
         "{:?}",
         c.status()
     );
