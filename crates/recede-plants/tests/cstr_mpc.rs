@@ -22,7 +22,7 @@ const MID: [f64; 2] = [0.4999182859586561, 350.0055286902127];
 /// 2.6e-8, and from the constant plan 300 K to 1.5e-10 relative).
 const REF_COST: f64 = 3767.6043306990396;
 /// The closed-loop peak temperature under the SLSQP controller (K).
-const REF_PEAK: f64 = REF_PEAK_VALUE;
+const REF_PEAK: f64 = 350.9387266320153;
 /// Closed-loop samples of the script.
 const NCL: usize = 60;
 

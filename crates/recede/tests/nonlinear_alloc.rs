@@ -72,6 +72,7 @@ fn control_steps_do_not_allocate() {
             iterations: Iterations {
                 max_iterations: 4,
                 step_tolerance: 0.0,
+                ..Iterations::default()
             },
             substeps: 3,
             ..base

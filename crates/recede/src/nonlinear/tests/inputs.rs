@@ -158,6 +158,7 @@ fn settings_and_inputs_are_checked() {
             iterations: Iterations {
                 max_iterations: 0,
                 step_tolerance: 0.0,
+                ..Iterations::default()
             },
             ..swing_settings()
         },

@@ -49,6 +49,7 @@ fn gauss_newton_iterations_reach_a_stationary_point_of_the_nonlinear_cost() {
         iterations: Iterations {
             max_iterations: 30,
             step_tolerance: 1e-9,
+            ..Iterations::default()
         },
         // Accurate sensitivities, so that the fixed point is the true one.
         perturbation: 1e-4,
@@ -69,6 +70,8 @@ fn gauss_newton_iterations_reach_a_stationary_point_of_the_nonlinear_cost() {
         .to_vec();
     let n = cg.linearisations();
     assert!(n > 1 && n < 30, "stopped after {n} linearisations");
+    let j_gn = true_cost(&one, &x0, &plan);
+    let j1 = true_cost(&one, &x0, &plan1);
     // The status says so, with the numbers of the stop.
     match cg.status() {
         IterationStatus::Converged {
@@ -96,8 +99,6 @@ fn gauss_newton_iterations_reach_a_stationary_point_of_the_nonlinear_cost() {
         }
         s => panic!("{s:?}"),
     }
-    let j_gn = true_cost(&one, &x0, &plan);
-    let j1 = true_cost(&one, &x0, &plan1);
     assert!(j_gn < j1, "Gauss-Newton {j_gn} should beat one step {j1}");
     // Stationarity: the central-difference gradient (step 1e-5, error
     // ~1e-10·J''') is tiny against the gradient scale J/|U| of the cost.
