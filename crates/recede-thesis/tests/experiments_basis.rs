@@ -62,9 +62,23 @@ fn basis_timing_compares_against_pulses() {
     let n = list(&e.values, "n");
     assert_eq!(n[0], 40.0);
     let first = list(&e.values, "first_step_cost_ratio");
-    let closed = list(&e.values, "closed_loop_cost_ratio");
+    let closed = e.values["closed_loop_cost_ratio"].as_array().unwrap();
     // Ratios are relative to the pulse run itself.
-    assert_eq!((first[0], closed[0]), (1.0, 1.0));
+    assert_eq!((first[0], closed[0].as_f64()), (1.0, Some(1.0)));
+    // A run that falls has no finite closed-loop cost (null = infinite) and
+    // is marked failed; one that stays upright has a finite ratio.
+    let upright = e.values["upright"].as_array().unwrap();
+    let status = e.values["closed_loop_status"].as_array().unwrap();
+    assert_eq!((upright.len(), status.len()), (n.len(), n.len()));
+    for i in 0..n.len() {
+        if upright[i].as_bool().unwrap() {
+            assert!(closed[i].as_f64().is_some_and(f64::is_finite), "n = {}", n[i]);
+            assert_eq!(status[i], "upright");
+        } else {
+            assert!(closed[i].is_null(), "n = {}: {:?}", n[i], closed[i]);
+            assert_eq!(status[i], "failed: fell");
+        }
+    }
     // Nested polynomial spaces: the first-step optimum can only grow as n
     // shrinks, while the hard QP is feasible (no relaxation), 1e-9 round-off.
     let relax = list(&e.values, "max_relaxation_ft");

@@ -4,13 +4,13 @@
 
 use super::common::*;
 use crate::error::Result;
-use crate::report::{nums, Check, Experiment, Table, Tolerance};
+use crate::report::{num, nums, Check, Experiment, Table, Tolerance};
 use recede::basis::{BasisKind, BasisSpec};
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, SoftPenalty, Weights};
 use recede::Controller;
 use recede_sim::plot::{Figure, Panel};
 use recede_sim::sim::SimResult;
-use serde_json::{json, Map};
+use serde_json::{json, Map, Value};
 
 /// Basis sizes of Table 4.3 (40 = plain pulses at l = m = 40).
 const SIZES: [usize; 6] = [40, 30, 20, 15, 10, 5];
@@ -104,6 +104,22 @@ fn timed_run(n: usize, short: bool, theta0: f64, duration: f64) -> Result<TimedR
     })
 }
 
+/// Whether the pendulum stays upright: |theta| below 0.5 rad for good after the first 2 s.
+fn ends_upright(r: &TimedRun) -> bool {
+    let theta = SimResult::column(&r.result.x, 2);
+    peak(&theta[20.min(theta.len())..]) < 0.5
+}
+
+/// The closed-loop cost over the pulse controller's `j0`; infinite for a
+/// run that falls (its regulation cost over [0, inf) diverges).
+fn closed_loop_ratio(r: &TimedRun, j0: f64) -> f64 {
+    if ends_upright(r) {
+        run_cost(&r.result) / j0
+    } else {
+        f64::INFINITY
+    }
+}
+
 fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
@@ -131,7 +147,13 @@ pub fn table_4_3_basis() -> Result<Experiment> {
     let col = |f: &dyn Fn(&TimedRun) -> f64| -> Vec<f64> { runs.iter().map(f).collect() };
     let mean_t = col(&|r| mean(&r.step_time));
     let max_t = col(&|r| r.step_time.iter().copied().fold(0.0, f64::max));
-    let cost_ratio = col(&|r| run_cost(&r.result) / j0);
+    // The closed-loop cost is that of regulation to the upright equilibrium:
+    // a run that does not end upright never completes it, so its cost over
+    // [0, inf) diverges. Its ratio is infinite (null in results.json, "fell"
+    // in the table), not the 10 s partial sum, which can be below the pulse
+    // controller's (0.59 at n = 10, whose pendulum swings over to 330 deg).
+    let cost_ratio = col(&|r| closed_loop_ratio(r, j0));
+    let cost_ratio_10s = col(&|r| run_cost(&r.result) / j0);
     let first_ratio = col(&|r| r.first_cost / plain.first_cost);
     let peak_x = col(&|r| peak(&SimResult::column(&r.result.x, 0)));
     let iters = col(&|r| r.iterations);
@@ -148,6 +170,17 @@ pub fn table_4_3_basis() -> Result<Experiment> {
         nums(&mean_t.iter().map(|t| mean_t[0] / t).collect::<Vec<_>>()),
     );
     values.insert("closed_loop_cost_ratio".into(), nums(&cost_ratio));
+    values.insert(
+        "closed_loop_status".into(),
+        json!(runs
+            .iter()
+            .map(|r| if ends_upright(r) { "upright" } else { "failed: fell" })
+            .collect::<Vec<_>>()),
+    );
+    values.insert(
+        "partial_cost_10s_ratio".into(),
+        nums(&cost_ratio_10s),
+    );
     values.insert("first_step_cost_ratio".into(), nums(&first_ratio));
     values.insert("mean_qp_iterations".into(), nums(&iters));
     values.insert("peak_abs_x_ft".into(), nums(&peak_x));
@@ -160,7 +193,7 @@ pub fn table_4_3_basis() -> Result<Experiment> {
     let short_first = short_col(&|r| r.first_cost / plain.first_cost);
     let short_upright: Vec<bool> = shorts
         .iter()
-        .map(|r| peak(&SimResult::column(&r.result.x, 2)[20.min(r.result.x.len())..]) < 0.5)
+        .map(ends_upright)
         .collect();
     values.insert("short_horizon_m".into(), json!(&SIZES[1..]));
     values.insert("short_horizon_mean_solve_s".into(), nums(&short_mean));
@@ -233,7 +266,8 @@ pub fn table_4_3_basis() -> Result<Experiment> {
     .panel(x_panel)
     .panel(u_panel);
     let row = |label: String, r: &TimedRun| -> Vec<String> {
-        let up = peak(&SimResult::column(&r.result.x, 2)[20.min(r.result.x.len())..]) < 0.5;
+        let up = ends_upright(r);
+        let ratio = closed_loop_ratio(r, j0);
         vec![
             label,
             format!("{:.3}", mean(&r.step_time) * 1e3),
@@ -243,7 +277,11 @@ pub fn table_4_3_basis() -> Result<Experiment> {
             ),
             format!("{:.1}", r.iterations),
             format!("{:.4}", r.first_cost / plain.first_cost),
-            format!("{:.4}", run_cost(&r.result) / j0),
+            if ratio.is_finite() {
+                format!("{ratio:.4}")
+            } else {
+                "\u{221e} (fell)".into()
+            },
             format!("{:.2}", peak(&SimResult::column(&r.result.x, 0))),
             format!("{}", r.result.failures),
             if up { "yes".into() } else { "no (fell)".into() },
@@ -336,10 +374,23 @@ pub fn table_4_3_basis() -> Result<Experiment> {
                          shape the hard stop at the cart limit, and the constrained optimum in that \
                          small space gives up the angle. The built-in and the Clarabel backend give \
                          the same trajectory there (checked at n = 10 and 8 during development), so \
-                         this is the basis, not the solver. The closed-loop cost ratio of such a run \
-                         is not a measure of quality; the first-step ratio is the cost increase the \
-                         thesis means.",
-                        fell.join(", ")
+                         this is the basis, not the solver. Its closed-loop cost ratio is infinite \
+                         (null in results.json, closed_loop_status 'failed: fell'): the closed-loop \
+                         cost measures regulation to the upright equilibrium, which a fallen run never \
+                         reaches, so its cost over [0, inf) diverges. The 10 s partial sum \
+                         (partial_cost_10s_ratio, {}) is not a measure of quality: a pendulum that \
+                         swings over and spends the run away from the cart limit can sum to less than \
+                         the upright pulse run. The first-step ratio is the cost increase the thesis \
+                         means.",
+                        fell.join(", "),
+                        SIZES
+                            .iter()
+                            .zip(&cost_ratio_10s)
+                            .zip(&upright)
+                            .filter(|(_, &u)| !u)
+                            .map(|((n, c), _)| format!("{c:.2} at n = {n}"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
                     )
                 }
             },
@@ -404,10 +455,24 @@ pub fn table_4_3_basis() -> Result<Experiment> {
                     "qualitative: trend only; the cost ratio grows as n/m falls (thesis Tables 4.1, 4.2)",
                 )
                 .labels(SIZES.iter().map(|n| format!("n = {n}"))),
-                Check::beyond(
+                Check::derived(
                     "closed-loop cost ratio",
-                    "/closed_loop_cost_ratio",
-                    "the thesis gives no closed-loop cost with a basis",
+                    Value::Array(
+                        cost_ratio
+                            .iter()
+                            .map(|&c| {
+                                if c.is_finite() {
+                                    num(c)
+                                } else {
+                                    Value::from("\u{221e}: failed, fell")
+                                }
+                            })
+                            .collect(),
+                    ),
+                    Value::Null,
+                    Tolerance::Beyond,
+                    "the thesis gives no closed-loop cost with a basis; a run that falls is infinite \
+                     (null in closed_loop_cost_ratio), its regulation cost over [0, inf) diverges",
                 )
                 .labels(SIZES.iter().map(|n| format!("n = {n}"))),
             ]

@@ -130,13 +130,7 @@ fn flight_experiment(
     let radius = spectral_radius(settings)?;
     e = e.value("closed_loop_radius", num(radius));
     if run == Run::Q2 {
-        e = e.note(format!(
-            "The unconstrained law of this controller has closed-loop spectral radius \
-             {radius:.5} on the reconstructed linear model: a yaw mode that decays over tens \
-             of seconds (the 0.25 s prediction does not see the yaw rate the roll builds up; \
-             Q(psidot) = 0 as in (6.1)). The large yaw steps therefore overshoot and ring, and \
-             the yaw RMS is dominated by that; the thesis printed no RMS for Q2."
-        ));
+        e = q2_evidence(e, &f, settings, radius)?;
     }
     e = flight_checks(e, thesis, settings.roll_limit_deg);
     let fig = flight_figure(id, title, &f, settings.roll_limit_deg);
@@ -146,6 +140,118 @@ fn flight_experiment(
          of the thesis's hand-given steps; the controller previews them over its horizon. \
          Compute times are this machine's, measured inside the controller (not the 500 MHz PC).",
     ))
+}
+
+/// Scale of the yaw steps of the small-step sensitivity run of Q2 (1/20:
+/// 4.5 .. 18 deg changes, inside the linear range of the rig).
+pub const Q2_SMALL_SCALE: f64 = 0.05;
+
+/// Largest overshoot (deg, in units of the unscaled reference) of the yaw
+/// past the -180 deg level after the -360 deg change at 34 s, and the
+/// largest |yaw error| over [90, 100] s (the ringing at the end).
+fn q2_yaw_swing(r: &SimResult, scale: f64) -> (f64, f64) {
+    let (mut over, mut late) = (0.0f64, 0.0f64);
+    for (k, &t) in r.t.iter().enumerate() {
+        let (y, rf) = (r.y[k][2] * DEG / scale, r.reference[k][2] * DEG / scale);
+        if (34.0..60.0).contains(&t) {
+            over = over.max(-180.0 - y);
+        }
+        if t >= 90.0 {
+            late = late.max((y - rf).abs());
+        }
+    }
+    (over, late)
+}
+
+/// The evidence on the Q2 yaw swing: the slowest closed-loop mode of the
+/// unconstrained law on the linear model, and the same run with every yaw
+/// step scaled by [`Q2_SMALL_SCALE`] (linear range: no saturated input, roll
+/// far below its limit). A swing of the same relative size in both is the
+/// linear law's; one that shrinks with the step is the large-step saturation.
+fn q2_evidence(
+    e: Experiment,
+    f: &Flight,
+    settings: &Ch6Settings,
+    radius: f64,
+) -> Result<Experiment> {
+    let mpc = ch6_mpc(settings)?;
+    let k = mpc.state_feedback();
+    let poles = recede::analysis::closed_loop_poles(mpc.model(), &k)?;
+    let dt = settings.dt;
+    // The slowest pole, as a continuous-time s = ln(z) / Ts.
+    let slow = poles
+        .iter()
+        .copied()
+        .fold(None::<nalgebra::Complex<f64>>, |m, z| match m {
+            Some(b) if b.norm() >= z.norm() => Some(b),
+            _ => Some(z),
+        });
+    let (tau, zeta, period) = match slow {
+        Some(z) if z.norm() > 0.0 => {
+            let sc = z.ln() / dt;
+            let wn = sc.norm();
+            let period = if sc.im.abs() > 1e-9 {
+                std::f64::consts::TAU / sc.im.abs()
+            } else {
+                f64::INFINITY
+            };
+            (-1.0 / sc.re, -sc.re / wn, period)
+        }
+        _ => (f64::NAN, f64::NAN, f64::NAN),
+    };
+    let mut small_mpc = ch6_mpc(settings)?;
+    let mut plant = HelicopterPlant::at_rest();
+    let reference = move |t: f64, r: &mut [f64]| {
+        Run::Q2.reference(t, r);
+        r[2] *= Q2_SMALL_SCALE;
+    };
+    let small = metrics(simulate(&mut plant, &mut small_mpc, &reference, RUN_S)?);
+    let (over, late) = q2_yaw_swing(&f.result, 1.0);
+    let (over_s, late_s) = q2_yaw_swing(&small.result, Q2_SMALL_SCALE);
+    let small_yaw_rms = small.rms_deg[1] / Q2_SMALL_SCALE;
+    let below = match settings.roll_limit_deg {
+        Some(lim) if small.max_roll_deg < lim => ", below the roll limit",
+        _ => "",
+    };
+    // Same relative swing in the linear range (at least half): the linear law.
+    let verdict = if over_s >= 0.5 * over {
+        "So the swing is the linear law's: the lightly damped yaw mode of the reconstructed \
+         model under the thesis weights, present at any step size."
+    } else {
+        "So the swing is mostly a large-step effect: with saturated thrusts (and the roll \
+         limit) the yaw rate builds up beyond what the short prediction brakes in time; in \
+         the linear range the same law swings much less, the slow mode remaining."
+    };
+    Ok(e.value("slowest_mode_time_constant_s", num(tau))
+        .value("slowest_mode_damping_ratio", num(zeta))
+        .value("yaw_overshoot_past_minus_180_deg", num(over))
+        .value("yaw_error_max_90_100s_deg", num(late))
+        .value("small_steps_scale", num(Q2_SMALL_SCALE))
+        .value("small_steps_yaw_rms_scaled_deg", num(small_yaw_rms))
+        .value("small_steps_yaw_overshoot_scaled_deg", num(over_s))
+        .value("small_steps_yaw_error_max_90_100s_scaled_deg", num(late_s))
+        .value("small_steps_max_abs_roll_deg", num(small.max_roll_deg))
+        .note(format!(
+            "The yaw swing (issue 16): not a wrap-around or reference defect. The travel encoder \
+             is not wrapped (a continuous angle, as on the rig) and the reference steps from +180 \
+             to -180 deg at 34 s, the -360 deg yaw change the thesis describes; our yaw \
+             overshoots -180 deg by {over:.0} deg and is still {late:.0} deg off at 90-100 s. \
+             The slowest closed-loop mode of the unconstrained law on the reconstructed linear \
+             model has time constant {tau:.1} s, damping ratio {zeta:.3}, period {period:.1} s \
+             (spectral radius {radius:.5}; Q(psidot) = {}, and the {:.3} s prediction \
+             does not see the yaw rate the roll builds up). The same controller on the same run \
+             with every yaw step scaled by {Q2_SMALL_SCALE} (the linear range: largest |roll| \
+             {:.1} deg against {:.1} deg{below}) overshoots by \
+             {over_s:.0} deg and ends {late_s:.0} deg off, in full-run units, yaw RMS \
+             {small_yaw_rms:.1} deg against {:.1} deg. {verdict} The thesis weights are the \
+             experiment, so they are kept; Figs 6-15..6-17 add Q(psidot) = {BASIS_Q_PSIDOT}. \
+             The thesis printed no RMS for Q2.",
+            settings.q[3],
+            settings.horizon as f64 * settings.dt,
+            small.max_roll_deg,
+            f.max_roll_deg,
+            f.rms_deg[1]
+        )))
 }
 
 /// Why the thesis's helicopter RMS errors are not comparable with ours.
