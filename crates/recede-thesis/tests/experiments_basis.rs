@@ -72,7 +72,11 @@ fn basis_timing_compares_against_pulses() {
     assert_eq!((upright.len(), status.len()), (n.len(), n.len()));
     for i in 0..n.len() {
         if upright[i].as_bool().unwrap() {
-            assert!(closed[i].as_f64().is_some_and(f64::is_finite), "n = {}", n[i]);
+            assert!(
+                closed[i].as_f64().is_some_and(f64::is_finite),
+                "n = {}",
+                n[i]
+            );
             assert_eq!(status[i], "upright");
         } else {
             assert!(closed[i].is_null(), "n = {}: {:?}", n[i], closed[i]);

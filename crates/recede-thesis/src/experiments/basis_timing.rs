@@ -174,13 +174,14 @@ pub fn table_4_3_basis() -> Result<Experiment> {
         "closed_loop_status".into(),
         json!(runs
             .iter()
-            .map(|r| if ends_upright(r) { "upright" } else { "failed: fell" })
+            .map(|r| if ends_upright(r) {
+                "upright"
+            } else {
+                "failed: fell"
+            })
             .collect::<Vec<_>>()),
     );
-    values.insert(
-        "partial_cost_10s_ratio".into(),
-        nums(&cost_ratio_10s),
-    );
+    values.insert("partial_cost_10s_ratio".into(), nums(&cost_ratio_10s));
     values.insert("first_step_cost_ratio".into(), nums(&first_ratio));
     values.insert("mean_qp_iterations".into(), nums(&iters));
     values.insert("peak_abs_x_ft".into(), nums(&peak_x));
@@ -191,10 +192,7 @@ pub fn table_4_3_basis() -> Result<Experiment> {
     let short_col = |f: &dyn Fn(&TimedRun) -> f64| -> Vec<f64> { shorts.iter().map(f).collect() };
     let short_mean = short_col(&|r| mean(&r.step_time));
     let short_first = short_col(&|r| r.first_cost / plain.first_cost);
-    let short_upright: Vec<bool> = shorts
-        .iter()
-        .map(ends_upright)
-        .collect();
+    let short_upright: Vec<bool> = shorts.iter().map(ends_upright).collect();
     values.insert("short_horizon_m".into(), json!(&SIZES[1..]));
     values.insert("short_horizon_mean_solve_s".into(), nums(&short_mean));
     values.insert(

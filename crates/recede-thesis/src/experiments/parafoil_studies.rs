@@ -538,7 +538,11 @@ fn fly_variant(
     lidar: bool,
 ) -> Result<Vec<Vec<f64>>> {
     use rayon::prelude::*;
-    let cases: Vec<_> = study.cases.iter().filter(|c| c.lidar.enabled == lidar).collect();
+    let cases: Vec<_> = study
+        .cases
+        .iter()
+        .filter(|c| c.lidar.enabled == lidar)
+        .collect();
     let flown: Vec<(f64, usize, f64)> = cases
         .par_iter()
         .map(|c| -> Result<(f64, usize, f64)> {
@@ -661,7 +665,9 @@ fn look_ahead_sensitivity(
     // LIDAR: falling) and how many of them exceed two standard errors.
     let judge = |m: &[Vec<f64>], lidar: bool| -> (bool, usize) {
         let steps = [paired(&m[0], &m[1]), paired(&m[1], &m[2])];
-        let signs = steps.iter().all(|s| if lidar { s.0 < 0.0 } else { s.0 > 0.0 });
+        let signs = steps
+            .iter()
+            .all(|s| if lidar { s.0 < 0.0 } else { s.0 > 0.0 });
         let resolved = steps.iter().filter(|s| s.0.abs() > 2.0 * s.1).count();
         (signs, resolved)
     };
@@ -713,7 +719,10 @@ fn look_ahead_sensitivity(
                 format!("{name} | {}", if lidar { "LIDAR" } else { "no LIDAR" }),
                 nums(&means),
             );
-            let mut row = vec![name.to_string(), if lidar { "yes" } else { "no" }.to_string()];
+            let mut row = vec![
+                name.to_string(),
+                if lidar { "yes" } else { "no" }.to_string(),
+            ];
             row.extend(fmt_means(&m));
             row.push(trend(&m));
             rows.push(row);
@@ -721,7 +730,10 @@ fn look_ahead_sensitivity(
     }
     e = e.value("look_ahead_sensitivity_scaled", Value::Object(sens));
     let mut thesis_row = |lidar: bool, v: [f64; 3]| {
-        let mut row = vec!["thesis Table 9.1".to_string(), if lidar { "yes" } else { "no" }.to_string()];
+        let mut row = vec![
+            "thesis Table 9.1".to_string(),
+            if lidar { "yes" } else { "no" }.to_string(),
+        ];
         row.extend(v.iter().map(|x| format!("{x:.1}")));
         row.push(format!("{:+.0}, {:+.0}", v[1] - v[0], v[2] - v[1]));
         rows.push(row);
