@@ -118,10 +118,12 @@ impl Factor {
             }
             Err(e) => e,
         };
-        // A (numerically) zero diagonal entry is a direction without
-        // curvature, not round-off of a formed product: no shift for that.
+        // A zero or negative diagonal entry is a direction without curvature
+        // (or a negative one), not round-off of a formed product: no shift for
+        // that. (A tiny positive one is legitimate: the late inputs of a
+        // condensed unstable plant have |M_j|^2 ~ 1e-16 max_k |M_k|^2.)
         let dmin = (0..n).map(|i| h[i * n + i]).fold(f64::INFINITY, f64::min);
-        if !dmax.is_finite() || dmin <= 1e-14 * dmax {
+        if !dmax.is_finite() || dmin <= 0.0 {
             return Err(first);
         }
         for rel in SHIFTS {
