@@ -858,12 +858,12 @@ impl PyLinearMpc {
     }
 
     /// The gain K of U* = K E (3.62), m·nu x l·ny.
-    fn gain<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        matrix_out(py, &self.mpc.read().gain())
+    fn gain<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        Ok(matrix_out(py, &self.mpc.read().gain().map_err(err)?))
     }
     /// K0, the first nu rows of the gain (3.63).
-    fn k0<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        matrix_out(py, &self.mpc.read().k0())
+    fn k0<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        Ok(matrix_out(py, &self.mpc.read().k0().map_err(err)?))
     }
     /// The equivalent state feedback K with u = -K x for a zero reference (3.64).
     fn state_feedback<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
@@ -946,6 +946,7 @@ impl PyNonlinearMpc {
         s.iterations = Iterations {
             max_iterations: kw.max_iterations.unwrap_or(s.iterations.max_iterations),
             step_tolerance: kw.step_tolerance.unwrap_or(s.iterations.step_tolerance),
+            ..s.iterations
         };
         s.basis = kw.basis.clone();
         s.constraints = kw.constraints.as_ref().map(|c| c.build(&[], &[]));

@@ -39,7 +39,7 @@ pub fn qp(
     // shifted replay runs every backend again.
     let runs = (backends.len() as u64 + 1) * if shift.is_some() { 2 } else { 1 };
     let solves = recede_sim::scenario::limits::product(&[repeat as u64, seq.len() as u64, runs]);
-    if solves.is_none_or(|s| s > u128::from(max_solves)) {
+    if solves.map_or(true, |s| s > u128::from(max_solves)) {
         bail!(
             "--repeat {repeat} over {} QPs on {runs} replay(s) is {} solves, more than --max-solves {max_solves} (raise it if you mean it)",
             seq.len(),

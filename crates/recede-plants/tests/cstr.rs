@@ -1,3 +1,4 @@
+#![allow(clippy::excessive_precision)] // scipy's printout, kept digit for digit
 //! The Seborg CSTR: steady states against scipy's fsolve on the full
 //! two-state balance (script: tests/reference/cstr_steady_states.py), the
 //! analytic Jacobian against differences, parameter checks.
@@ -5,9 +6,12 @@
 use recede::Dynamics;
 use recede_plants::cstr::{Cstr, CstrParams};
 
+/// (CA, T, stable) of one steady state.
+type SteadyState = (f64, f64, bool);
+
 /// (Tc, [(CA, T, stable)]) printed by cstr_steady_states.py (fsolve with the
 /// analytic Jacobian, xtol 1e-13, residuals <= 4e-13).
-const FSOLVE: &[(f64, &[(f64, f64, bool)])] = &[
+const FSOLVE: &[(f64, &[SteadyState])] = &[
     (
         300.0,
         &[

@@ -1,3 +1,4 @@
+#![allow(clippy::unwrap_used)] // helpers outside #[test] fns unwrap too
 //! Nonlinear MPC of the Seborg CSTR (issue 18) against an independent
 //! optimiser: from the stable low steady state to the unstable middle one
 //! with the coolant temperature in [250, 350] K, at most 5 K per step,
@@ -12,7 +13,7 @@ use recede::nonlinear::{
     InitialControl, IterationStatus, Iterations, NonlinearMpc, NonlinearMpcSettings, Parallelism,
     Sensitivity,
 };
-use recede::{Controller, Dynamics};
+use recede::Controller;
 use recede_plants::cstr::{Cstr, CstrParams};
 
 /// The low and middle steady states at Tc = 300 K (fsolve, in the script).
@@ -84,6 +85,7 @@ fn first_step_converged_plan_costs_the_reference_optimum() {
     assert!(c.perturbations().iter().all(|&e| (e - 5e-3).abs() < 1e-15));
     let out = c.control(0.0, &LOW, &MID, &[]).unwrap();
     let plan = out.plan.to_vec();
+    let solved = out.stats.status.is_solved();
     let status = c.status();
     let IterationStatus::Converged { iterations, .. } = status else {
         panic!("not converged: {status:?}");
@@ -92,7 +94,7 @@ fn first_step_converged_plan_costs_the_reference_optimum() {
         "first step: {status:?}, cost {}",
         cost_of(&LOW, 300.0, &plan)
     );
-    assert!(out.stats.status.is_solved());
+    assert!(solved);
     // The plan respects the limits (the QP's, to its tolerance 1e-9).
     let mut prev = 300.0;
     for &u in &plan {

@@ -1,3 +1,4 @@
+#![allow(clippy::unwrap_used)] // helpers outside #[test] fns unwrap too
 //! Regression of the nonlinear MPC swing-up's controls (thesis 7.4): the
 //! first closed-loop controls of the pendulum swing-up (l = m = 20,
 //! Ts = 0.1, PC4, unit pulses) and of variants that exercise the other
@@ -90,7 +91,7 @@ fn variants() -> Vec<(&'static str, NonlinearMpcSettings)> {
 /// integrated by RK4 with 20 steps per sample (as the thesis simulator).
 fn run(settings: NonlinearMpcSettings) -> Vec<f64> {
     let pendulum = Pendulum::new(Default::default()).unwrap();
-    let mut mpc = NonlinearMpc::new(SecondOrderForm::interleaved(pendulum.clone()), settings)
+    let mut mpc = NonlinearMpc::new(SecondOrderForm::interleaved(pendulum), settings)
         .expect("swing-up controller");
     let mut x = vec![0.0, 0.0, PI, 0.0];
     let mut rk4 = Rk4::new(pendulum.nx());

@@ -125,8 +125,12 @@ impl QpSequence {
         })
     }
 
-    /// Checks the format tag, every length, finiteness and that `H` is square
+    /// Checks the format tag, every length, finiteness, magnitudes and that `H` is square
     /// and symmetric; `reason`s name the QP and the field.
+    ///
+    /// Entries of `H`, `A` and `f` beyond [`MAX_ENTRY`] in magnitude are
+    /// rejected: products of two of them overflow to infinity inside any
+    /// solver, and a probe found such QPs reported as solved.
     ///
     /// # Errors
     /// A message saying what is wrong.
@@ -164,11 +168,13 @@ impl QpSequence {
                 self.a.cols
             ));
         }
-        if let Some(i) = self.h.data.iter().position(|v| !v.is_finite()) {
-            return Err(format!("H.data[{i}] is not finite"));
-        }
-        if let Some(i) = self.a.data.iter().position(|v| !v.is_finite()) {
-            return Err(format!("A.data[{i}] is not finite"));
+        for (what, data) in [("H", &self.h.data), ("A", &self.a.data)] {
+            if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+                return Err(format!("{what}.data[{i}] is not finite"));
+            }
+            if let Some(i) = data.iter().position(|v| v.abs() > MAX_ENTRY) {
+                return Err(too_large(&format!("{what}.data[{i}]"), data[i]));
+            }
         }
         for i in 0..n {
             for j in 0..i {
@@ -201,6 +207,9 @@ impl QpSequence {
             }
             if let Some(i) = q.f.iter().position(|v| !v.is_finite()) {
                 return Err(format!("qps[{k}].f[{i}] is not finite"));
+            }
+            if let Some(i) = q.f.iter().position(|v| v.abs() > MAX_ENTRY) {
+                return Err(too_large(&format!("qps[{k}].f[{i}]"), q.f[i]));
             }
             for (what, lo, hi) in [("A", &q.a_lower, &q.a_upper), ("x", &q.lb, &q.ub)] {
                 for (i, (l, u)) in lo.iter().zip(hi.iter()).enumerate() {
@@ -304,6 +313,16 @@ impl QpRecorder {
     pub fn finish(self) -> Option<QpSequence> {
         self.seq
     }
+}
+
+/// Largest magnitude of an entry of `H`, `A` or `f` in a QP file: the square
+/// of 1e150 is still finite in double precision (about 1e300 < 1.8e308).
+pub const MAX_ENTRY: f64 = 1e150;
+
+fn too_large(what: &str, v: f64) -> String {
+    format!(
+        "{what} = {v:e} is beyond {MAX_ENTRY:e} in magnitude: products of such entries overflow"
+    )
 }
 
 #[cfg(test)]

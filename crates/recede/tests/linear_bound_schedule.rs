@@ -1,3 +1,5 @@
+// Index loops mirror the rows of the QP written out by hand in this test.
+#![allow(clippy::needless_range_loop)]
 //! Limits that change over the horizon (`BoundSchedule`) and the reference
 //! preview setting of `LinearMpc`.
 //!

@@ -124,8 +124,8 @@ fn compare(case: &Case) -> f64 {
             case.name,
             o.stats
         );
-        for i in 0..nu {
-            let d = (u_dense[i] - o.u[i]).abs() / (1.0 + u_dense[i].abs());
+        for (ud, uo) in u_dense.iter().zip(o.u.iter()).take(nu) {
+            let d = (ud - uo).abs() / (1.0 + ud.abs());
             worst = worst.max(d);
         }
         assert!(

@@ -667,13 +667,15 @@ pub fn build(spec: &EstimatorSpec, doc: &Doc<'_>, cx: Context<'_>) -> Result<Est
         .linear(&x_op, &u_op, analytic)
         .map_err(|e| doc.error("controller.operating_point", e.to_string()))?;
     let lin = match lin.dt {
-        Some(dt) if (dt - ls.dt).abs() > 1e-9 * dt => return Err(doc.error(
-            "controller.dt",
-            format!(
+        Some(dt) if (dt - ls.dt).abs() > 1e-9 * dt => {
+            return Err(doc.error(
+                "controller.dt",
+                format!(
                 "the model is discrete with dt = {dt} s; the controller's dt must equal it, got {}",
                 ls.dt
             ),
-        )),
+            ))
+        }
         Some(_) => lin,
         None => discretize(&lin, ls.dt, ls.discretization)
             .map_err(|e| doc.error("controller.dt", e.to_string()))?,
@@ -789,12 +791,14 @@ pub fn build(spec: &EstimatorSpec, doc: &Doc<'_>, cx: Context<'_>) -> Result<Est
             nd,
             false,
         )?,
-        (None, _) => return Err(doc.error(
-            "estimator",
-            format!(
+        (None, _) => {
+            return Err(doc.error(
+                "estimator",
+                format!(
                 "missing: disturbance_noise (Qd, {nd} variances of the disturbances' increments)"
             ),
-        )),
+            ))
+        }
     };
     let noise = Noise::new(qn.clone(), rn.clone());
     // Initial estimate: the plant's initial state (a file states it).

@@ -13,7 +13,8 @@ use serde::{Deserialize, Serialize};
 pub struct Limits {
     /// Most controller samples in a run (`duration / controller.dt`). Default 1e6.
     pub max_steps: u64,
-    /// Most plant integration steps in a run (samples times substeps). Default 1e8.
+    /// Most plant integration steps in a run (samples times substeps). Default
+    /// 1e7 (about 10 s of a small plant; raise it for longer runs).
     pub max_plant_steps: u64,
     /// Largest prediction horizon (steps). Default 5000.
     pub max_horizon: u64,
@@ -33,7 +34,7 @@ impl Default for Limits {
     fn default() -> Self {
         Limits {
             max_steps: 1_000_000,
-            max_plant_steps: 100_000_000,
+            max_plant_steps: 10_000_000,
             max_horizon: 5_000,
             max_memory_mib: 512,
             max_prediction_steps: 100_000_000,

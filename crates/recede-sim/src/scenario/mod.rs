@@ -414,7 +414,12 @@ impl Scenario {
                 ),
             ));
         }
-        if self.bounds.is_some() && self.estimator.as_ref().is_some_and(|e| e.kind != EstimatorKind::None) {
+        if self.bounds.is_some()
+            && self
+                .estimator
+                .as_ref()
+                .is_some_and(|e| e.kind != EstimatorKind::None)
+        {
             return Err(doc.error(
                 "bounds",
                 "a [bounds] schedule is not supported together with an [estimator] yet: \

@@ -120,13 +120,13 @@ impl Integrator for Dopri45 {
         let end = t + dt;
         let mut tc = t;
         model.rhs(tc, x, u, v, &mut self.k[0]);
-        if !(self.h > 0.0) {
+        if self.h.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
             // Hairer's first guess: 1% of |x|/|f| in the scaled norm.
             let (mut d0, mut d1) = (0.0, 0.0);
-            for i in 0..nx {
-                let sc = self.scale(x[i], x[i]);
-                d0 += (x[i] / sc).powi(2);
-                d1 += (self.k[0][i] / sc).powi(2);
+            for (&xi, &ki) in x.iter().zip(self.k[0].iter()) {
+                let sc = self.scale(xi, xi);
+                d0 += (xi / sc).powi(2);
+                d1 += (ki / sc).powi(2);
             }
             let (d0, d1) = (
                 (d0 / nx.max(1) as f64).sqrt(),
@@ -170,9 +170,14 @@ impl Integrator for Dopri45 {
                 model.rhs(tc + C[s] * step, &self.tmp, u, v, &mut rest[0]);
             }
             let mut err = 0.0;
-            for i in 0..nx {
-                let e: f64 = (0..7).map(|s| E[s] * self.k[s][i]).sum::<f64>() * step;
-                err += (e / self.scale(x[i], self.tmp[i])).powi(2);
+            for (i, (&xi, &ti)) in x.iter().zip(self.tmp.iter()).enumerate() {
+                let e: f64 = E
+                    .iter()
+                    .zip(self.k.iter())
+                    .map(|(e, k)| e * k[i])
+                    .sum::<f64>()
+                    * step;
+                err += (e / self.scale(xi, ti)).powi(2);
             }
             let err = (err / nx.max(1) as f64).sqrt();
             if !err.is_finite() {

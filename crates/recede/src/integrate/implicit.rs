@@ -150,8 +150,13 @@ impl Stages {
     ) {
         let nx = self.nx;
         for i in 0..self.tab.stages {
-            for r in 0..nx {
-                self.y[r] = x[r] + self.z[i * nx + r];
+            for ((y, &xr), &z) in self
+                .y
+                .iter_mut()
+                .zip(x.iter())
+                .zip(&self.z[i * nx..(i + 1) * nx])
+            {
+                *y = xr + z;
             }
             model.rhs(
                 t + self.tab.c[i] * dt,
@@ -178,8 +183,13 @@ impl Stages {
         let sqrt_eps = f64::EPSILON.sqrt();
         for i in 0..self.tab.stages {
             let ti = t + self.tab.c[i] * dt;
-            for r in 0..nx {
-                self.y[r] = x[r] + self.z[i * nx + r];
+            for ((y, &xr), &z) in self
+                .y
+                .iter_mut()
+                .zip(x.iter())
+                .zip(&self.z[i * nx..(i + 1) * nx])
+            {
+                *y = xr + z;
             }
             for j in 0..nx {
                 let yj = self.y[j];
@@ -190,8 +200,12 @@ impl Stages {
                 model.rhs(ti, &self.y, u, v, &mut self.fy);
                 self.y[j] = yj;
                 let col = &mut self.jac[i * nx * nx + j * nx..i * nx * nx + (j + 1) * nx];
-                for r in 0..nx {
-                    col[r] = (self.fy[r] - self.f[i * nx + r]) / h;
+                for ((c, &fy), &f) in col
+                    .iter_mut()
+                    .zip(self.fy.iter())
+                    .zip(&self.f[i * nx..(i + 1) * nx])
+                {
+                    *c = (fy - f) / h;
                 }
             }
         }
@@ -247,11 +261,11 @@ impl Stages {
             let mut converged = true;
             let mut norm = 0.0f64;
             for i in 0..s {
-                for r in 0..nx {
+                for (r, &xr) in x.iter().enumerate() {
                     let d = self.rhs[i * nx + r];
                     self.z[i * nx + r] -= d;
                     norm = norm.max(d.abs());
-                    if d.abs() > self.newton.tolerance * (1.0 + x[r].abs()) {
+                    if d.abs() > self.newton.tolerance * (1.0 + xr.abs()) {
                         converged = false;
                     }
                 }
@@ -262,8 +276,8 @@ impl Stages {
             last = norm;
             if converged {
                 self.last_iterations = it;
-                for r in 0..nx {
-                    x[r] += self.z[(s - 1) * nx + r];
+                for (xr, &z) in x.iter_mut().zip(&self.z[(s - 1) * nx..s * nx]) {
+                    *xr += z;
                 }
                 return Ok(());
             }

@@ -167,8 +167,8 @@ impl Limits {
             }
         }
         for yi in y.chunks_exact(ny.max(1)) {
-            for j in 0..ny {
-                v += over(yi[j], self.y_min[j], self.y_max[j]);
+            for ((&y, &lo), &hi) in yi.iter().zip(&self.y_min).zip(&self.y_max) {
+                v += over(y, lo, hi);
             }
         }
         v

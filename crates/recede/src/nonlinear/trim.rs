@@ -70,9 +70,9 @@ impl Trim {
             )?;
         }
         let mut n = 0.0;
-        for i in 0..r.len() {
-            r[i] = (lane.x[i] - p.x0[i]) / (p.dt * p.x_scale[i]);
-            n += r[i] * r[i];
+        for (i, ri) in r.iter_mut().enumerate() {
+            *ri = (lane.x[i] - p.x0[i]) / (p.dt * p.x_scale[i]);
+            n += *ri * *ri;
         }
         Ok(if n.is_finite() { n } else { f64::INFINITY })
     }
@@ -130,8 +130,8 @@ impl Trim {
             let mut alpha = 1.0;
             let mut accepted = false;
             for _ in 0..30 {
-                for j in 0..nu {
-                    self.ut[j] = u[j] + alpha * self.du[j];
+                for ((ut, &uj), &dj) in self.ut.iter_mut().zip(u.iter()).zip(&self.du) {
+                    *ut = uj + alpha * dj;
                 }
                 let f1 = Self::residual(model, lane, p, &self.ut, &mut self.r1)?;
                 if f1 < f0 {

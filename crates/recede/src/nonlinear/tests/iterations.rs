@@ -202,7 +202,7 @@ fn gauss_newton_at_the_iteration_limit_says_so_and_keeps_an_accepted_plan() {
     check.control(0.0, &x0, &[0.0, 0.0], &[]).unwrap();
     assert_eq!(check.nominal_outputs(), &pred[..]);
     let one = swing_settings();
-    assert!(true_cost(&one, &x0, &plan) < true_cost(&one, &x0, &vec![0.0; 15]));
+    assert!(true_cost(&one, &x0, &plan) < true_cost(&one, &x0, &[0.0; 15]));
 }
 
 #[test]
