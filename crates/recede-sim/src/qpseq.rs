@@ -375,6 +375,20 @@ mod tests {
     }
 
     #[test]
+    fn entries_whose_products_overflow_are_rejected() {
+        // The hostile probe's false "Solved": A entries of 1e308.
+        let mut s = tiny();
+        s.h.data[0] = 1e300;
+        assert!(s.check().unwrap_err().contains("H.data[0] = 1e300"));
+        let mut s = tiny();
+        s.qps[0].f[1] = -1e308;
+        assert!(s.check().unwrap_err().contains("qps[0].f[1]"));
+        let mut s = tiny();
+        s.h.data[0] = MAX_ENTRY;
+        assert_eq!(s.check(), Ok(()));
+    }
+
+    #[test]
     fn bad_files_say_what_is_wrong() {
         let mut s = tiny();
         s.qps[0].f.push(1.0);

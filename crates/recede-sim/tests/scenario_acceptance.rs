@@ -213,7 +213,7 @@ fn hostile_sizes_are_typed_errors_before_anything_is_allocated() {
     );
     // The limit can be raised explicitly.
     let raised = format!(
-        "{}\n[limits]\nmax_steps = 20000000\n",
+        "{}\n[limits]\nmax_steps = 20000000\nmax_plant_steps = 200000000\n",
         set("duration = 5.0", "duration = 1e5")
     );
     let sc = Scenario::parse(&raised, Path::new("raised.toml")).unwrap();

@@ -294,9 +294,12 @@ fn plain_long_horizon_is_solved_through_the_least_squares_factor() {
     .unwrap();
     let h = mpc.formulation().unwrap().h.clone();
     let p = recede::qp::QpProblem::unconstrained(h.clone(), nalgebra::DVector::zeros(h.nrows()));
+    // Its Cholesky fails: the dense solver sets up from it only with a
+    // diagonal shift (the regularised set-up of issue 14), or not at all.
+    let from_h = DenseSolver::new(&p, DenseSettings::default());
     assert!(
-        DenseSolver::new(&p, DenseSettings::default()).is_err(),
-        "Cholesky of the formed H should fail here; if it no longer does, this test proves nothing"
+        from_h.as_ref().map_or(true, |s| s.hessian_shift() > 0.0),
+        "the formed H factorised without a shift; if so, this test proves nothing"
     );
     let (xs, stats) = run_on_model(&mut mpc, [0.0, 0.0, 30.0 / DEG, 0.0], 60);
     assert!(stats.iter().all(|s| s.status.is_solved()), "{stats:?}");

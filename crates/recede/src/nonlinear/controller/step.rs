@@ -329,7 +329,14 @@ impl<S> Work<S> {
                 break;
             }
             // Line search on phi = J + mu v along dU.
-            let predicted = (&self.mz - &self.b).norm_squared() - cost;
+            // |M dz - b|^2 without a temporary vector (the step allocates nothing).
+            let predicted = self
+                .mz
+                .iter()
+                .zip(self.b.iter())
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                - cost;
             let v0 = self.violation();
             if v0 > 0.0 && predicted > 0.0 {
                 self.mu = self.mu.max(predicted / (0.9 * v0));

@@ -78,12 +78,15 @@ fn constrained_pendulum_at_l_80_is_solved_through_the_least_squares_factor() {
         let u = out.u[0];
         if !checked_cholesky {
             // The formed H of this step is not positive definite in floating
-            // point: a Cholesky factorisation (the path this replaced) fails.
+            // point: its Cholesky factorisation (the path this replaced)
+            // fails, and the dense solver can set up from it only with a
+            // diagonal shift (the regularised set-up of issue 14).
             let h = mpc.formulation().h.clone();
             let p = QpProblem::unconstrained(h.clone(), DVector::zeros(h.nrows()));
+            let from_h = DenseSolver::new(&p, DenseSettings::default());
             assert!(
-                DenseSolver::new(&p, DenseSettings::default()).is_err(),
-                "Cholesky of the formed H should fail here; if it no longer does, this test proves nothing"
+                from_h.as_ref().map_or(true, |s| s.hessian_shift() > 0.0),
+                "the formed H factorised without a shift; if so, this test proves nothing"
             );
             cond_m = crate::linalg::condition_number(&mpc.formulation().m);
             assert!(cond_m > 1e7, "cond(M) = {cond_m:e}");

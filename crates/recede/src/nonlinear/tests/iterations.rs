@@ -197,7 +197,16 @@ fn gauss_newton_at_the_iteration_limit_says_so_and_keeps_an_accepted_plan() {
     );
     // The prediction of the plan is the model's own (bit for bit: the same
     // propagation).
-    let mut check = NonlinearMpc::new(Swing, s).unwrap();
+    // One linearisation only: the last linearisation is then the one about
+    // the given plan.
+    let once = NonlinearMpcSettings {
+        iterations: Iterations {
+            max_iterations: 1,
+            ..s.iterations
+        },
+        ..s
+    };
+    let mut check = NonlinearMpc::new(Swing, once).unwrap();
     check.set_plan(&plan).unwrap();
     check.control(0.0, &x0, &[0.0, 0.0], &[]).unwrap();
     assert_eq!(check.nominal_outputs(), &pred[..]);
