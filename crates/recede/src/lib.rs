@@ -35,6 +35,7 @@ pub mod model;
 mod mpc_common;
 pub mod nonlinear;
 pub mod qp;
+pub mod weights;
 
 pub use controller::{ControlOutput, Controller, SolveStats};
 pub use error::{MpcError, Result};

@@ -16,7 +16,7 @@
 use crate::check;
 use crate::controller::{ControlOutput, SolveStats};
 use crate::error::{MpcError, Result};
-use crate::linear::cost::Weights;
+use crate::weights::Weights;
 use nalgebra::{DMatrix, DVector};
 
 /// Checks `1 <= m <= l` (prediction horizon `l`, control horizon `m`).

@@ -48,25 +48,7 @@ pub struct Constraints {
     pub per_step: PerStepChannels,
 }
 
-/// Penalty of a softened output limit: `l1 · s + 1/2 quadratic · s^2` per
-/// slack `s >= 0` (in output units).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SoftPenalty {
-    /// Exact (L1) weight; larger than the hard multipliers keeps feasible
-    /// solutions unchanged. Default 1e5.
-    pub l1: f64,
-    /// Quadratic weight (> 0 for the built-in solver). Default 1e3.
-    pub quadratic: f64,
-}
-
-impl Default for SoftPenalty {
-    fn default() -> Self {
-        SoftPenalty {
-            l1: 1e5,
-            quadratic: 1e3,
-        }
-    }
-}
+pub use crate::weights::SoftPenalty;
 
 impl Constraints {
     /// Symmetric input limits `|u_j| <= limit_j`.

@@ -1,0 +1,397 @@
+//! Primal-dual interior-point method on an [`Ocp`] with a Riccati recursion
+//! for the Newton step (in the manner of HPIPM, Frison and Diehl 2020).
+//!
+//! Each row `lg <= g = G w <= ug` has slacks `tl = g - lg + s`, `tu = ug - g + s`
+//! (`s` only on soft rows in soft mode, itself `>= 0`) and multipliers
+//! `ll, lu (, ls) >= 0`. Eliminating slacks and multipliers row by row from the
+//! Newton system leaves an equality-constrained LQ problem with Hessian
+//! `H + G' Z G`, `Z = zl + zu` (`z = lambda / t`; soft rows
+//! `Z = zl + zu - (zl - zu)^2 / (q + zl + zu + zs)`), solved by the Riccati
+//! recursion in Cholesky form: at stage `k`
+//! `M = H~_k + (L' BA)' (L' BA)` with `L L' = P_{k+1}`, and the Cholesky
+//! factor of `M` holds both the input block (the feedback) and, in its
+//! state block, the factor of `P_k`. One factorisation per iteration, two
+//! solves (Mehrotra predictor and corrector): `O(N (nx + nu)^3)` work.
+
+use super::kernels::{self, Chol};
+use super::ocp::Ocp;
+use crate::error::{MpcError, Result};
+use crate::qp::QpStatus;
+
+mod newton;
+mod step;
+#[allow(unused_imports)]
+pub use newton::*;
+#[allow(unused_imports)]
+pub use step::*;
+
+/// Settings of the Riccati interior-point solver.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct RiccatiSettings {
+    /// Tolerance on the scaled stationarity, equality and inequality
+    /// residuals and on the complementarity `mu`. Default `1e-9`.
+    pub tol: f64,
+    /// Iteration cap. Default `100`.
+    pub max_iter: usize,
+    /// Fraction of the step to the boundary (`tau`). Default `0.995`.
+    pub step_fraction: f64,
+    /// Slacks start at least this far from their bound; multipliers start at
+    /// `init / slack` (so `mu = init` at the start). Default `1.0`.
+    pub init: f64,
+}
+
+impl Default for RiccatiSettings {
+    fn default() -> Self {
+        RiccatiSettings {
+            tol: 1e-9,
+            max_iter: 100,
+            step_fraction: 0.995,
+            init: 1.0,
+        }
+    }
+}
+
+impl RiccatiSettings {
+    /// Checks the ranges.
+    ///
+    /// # Errors
+    /// [`MpcError::Setting`] naming the field.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.tol > 0.0 && self.tol < 1.0) {
+            return Err(MpcError::setting(
+                "tol",
+                format!("must be in (0, 1), got {}", self.tol),
+            ));
+        }
+        if self.max_iter == 0 || self.max_iter > 10_000 {
+            return Err(MpcError::setting(
+                "max_iter",
+                format!("must be in 1..=10000, got {}", self.max_iter),
+            ));
+        }
+        if !(self.step_fraction > 0.5 && self.step_fraction < 1.0) {
+            return Err(MpcError::setting(
+                "step_fraction",
+                format!("must be in (0.5, 1), got {}", self.step_fraction),
+            ));
+        }
+        if !(self.init.is_finite() && self.init > 0.0) {
+            return Err(MpcError::setting(
+                "init",
+                format!("must be finite and > 0, got {}", self.init),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Result of one interior-point solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RiccatiInfo {
+    /// Outcome.
+    pub status: QpStatus,
+    /// Interior-point iterations.
+    pub iterations: usize,
+    /// Objective at the returned point (including slack penalties).
+    pub objective: f64,
+    /// Largest scaled residual at the returned point (stationarity,
+    /// equality, inequality, complementarity).
+    pub residual: f64,
+}
+
+/// Slacks, multipliers, their steps and the per-row terms of one row
+/// (kept together: one allocation per stage, and a row's data in one line).
+#[derive(Debug, Clone, Copy, Default)]
+struct Row {
+    ll: f64,
+    lu: f64,
+    tl: f64,
+    tu: f64,
+    s: f64,
+    ls: f64,
+    dll: f64,
+    dlu: f64,
+    dtl: f64,
+    dtu: f64,
+    ds: f64,
+    dls: f64,
+    z: f64,
+    wsoft: f64,
+    c: f64,
+    gw: f64,
+    rpl: f64,
+    rpu: f64,
+    rs: f64,
+    rcl: f64,
+    rcu: f64,
+    rcs: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Work {
+    rows: Vec<Row>,
+    w: Vec<f64>,
+    dw: Vec<f64>,
+    pi: Vec<f64>,
+    pin: Vec<f64>,
+    fac: Vec<f64>,
+    ell: Vec<f64>,
+    r0: Vec<f64>,
+    vu: Vec<f64>,
+    p: Vec<f64>,
+    rdyn: Vec<f64>,
+    tmp: Vec<f64>,
+    dw0: Vec<f64>,
+    w_start: Vec<f64>,
+    pin0: Vec<f64>,
+    rdyn0: Vec<f64>,
+    ell0: Vec<f64>,
+}
+
+impl Work {
+    fn new(nu: usize, nx: usize, nx1: usize, ng: usize) -> Self {
+        let nw = nu + nx;
+        let v = |n: usize| vec![0.0; n];
+        Work {
+            rows: vec![Row::default(); ng],
+            w: v(nw),
+            dw: v(nw),
+            pi: v(nx1),
+            pin: v(nx1),
+            fac: v(nw * nw),
+            ell: v(nw),
+            r0: v(nw),
+            vu: v(nu),
+            p: v(nx),
+            rdyn: v(nx1),
+            tmp: v(nx1.max(nw)),
+            dw0: v(nw),
+            w_start: v(nw),
+            pin0: v(nx1),
+            rdyn0: v(nx1),
+            ell0: v(nw),
+        }
+    }
+}
+
+/// Residual norms of the current iterate.
+#[derive(Debug, Clone, Copy, Default)]
+struct Residuals {
+    stat: f64,
+    eq: f64,
+    ineq: f64,
+    mu: f64,
+    /// Duality gap `sum lambda t`.
+    gap: f64,
+    /// Objective of the current primal (without slack penalties).
+    obj: f64,
+    lambda_max: f64,
+    /// Size of the terms of the stationarity residual (its scale).
+    dual_scale: f64,
+}
+
+/// The interior-point solver with its workspace (allocated once).
+#[derive(Debug, Clone)]
+pub(crate) struct RiccatiIpm {
+    pub ocp: Ocp,
+    work: Vec<Work>,
+    settings: RiccatiSettings,
+    /// Soft rows are relaxed (slacks active) when true.
+    pub soft_on: bool,
+    /// Scratch `L' BA` of the factorisation (shared by the stages: a
+    /// smaller working set per stage, which matters once hundreds of
+    /// stages no longer fit in cache).
+    tt: Vec<f64>,
+    ncomp: usize,
+}
+
+#[inline]
+fn has(v: f64) -> bool {
+    v.is_finite()
+}
+
+impl RiccatiIpm {
+    pub fn new(ocp: Ocp, settings: RiccatiSettings) -> Result<Self> {
+        settings.validate()?;
+        let work = ocp
+            .stages
+            .iter()
+            .map(|s| Work::new(s.nu, s.nx, s.nx1, s.ng))
+            .collect();
+        let tt_len = ocp.stages.iter().map(|s| s.nx1 * s.nw()).max().unwrap_or(0);
+        Ok(RiccatiIpm {
+            ocp,
+            work,
+            settings,
+            soft_on: false,
+            tt: vec![0.0; tt_len],
+            ncomp: 0,
+        })
+    }
+
+    /// The primal of stage `k` (`[u_k; x_k]`).
+    pub fn w(&self, k: usize) -> &[f64] {
+        &self.work[k].w
+    }
+
+    /// The primal of stage `k`, to write a warm start into.
+    pub fn w_mut(&mut self, k: usize) -> &mut [f64] {
+        &mut self.work[k].w
+    }
+
+    /// The slack of soft row `i` of stage `k` (0 outside soft mode).
+    pub fn slack(&self, k: usize, i: usize) -> f64 {
+        if self.soft_on && self.ocp.stages[k].soft[i] {
+            self.work[k].rows[i].s
+        } else {
+            0.0
+        }
+    }
+
+    /// Multipliers of the rows of stage `k`: `lu - ll` (positive at an
+    /// active upper side).
+    pub fn row_multiplier(&self, k: usize, i: usize) -> f64 {
+        self.work[k].rows[i].lu - self.work[k].rows[i].ll
+    }
+
+    /// The multipliers of the dynamics from stage `k` to `k + 1`.
+    pub fn pi(&self, k: usize) -> &[f64] {
+        &self.work[k].pi
+    }
+
+    /// The primals of stages `k < j`: `(&mut w_k, &w_j)`.
+    pub fn w_pair(&mut self, k: usize, j: usize) -> (&mut [f64], &[f64]) {
+        let (a, b) = self.work.split_at_mut(j);
+        (&mut a[k].w, &b[0].w)
+    }
+
+    /// Remembers the current primal as the start of a later solve.
+    pub fn save_start(&mut self) {
+        for wk in self.work.iter_mut() {
+            wk.w_start.copy_from_slice(&wk.w);
+        }
+    }
+
+    /// Restores the primal saved by [`RiccatiIpm::save_start`].
+    pub fn restore_start(&mut self) {
+        for wk in self.work.iter_mut() {
+            wk.w.copy_from_slice(&wk.w_start);
+        }
+    }
+
+    /// Makes the states consistent with the inputs of the current primal:
+    /// `x_{k+1} = BA_k w_k + b_k` (the warm start keeps the inputs).
+    pub fn rollout(&mut self) {
+        for k in 0..self.work.len().saturating_sub(1) {
+            let st = &self.ocp.stages[k];
+            let (nw, nx1) = (st.nw(), st.nx1);
+            let (a, b) = self.work.split_at_mut(k + 1);
+            let (wk, next) = (&a[k].w, &mut b[0]);
+            let nu1 = self.ocp.stages[k + 1].nu;
+            let x1 = &mut next.w[nu1..nu1 + nx1];
+            x1.copy_from_slice(&st.b);
+            kernels::gemv_n(&st.ba, nx1, nw, wk, 1.0, x1);
+        }
+    }
+}
+
+impl RiccatiIpm {
+    /// Runs the interior-point method from the current primal (see
+    /// [`RiccatiIpm::rollout`] for making it dynamically consistent).
+    pub fn solve(&mut self) -> RiccatiInfo {
+        let s = self.settings;
+        self.init_duals();
+        let (sd, sp) = self.scales();
+        let mut stalls = 0;
+        for it in 0..s.max_iter {
+            let r = self.residuals();
+            let res = self.scaled(&r, sd, sp);
+            if !res.is_finite() {
+                return self.info(QpStatus::NumericalError, it, res);
+            }
+            if res <= s.tol {
+                return self.info(QpStatus::Solved, it, res);
+            }
+            if r.lambda_max > 1e6 * sd && self.infeasibility_certificate() {
+                return self.info(QpStatus::Infeasible, it, res);
+            }
+            let zmax = self.barrier_weights();
+            if self.factorize().is_err() {
+                return self.info(QpStatus::NumericalError, it, res);
+            }
+            // Predictor (affine scaling).
+            self.linear_terms(None);
+            self.solve_lq();
+            let a_aff = self.recover();
+            let mu_aff = self.mu_after(a_aff);
+            let sigma = if r.mu > 0.0 {
+                (mu_aff / r.mu).clamp(0.0, 1.0).powi(3)
+            } else {
+                0.0
+            };
+            // Corrector (centring plus second-order term). The centring
+            // target is kept above the complementarity the tolerance needs
+            // (1e-2 of it): driving it further only inflates the barrier
+            // weights (z = lambda / t ~ 1e20) until round-off breaks the step.
+            let mu_floor = if self.ncomp > 0 {
+                1e-2 * s.tol * r.obj.abs().max(1.0) / self.ncomp as f64
+            } else {
+                0.0
+            };
+            self.linear_terms(Some((sigma * r.mu).max(mu_floor)));
+            self.solve_lq();
+            // Refinement only once the barrier weights are large enough to
+            // cost digits (1e8: about half the digits of the factors).
+            if zmax > 1e8 {
+                self.refine();
+            }
+            let a_max = self.recover();
+            let alpha = (s.step_fraction * a_max).min(1.0);
+            if !alpha.is_finite() {
+                return self.info(QpStatus::NumericalError, it, res);
+            }
+            self.take_step(alpha);
+            stalls = if alpha < 1e-8 { stalls + 1 } else { 0 };
+            if stalls >= 5 {
+                let st = if self.infeasibility_certificate() {
+                    QpStatus::Infeasible
+                } else {
+                    QpStatus::NumericalError
+                };
+                return self.info(st, it + 1, res);
+            }
+        }
+        let r = self.residuals();
+        let res = self.scaled(&r, sd, sp);
+        if res <= s.tol {
+            return self.info(QpStatus::Solved, s.max_iter, res);
+        }
+        let st = if self.infeasibility_certificate() {
+            QpStatus::Infeasible
+        } else {
+            QpStatus::MaxIterations
+        };
+        self.info(st, s.max_iter, res)
+    }
+
+    /// The largest scaled residual: stationarity over the dual scale,
+    /// equality and inequality residuals over the primal scale, and the
+    /// duality gap `sum lambda t` relative to `max(1, |objective|)` (a bound
+    /// on the relative suboptimality of a feasible iterate).
+    fn scaled(&self, r: &Residuals, sd: f64, sp: f64) -> f64 {
+        (r.stat / sd.max(r.dual_scale))
+            .max(r.eq / sp)
+            .max(r.ineq / sp)
+            .max(r.gap / r.obj.abs().max(1.0))
+    }
+
+    fn info(&self, status: QpStatus, iterations: usize, residual: f64) -> RiccatiInfo {
+        RiccatiInfo {
+            status,
+            iterations,
+            objective: self.objective(),
+            residual,
+        }
+    }
+}
