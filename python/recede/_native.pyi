@@ -192,7 +192,9 @@ def lqr(a: ArrayLike, b: ArrayLike, q: ArrayLike, r: ArrayLike) -> Tuple[Matrix,
 def margins(model: LinearModel, k: ArrayLike) -> Dict[str, Any]:
     """Gain/phase margins of u = -K x on a single-input discrete model."""
 def run_scenario(path: Path) -> Dict[str, Any]:
-    """Runs a scenario file as ``recede run`` does; returns the signals."""
+    """Runs a scenario file as ``recede run`` does; returns the signals
+    (``t``, ``x``, ``u``, ...) and ``state_names``, ``input_names``,
+    ``output_names``: the CSV column names of ``recede run``."""
 def check_scenario(path: Path) -> List[Tuple[str, str]]: ...
 def study_size(path: Path) -> int: ...
 def drop_study(path: Path, out: Optional[Path] = None, threads: Optional[int] = None) -> List[Dict[str, Any]]:

@@ -231,13 +231,22 @@ pub(super) fn run_scenario<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Boun
             b.duration,
         )
         .map_err(|e| e.to_string())?;
-        Ok((sc.name().to_string(), b.state_names, b.input_names, r))
+        // The CSV column names of `recede run` (Built::state_names are the
+        // plots' labels, with units).
+        let (nx, nu) = (b.state_names.len(), b.input_names.len());
+        let ny = r.outputs.first().map_or(0, Vec::len);
+        let h = recede_sim::output::header(&b.columns, nx, ny, nu, 0);
+        let states = h[1..1 + nx].to_vec();
+        let outputs = h[1 + nx..1 + nx + ny].to_vec();
+        let inputs = h[1 + nx + ny..1 + nx + ny + nu].to_vec();
+        Ok((sc.name().to_string(), states, inputs, outputs, r))
     });
-    let (name, states, inputs, r) = res.map_err(err)?;
+    let (name, states, inputs, outputs, r) = res.map_err(err)?;
     let d = result_dict(py, &r)?;
     d.set_item("name", name)?;
     d.set_item("state_names", states)?;
     d.set_item("input_names", inputs)?;
+    d.set_item("output_names", outputs)?;
     Ok(d)
 }
 

@@ -39,7 +39,10 @@ def test_overhead_of_one_linear_step(capsys):
                 mpc.control(x, r)
             py.append((time.perf_counter() - t0) / n)
             rs.append(recede.time_control(mpc, x, r, n))
-        assert np.array_equal(mpc.control(x, r), u)
+        # The same problem solved again, warm-started from the previous
+        # solution: equal to round-off (a warm-started active set may take
+        # a different sequence of rotations), not bit for bit.
+        np.testing.assert_allclose(mpc.control(x, r), u, rtol=0, atol=1e-12)
         py_med, rs_med = statistics.median(py), statistics.median(rs)
         results[label] = dict(
             python_us=py_med * 1e6, rust_us=rs_med * 1e6, overhead_us=(py_med - rs_med) * 1e6
