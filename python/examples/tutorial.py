@@ -64,9 +64,15 @@ x0 = [0.0, 0.0, np.radians(30.0), 0.0]
 lin_run = recede.simulate(pendulum, lmpc, x0, [0.0] * 4, 10.0, max_step=0.01)
 print("closed-loop poles (A - B K):", np.round(recede.poles(linear.a - linear.b @ lmpc.state_feedback()), 3))
 
-# Nonlinear MPC with the model itself from 30 degrees (Chapter 7 settings).
+# Nonlinear MPC with the model itself from 30 degrees. The thesis's
+# real-time iteration (max_iterations=1: one linearisation about the shifted
+# plan) linearises about a nominal in which the pendulum falls, and from 30
+# degrees it does not catch it; Gauss-Newton iterations (max_iterations=10)
+# do. theta is not wrapped here (angle_outputs): with a wrapped angle the
+# upright at 360 degrees is as good as at 0, and going over the top is the
+# cheaper plan from 30 degrees.
 nmpc = recede.NonlinearMpc(
-    pendulum, dt=0.1, horizon=20, q=[1.0, 1.0, 100.0, 1.0], r=[1.0], angle_outputs=[2], integrator="pc4"
+    pendulum, dt=0.1, horizon=20, q=[1.0, 1.0, 100.0, 1.0], r=[1.0], integrator="pc4", max_iterations=10
 )
 nl_run = recede.simulate(pendulum, nmpc, x0, [0.0] * 4, 10.0, max_step=0.01)
 
