@@ -5,7 +5,7 @@
 use super::common::DEG;
 use super::helicopter_ch6::RUN_S;
 use crate::error::Result;
-use crate::report::{nums, Experiment};
+use crate::report::{nums, Check, Experiment};
 use nalgebra::DMatrix;
 use recede::estimate::{DisturbanceModel, EstimatorForm, KalmanFilter, Noise, OffsetFree};
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, Weights};
@@ -243,6 +243,22 @@ pub fn offset_free() -> Result<Experiment> {
         "qp_failures",
         nums(&[without.failures as f64, with.failures as f64]),
     )
+    .check(
+        Check::beyond(
+            "steady-state pitch error, sensed (deg)",
+            "/steady_state_pitch_error_deg",
+            OFFSET_FREE_WHY,
+        )
+        .labels(["without estimator", "offset-free"]),
+    )
+    .check(
+        Check::beyond(
+            "pitch RMS error, sensed (deg)",
+            "/pitch_rms_deg",
+            OFFSET_FREE_WHY,
+        )
+        .labels(["without estimator", "offset-free"]),
+    )
     .figure(fig)
     .note(format!(
         "Errors in deg, [without, with]: steady state = mean |pitch - reference| over the last \
@@ -269,3 +285,8 @@ pub fn offset_free() -> Result<Experiment> {
         d_expected.first().copied().unwrap_or(f64::NAN)
     )))
 }
+
+/// Why the offset-free experiment has nothing to compare with the thesis.
+const OFFSET_FREE_WHY: &str = "beyond the thesis: Chapter 6 used no estimator and no model \
+     mismatch; the check is the issue's (with-estimator error below 0.05 deg and at least ten \
+     times smaller than without)";

@@ -23,9 +23,9 @@ h1 { font-size: 1.7em; border-bottom: 2px solid #ccc; padding-bottom: .3em; }
 h2 { margin-top: 2.2em; border-bottom: 1px solid #ddd; padding-bottom: .2em; }
 h2 .id { font-family: ui-monospace, monospace; color: #666; font-size: .8em; }
 h2 a.top { float: right; font-size: .6em; font-weight: normal; color: #06c; text-decoration: none; }
-ol.toc { display: grid; grid-template-columns: repeat(auto-fill, minmax(26em, 1fr)); gap: .25em 2em;
-         list-style: none; padding: 0; margin: 0; }
-ol.toc li { display: flex; gap: .5em; align-items: baseline; min-width: 0; }
+ol.toc { columns: 26em 2; column-gap: 2em; list-style: none; padding: 0; margin: 0; }
+ol.toc li { display: flex; gap: .5em; align-items: baseline; min-width: 0; break-inside: avoid;
+            margin-bottom: .25em; }
 ol.toc .n { color: #888; min-width: 1.8em; text-align: right; flex: none; }
 ol.toc a { font-family: ui-monospace, monospace; flex: none; }
 ol.toc .t { color: #444; overflow-wrap: anywhere; }
