@@ -61,6 +61,16 @@ fn control_steps_do_not_allocate() {
             constraints: Some(limits.clone()),
             ..base.clone()
         },
+        // Gauss-Newton with the quasi-Newton curvature model through the QP.
+        NonlinearMpcSettings {
+            constraints: Some(limits.clone()),
+            iterations: Iterations {
+                max_iterations: 4,
+                step_tolerance: 0.0,
+                ..Iterations::default()
+            },
+            ..base.clone()
+        },
         NonlinearMpcSettings {
             basis: Some(BasisSpec::new(BasisKind::Legendre, 4)),
             constraints: Some(limits),

@@ -47,7 +47,8 @@
 //! Estimators allocate their workspace in `new`; `update` and `predict` do
 //! not allocate.
 
-mod covariance;
+// pub(crate): its Cholesky helpers serve nonlinear::curvature too.
+pub(crate) mod covariance;
 mod detect;
 mod disturbance;
 mod ekf;

@@ -416,6 +416,17 @@ impl QpStage {
     /// construction; a row of `G` that is zero in a step is left out of that
     /// step by [`QpStage::solve`]. Does not allocate.
     pub(crate) fn update_matrices(&mut self, form: &Formulation) -> Result<()> {
+        self.update_matrices_factored(form, &form.m)
+    }
+
+    /// As [`QpStage::update_matrices`] with a Hessian `form.h` that is not
+    /// `M'M` but `F'F` (`factor` with the rows of `M`; the quasi-Newton model
+    /// of the Gauss-Newton loop): the linear term still comes from `M`.
+    pub(crate) fn update_matrices_factored(
+        &mut self,
+        form: &Formulation,
+        factor: &DMatrix<f64>,
+    ) -> Result<()> {
         self.h.copy_from(&form.h);
         for (r, &i) in self.out_rows.iter().enumerate() {
             self.a.row_mut(r).copy_from(&form.g.row(i));
@@ -424,13 +435,12 @@ impl QpStage {
         self.fx.gemm_tr(-1.0, &form.m, &form.bx, 0.0);
         self.fu.gemm_tr(-1.0, &form.m, &form.bu, 0.0);
         // The built-in solver refactorises from the QR of M, not from H.
-        self.solver
-            .update_least_squares(&form.m, &self.h, &self.a)?;
+        self.solver.update_least_squares(factor, &self.h, &self.a)?;
         if let Some((sp, s, m_aug)) = &mut self.soft {
             sp.update_matrices(&self.h, &self.a)?;
             m_aug
-                .view_mut((0, 0), (form.m.nrows(), form.m.ncols()))
-                .copy_from(&form.m);
+                .view_mut((0, 0), (factor.nrows(), factor.ncols()))
+                .copy_from(factor);
             let p = sp.problem();
             s.update_least_squares(m_aug, &p.h, &p.a)?;
         }

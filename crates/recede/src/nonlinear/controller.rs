@@ -1,11 +1,12 @@
 //! [`NonlinearMpc`]: nonlinear MPC by numerical linearisation about a
 //! nominal trajectory, behind the [`Controller`] trait.
 
+use super::curvature::Curvature;
 use super::lsq::LeastSquares;
 use super::model::{DisturbancePreview, NoPreview, PredictionModel};
 use super::predict::Lane;
 use super::settings::{
-    InitialControl, NonlinearMpcSettings, Parallelism, PerturbationUnits, Sensitivity,
+    Hessian, InitialControl, NonlinearMpcSettings, Parallelism, PerturbationUnits, Sensitivity,
     AUTO_PARALLEL_WORK,
 };
 use super::status::IterationStatus;
@@ -113,9 +114,14 @@ struct Work<S> {
     limits: Option<Limits>,
     /// Penalty parameter of the merit function (kept across steps).
     mu: f64,
-    /// `M c` (rows) and `M'M c` (n), for the predicted decrease and the residual.
+    /// `M c` (rows) and `B c` (n), for the predicted decrease and the
+    /// residual; `F c` (rows) for the curvature model `B = F'F`.
     mz: DVector<f64>,
     mtmz: DVector<f64>,
+    fz: DVector<f64>,
+    /// The quasi-Newton curvature model of the Gauss-Newton loop
+    /// ([`Hessian::Bfgs`] with `max_iterations > 1`).
+    curv: Option<Curvature>,
 }
 
 /// Input, move and output limits expanded to full vectors (infinite: none).
@@ -474,6 +480,13 @@ impl<S> Work<S> {
             mu: 0.0,
             mz: DVector::zeros(rows),
             mtmz: DVector::zeros(nz),
+            fz: DVector::zeros(rows),
+            // The factor F = [L'; 0] needs rows >= nz (always so: M has a
+            // row per control, and nz <= m nu).
+            curv: (settings.iterations.max_iterations > 1
+                && settings.iterations.hessian == Hessian::Bfgs
+                && rows >= nz)
+                .then(|| Curvature::new(rows, nz)),
             io,
             pulses,
             sq,

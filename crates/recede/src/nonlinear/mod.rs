@@ -79,6 +79,7 @@
 //! recede differences unwrapped predictions and wraps only the error.
 
 mod controller;
+mod curvature;
 mod lsq;
 mod model;
 mod predict;
@@ -94,7 +95,7 @@ pub use model::{
     StateLayout,
 };
 pub use settings::{
-    InitialControl, Iterations, NonlinearMpcSettings, Parallelism, PerturbationUnits, Sensitivity,
-    AUTO_PARALLEL_WORK,
+    Hessian, InitialControl, Iterations, NonlinearMpcSettings, Parallelism, PerturbationUnits,
+    Sensitivity, AUTO_PARALLEL_WORK,
 };
 pub use status::IterationStatus;

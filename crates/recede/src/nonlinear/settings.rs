@@ -42,6 +42,25 @@ pub enum Parallelism {
 /// 15 200 (ten substeps) the pool is 1.7 times faster (1.05 against 0.63 ms).
 pub const AUTO_PARALLEL_WORK: usize = 10_000;
 
+/// The curvature model of the Gauss-Newton loop ([`Iterations::hessian`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Hessian {
+    /// `M'M` at every linearisation: pure Gauss-Newton. Enough when the
+    /// tracking errors or the curvature of the predictions are small; slow
+    /// (linear convergence, the line search cutting every step) when the
+    /// neglected term `sum_i r_i grad^2 r_i` dominates.
+    GaussNewton,
+    /// `M'M` plus a correction for the neglected term, learnt from the
+    /// change of the gradient between linearisations by the damped BFGS
+    /// update (the default): superlinear convergence where Gauss-Newton
+    /// crawls (the exothermic CSTR of issue 18: tens of kelvin of tracking
+    /// error, a temperature nearly exponential in the coolant). The first
+    /// linearisation of every control step is a Gauss-Newton one.
+    #[default]
+    Bfgs,
+}
+
 /// More than one linearisation per control step (beyond the thesis): a
 /// globalised Gauss-Newton / SQP loop on the nonlinear cost.
 ///
@@ -54,7 +73,8 @@ pub const AUTO_PARALLEL_WORK: usize = 10_000;
 ///   the Lagrangian of the subproblem at `dU = 0`, see
 ///   [`IterationStatus`](super::IterationStatus)) is at most
 ///   `residual_tolerance · (1 + J)`; the plan is `U + dU`;
-/// - otherwise searches along `dU` for a decrease of the exact-penalty merit
+/// - otherwise searches along `dU` (the minimiser of the subproblem with the
+///   curvature model [`Iterations::hessian`]) for a decrease of the exact-penalty merit
 ///   function `phi(U) = J(U) + mu · v(U)`, `J` the cost the controller
 ///   minimises evaluated on the exact nonlinear prediction (tracking with
 ///   wrapped angles, input and move penalties), `v` the total violation of
@@ -85,6 +105,9 @@ pub struct Iterations {
     pub residual_tolerance: f64,
     /// Largest number of step halvings of the line search. Default 30.
     pub max_backtracks: usize,
+    /// The curvature model of the subproblems after the first linearisation.
+    /// Default [`Hessian::Bfgs`].
+    pub hessian: Hessian,
 }
 
 impl Default for Iterations {
@@ -94,6 +117,7 @@ impl Default for Iterations {
             step_tolerance: 1e-6,
             residual_tolerance: 1e-6,
             max_backtracks: 30,
+            hessian: Hessian::Bfgs,
         }
     }
 }

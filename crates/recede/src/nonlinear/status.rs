@@ -7,13 +7,14 @@ use crate::qp::QpStatus;
 /// ([`NonlinearMpc::status`](super::NonlinearMpc::status)).
 ///
 /// `step_norm` is the step of the last linearisation in scaled inputs,
-/// `max_i |dU_i| / s_i`; `first_order_residual` is `max_j |(M' M c)_j|` at
-/// that linearisation, with `M` the least-squares matrix and `c` the step
-/// coefficients: without limits it is half the largest entry of the
-/// gradient of the cost with respect to the coefficients (`M'M c = M'b`),
-/// with limits half the gradient of the Lagrangian with the QP's
-/// multipliers; it vanishes exactly at a stationary point of the
-/// difference-quotient model. Both are in the units of the coefficients
+/// `max_i |dU_i| / s_i`; `first_order_residual` is `max_j |(B c)_j|` at
+/// that linearisation, with `B` the subproblem's Hessian model (`M'M`, `M`
+/// the least-squares matrix, or its quasi-Newton correction, see
+/// [`Hessian`](super::Hessian)) and `c` the step coefficients: without
+/// limits it is half the largest entry of the gradient of the cost with
+/// respect to the coefficients (`B c = M'b`), with limits half the gradient
+/// of the Lagrangian with the QP's multipliers; it vanishes exactly at a
+/// stationary point of the difference-quotient model. Both are in the units of the coefficients
 /// (the inputs, for pulses).
 ///
 /// [`SolveStats::status`](crate::SolveStats) stays the status of the last

@@ -151,12 +151,15 @@ impl<S> Work<S> {
     }
 
     /// The perturbed trajectories (7.23-7.26, 7.29-7.31) into `G`, then
-    /// `M = [Sq G; ...]` and, for the QP, `H = M'M`.
+    /// `M = [Sq G; ...]` and, for the QP, `H = M'M` or the quasi-Newton
+    /// model `B` (after the `first` linearisation of a step, see
+    /// [`Curvature`](crate::nonlinear::curvature::Curvature)).
     fn linearise<M: PredictionModel<Stepper = S>, P: DisturbancePreview>(
         &mut self,
         model: &M,
         preview: &P,
         t: f64,
+        first: bool,
     ) -> Result<()>
     where
         S: Send,
@@ -186,9 +189,21 @@ impl<S> Work<S> {
             m.view_mut((i * ny, 0), (ny, nz))
                 .gemm(1.0, sq, &g.view((i * ny, 0), (ny, nz)), 0.0);
         }
-        if let Some(qp) = &mut self.qp {
+        if self.qp.is_some() || self.curv.is_some() {
             h.gemm_tr(1.0, m, m, 0.0);
-            qp.update_matrices(&self.form)?;
+        }
+        if let Some(c) = &mut self.curv {
+            if first {
+                c.begin(m, &self.b);
+            } else {
+                c.update(m, &self.b, h);
+            }
+        }
+        if let Some(qp) = &mut self.qp {
+            match &self.curv {
+                Some(c) if c.active() => qp.update_matrices_factored(&self.form, c.factor())?,
+                _ => qp.update_matrices(&self.form)?,
+            }
         }
         Ok(())
     }
@@ -207,7 +222,10 @@ impl<S> Work<S> {
                 &mut self.z,
             )?,
             None => {
-                self.lsq.solve(&self.form.m, &self.b, &mut self.z)?;
+                match &self.curv {
+                    Some(c) if c.active() => c.newton_step(&mut self.z),
+                    _ => self.lsq.solve(&self.form.m, &self.b, &mut self.z)?,
+                }
                 QpOutcome {
                     status: QpStatus::Solved,
                     iterations: 0,
@@ -256,11 +274,38 @@ impl<S> Work<S> {
         (step, size)
     }
 
-    /// `M c`, `M'M c`; returns the first-order residual `max |M'M c|`.
+    /// `M c`, `B c` (`B = M'M`, or `F'F` for the quasi-Newton model);
+    /// returns the first-order residual `max |B c|` (at the subproblem's
+    /// solution `B c = M'b - A'lambda`, minus half the gradient of the
+    /// Lagrangian at `c = 0`, whatever the model `B`).
     fn residual(&mut self) -> f64 {
         self.mz.gemv(1.0, &self.form.m, &self.z, 0.0);
-        self.mtmz.gemv_tr(1.0, &self.form.m, &self.mz, 0.0);
+        match &self.curv {
+            Some(c) if c.active() => {
+                self.fz.gemv(1.0, c.factor(), &self.z, 0.0);
+                self.mtmz.gemv_tr(1.0, c.factor(), &self.fz, 0.0);
+            }
+            _ => self.mtmz.gemv_tr(1.0, &self.form.m, &self.mz, 0.0),
+        }
         self.mtmz.amax()
+    }
+
+    /// The change of the cost the subproblem predicts for the step `c`:
+    /// `|M c - b|^2 - |b|^2`, or `c'Bc - 2 b'M c` with the quasi-Newton model
+    /// (after [`Work::residual`]).
+    fn predicted_change(&self, cost: f64) -> f64 {
+        match &self.curv {
+            Some(c) if c.active() => self.fz.norm_squared() - 2.0 * self.b.dot(&self.mz),
+            // |M dz - b|^2 without a temporary vector (the step allocates nothing).
+            _ => {
+                self.mz
+                    .iter()
+                    .zip(self.b.iter())
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+                    - cost
+            }
+        }
     }
 
     /// The violation of the limits by the nominal plan and its prediction.
@@ -294,7 +339,7 @@ impl<S> Work<S> {
         let mut n = 0;
         loop {
             n += 1;
-            self.linearise(model, preview, t)?;
+            self.linearise(model, preview, t, n == 1)?;
             let out = self.solve()?;
             out.record(stats);
             let (step_norm, size) = self.scaled_step();
@@ -329,14 +374,7 @@ impl<S> Work<S> {
                 break;
             }
             // Line search on phi = J + mu v along dU.
-            // |M dz - b|^2 without a temporary vector (the step allocates nothing).
-            let predicted = self
-                .mz
-                .iter()
-                .zip(self.b.iter())
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f64>()
-                - cost;
+            let predicted = self.predicted_change(cost);
             let v0 = self.violation();
             if v0 > 0.0 && predicted > 0.0 {
                 self.mu = self.mu.max(predicted / (0.9 * v0));
@@ -356,6 +394,9 @@ impl<S> Work<S> {
                         if phi <= phi0 + 1e-4 * alpha * slope && phi < phi0 {
                             cost = c;
                             accepted = true;
+                            if let Some(cv) = &mut self.curv {
+                                cv.accept(alpha, &self.z);
+                            }
                             break;
                         }
                     }
