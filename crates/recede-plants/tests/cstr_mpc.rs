@@ -78,7 +78,6 @@ fn cost_of(x0: &[f64], up: f64, plan: &[f64]) -> f64 {
 }
 
 #[test]
-#[ignore = "issue 18 open: on main (2026-12-15) the first step stops at the iteration limit (50, step norm 0.14, first-order residual 1.1e4) instead of converging to the SLSQP optimum"]
 fn first_step_converged_plan_costs_the_reference_optimum() {
     let mut c = mpc(50);
     // The relative perturbation: 1e-4 of the 50 K scale.
@@ -142,7 +141,6 @@ fn trim_of_the_low_steady_state_is_300_k() {
 }
 
 #[test]
-#[ignore = "issue 18 open: on main (2026-12-15) the closed-loop peak is 359.2 K against the reference controller's 350.9 K (target: within 5 K)"]
 fn closed_loop_peak_is_within_5_k_of_the_reference_controller() {
     let plant = Cstr::new(CstrParams::default()).unwrap();
     let mut c = mpc(20);

@@ -82,7 +82,14 @@ pub enum Hessian {
 ///   needed so that `dU` is a descent direction of `phi` (Nocedal and
 ///   Wright, 18.36): `alpha = 1, 1/2, ...` (at most `max_backtracks`
 ///   halvings) until `phi(U + alpha dU) <= phi(U) + 1e-4 alpha D`, `D` the
-///   predicted decrease of `phi`; the accepted plan becomes the new `U`;
+///   predicted decrease of `phi`, to a round-off allowance of
+///   `10 eps |phi(U)|` and with `phi(U + alpha dU) < phi(U)`; once the
+///   residual test passes, an increase that a gradient error within the
+///   residual tolerance explains is accepted too (at most
+///   `2 residual_tolerance (1 + J) alpha |c|_1`, `c` the step's
+///   coefficients: the difference-quotient model and the exact cost may
+///   disagree by that much, and the loop is to reach the model's fixed
+///   point); the accepted plan becomes the new `U`;
 /// - stops as **stalled** when no step length is accepted (the plan is then
 ///   the last accepted one, or the one-linearisation step if none was), at
 ///   the **iteration limit** after `max_iterations` linearisations (the plan

@@ -344,8 +344,8 @@ impl<S> Work<S> {
             out.record(stats);
             let (step_norm, size) = self.scaled_step();
             let first_order_residual = self.residual();
-            let small = step_norm <= it.step_tolerance * (1.0 + size)
-                && first_order_residual <= it.residual_tolerance * (1.0 + cost);
+            let stationary = first_order_residual <= it.residual_tolerance * (1.0 + cost);
+            let small = step_norm <= it.step_tolerance * (1.0 + size) && stationary;
             if !out.status.is_solved() {
                 self.finish(false);
                 self.status = IterationStatus::Failed {
@@ -381,6 +381,20 @@ impl<S> Work<S> {
             }
             let phi0 = cost + self.mu * v0;
             let slope = (predicted - self.mu * v0).min(0.0);
+            // The cost change a gradient error within the residual tolerance
+            // explains, per unit step: 2 tol (1 + J) |c|_1 (the residual is
+            // half a gradient). Once the plan is stationary to that tolerance
+            // the difference-quotient model and the exact cost may disagree
+            // by this much (the truncation error of the differences: on the
+            // CSTR of issue 18, with central differences at 5 mK, the exact
+            // cost rises by 2e-9 along a step for which the model predicts a
+            // fall of 2e-12); such steps are accepted, so that the loop
+            // reaches the model's fixed point and the step test can pass.
+            let explained = if stationary {
+                2.0 * it.residual_tolerance * (1.0 + cost) * self.z.lp_norm(1)
+            } else {
+                0.0
+            };
             self.ubar_prev.copy_from(&self.ubar);
             self.ybar_prev.copy_from(&self.ybar);
             let mut alpha = 1.0;
@@ -391,7 +405,16 @@ impl<S> Work<S> {
                 match self.nominal(model, preview, t) {
                     Ok(c) => {
                         let phi = c + self.mu * self.violation();
-                        if phi <= phi0 + 1e-4 * alpha * slope && phi < phi0 {
+                        // Armijo with the round-off allowance of IPOPT's
+                        // comparisons (Compare_le: 10 eps |phi0|; next to a
+                        // minimiser the predicted decrease falls below the
+                        // precision of phi) and, once stationary, the
+                        // change the model's error explains (above); a
+                        // strict decrease unless stationary.
+                        let tolerance = 10.0 * f64::EPSILON * phi0.abs() + alpha * explained;
+                        if phi - (phi0 + 1e-4 * alpha * slope) <= tolerance
+                            && (phi < phi0 || stationary)
+                        {
                             cost = c;
                             accepted = true;
                             if let Some(cv) = &mut self.curv {
