@@ -1,5 +1,5 @@
 //! One control step of the Chapter 7 nonlinear MPC swing-up controller
-//! (`cargo bench -p recede-sim --bench nonlinear`), from a fixed mid-swing
+//! (`cargo bench -p recede-thesis --bench nonlinear`), from a fixed mid-swing
 //! state: 20 pulses, a Legendre basis of 10, and 20 pulses with |x| <= 2 ft
 //! (a QP); sequential lanes, and 20 pulses with 10 prediction substeps on
 //! the calling thread against the rayon pool.

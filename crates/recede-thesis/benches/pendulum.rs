@@ -1,4 +1,4 @@
-//! Benchmarks on the Chapter 3.5 pendulum (`cargo bench -p recede-sim --bench pendulum`):
+//! Benchmarks on the Chapter 3.5 pendulum (`cargo bench -p recede-thesis --bench pendulum`):
 //!
 //! - `condense/l`: building Psi, Theta, Phi and the least-squares gain for l = m;
 //! - `step_unconstrained/40`: one unconstrained control step (l = m = 40);
