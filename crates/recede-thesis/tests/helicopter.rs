@@ -1,5 +1,6 @@
 //! The Chapter 6 controller: roll limits on its own linear model, the
-//! scenario file, and the Q1 flight from the table.
+//! scenario file, the Q1 flight from the table, and the Q2 yaw swing and
+//! its fix (issue 16).
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use recede::LinearModel;
@@ -7,7 +8,7 @@ use recede_sim::helicopter::{ch6_mpc, Ch6Settings, Run};
 use recede_sim::plant::Plant;
 use recede_sim::scenario::Scenario;
 use recede_sim::sim::simulate;
-use recede_thesis::experiments::helicopter_ch6::fly;
+use recede_thesis::experiments::helicopter_ch6::{fly, Q2_TUNED_Q_PSIDOT, RUN_S};
 use std::path::Path;
 
 /// The controller's own discrete model as the plant (no mismatch).
@@ -123,5 +124,40 @@ fn a_bad_helicopter_initial_state_names_its_line() {
     assert!(
         err.contains("bad.toml:3") && err.contains("6 states"),
         "{err}"
+    );
+}
+
+/// Largest overshoot of the yaw past -180 deg after the 34 s step (deg).
+fn yaw_overshoot_deg(r: &recede_sim::sim::SimResult) -> f64 {
+    r.t.iter()
+        .zip(&r.y)
+        .filter(|(t, _)| (34.0..60.0).contains(*t))
+        .map(|(_, y)| -180.0 - y[2].to_degrees())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn the_q2_yaw_swing_is_the_thesis_weights_and_a_yaw_rate_weight_removes_it() {
+    // Roll limit +-35 deg (Figs 6-6..6-8). With the thesis weights the yaw
+    // overshoots the -180 deg step by far more than 90 deg (211 deg
+    // measured); with Q(psidot) = 20 the slowest mode is critically damped
+    // and the overshoot is gone (0 measured). Bounds at 90 and 5 deg: the
+    // test is about the qualitative change, not the digits.
+    let thesis = Ch6Settings {
+        roll_limit_deg: Some(35.0),
+        ..Default::default()
+    };
+    let mut tuned = thesis.clone();
+    tuned.q[3] = Q2_TUNED_Q_PSIDOT;
+    let a = fly(Run::Q2, &thesis, RUN_S).unwrap();
+    let b = fly(Run::Q2, &tuned, RUN_S).unwrap();
+    let (over_a, over_b) = (yaw_overshoot_deg(&a.result), yaw_overshoot_deg(&b.result));
+    assert!(over_a > 90.0, "thesis weights: overshoot {over_a} deg");
+    assert!(over_b < 5.0, "tuned: overshoot {over_b} deg");
+    assert!(
+        b.rms_deg[1] < a.rms_deg[1],
+        "yaw RMS {} vs {}",
+        b.rms_deg[1],
+        a.rms_deg[1]
     );
 }

@@ -167,22 +167,14 @@ fn q2_yaw_swing(r: &SimResult, scale: f64) -> (f64, f64) {
     (over, late)
 }
 
-/// The evidence on the Q2 yaw swing: the slowest closed-loop mode of the
-/// unconstrained law on the linear model, and the same run with every yaw
-/// step scaled by [`Q2_SMALL_SCALE`] (linear range: no saturated input, roll
-/// far below its limit). A swing of the same relative size in both is the
-/// linear law's; one that shrinks with the step is the large-step saturation.
-fn q2_evidence(
-    e: Experiment,
-    f: &Flight,
-    settings: &Ch6Settings,
-    radius: f64,
-) -> Result<Experiment> {
+/// The slowest closed-loop mode of the unconstrained Chapter 6 law on the
+/// linear model: time constant (s), damping ratio and period (s) of
+/// `s = ln(z) / Ts` for the largest |z|.
+fn slowest_mode(settings: &Ch6Settings) -> Result<(f64, f64, f64)> {
     let mpc = ch6_mpc(settings)?;
     let k = mpc.state_feedback();
     let poles = recede::analysis::closed_loop_poles(mpc.model(), &k)?;
     let dt = settings.dt;
-    // The slowest pole, as a continuous-time s = ln(z) / Ts.
     let slow = poles
         .iter()
         .copied()
@@ -190,7 +182,7 @@ fn q2_evidence(
             Some(b) if b.norm() >= z.norm() => Some(b),
             _ => Some(z),
         });
-    let (tau, zeta, period) = match slow {
+    Ok(match slow {
         Some(z) if z.norm() > 0.0 => {
             let sc = z.ln() / dt;
             let wn = sc.norm();
@@ -202,7 +194,26 @@ fn q2_evidence(
             (-1.0 / sc.re, -sc.re / wn, period)
         }
         _ => (f64::NAN, f64::NAN, f64::NAN),
-    };
+    })
+}
+
+/// Yaw-rate weight Q(psidot) of the tuned Q2 variant (the thesis's is 0):
+/// the smallest of 0, 5, 20, 50, 100 that makes the slowest closed-loop mode
+/// of the l = 10 law critically damped (measured: zeta 0.10, 0.29, 1.0).
+pub const Q2_TUNED_Q_PSIDOT: f64 = 20.0;
+
+/// The evidence on the Q2 yaw swing: the slowest closed-loop mode of the
+/// unconstrained law on the linear model, and the same run with every yaw
+/// step scaled by [`Q2_SMALL_SCALE`] (linear range: no saturated input, roll
+/// far below its limit). A swing of the same relative size in both is the
+/// linear law's; one that shrinks with the step is the large-step saturation.
+fn q2_evidence(
+    e: Experiment,
+    f: &Flight,
+    settings: &Ch6Settings,
+    radius: f64,
+) -> Result<Experiment> {
+    let (tau, zeta, period) = slowest_mode(settings)?;
     let mut small_mpc = ch6_mpc(settings)?;
     let mut plant = HelicopterPlant::at_rest();
     let reference = move |t: f64, r: &mut [f64]| {
@@ -210,6 +221,11 @@ fn q2_evidence(
         r[2] *= Q2_SMALL_SCALE;
     };
     let small = metrics(simulate(&mut plant, &mut small_mpc, &reference, RUN_S)?);
+    let mut tuned_settings = settings.clone();
+    tuned_settings.q[3] = Q2_TUNED_Q_PSIDOT;
+    let tuned = fly(Run::Q2, &tuned_settings, RUN_S)?;
+    let (tau_t, zeta_t, _) = slowest_mode(&tuned_settings)?;
+    let (over_t, late_t) = q2_yaw_swing(&tuned.result, 1.0);
     let (over, late) = q2_yaw_swing(&f.result, 1.0);
     let (over_s, late_s) = q2_yaw_swing(&small.result, Q2_SMALL_SCALE);
     let small_yaw_rms = small.rms_deg[1] / Q2_SMALL_SCALE;
@@ -235,6 +251,12 @@ fn q2_evidence(
         .value("small_steps_yaw_overshoot_scaled_deg", num(over_s))
         .value("small_steps_yaw_error_max_90_100s_scaled_deg", num(late_s))
         .value("small_steps_max_abs_roll_deg", num(small.max_roll_deg))
+        .value("tuned_q_psidot", num(Q2_TUNED_Q_PSIDOT))
+        .value("tuned_slowest_mode_damping_ratio", num(zeta_t))
+        .value("tuned_slowest_mode_time_constant_s", num(tau_t))
+        .value("tuned_yaw_overshoot_past_minus_180_deg", num(over_t))
+        .value("tuned_yaw_error_max_90_100s_deg", num(late_t))
+        .value("tuned_rms_deg", nums(&tuned.rms_deg))
         .note(format!(
             "The yaw swing (issue 16): not a wrap-around or reference defect. The travel encoder \
              is not wrapped (a continuous angle, as on the rig) and the reference steps from +180 \
@@ -249,12 +271,21 @@ fn q2_evidence(
              {over_s:.0} deg and ends {late_s:.0} deg off, in full-run units, yaw RMS \
              {small_yaw_rms:.1} deg against {:.1} deg. {verdict} The thesis weights are the \
              experiment, so they are kept; Figs 6-15..6-17 add Q(psidot) = {BASIS_Q_PSIDOT}. \
-             The thesis printed no RMS for Q2.",
+             The fix, shown beside it (tuned_* values): a yaw-rate weight Q(psidot) = \
+             {Q2_TUNED_Q_PSIDOT} at the same horizon makes the slowest mode critically damped \
+             (damping ratio {zeta_t:.2}, time constant {tau_t:.1} s); the yaw then overshoots \
+             -180 deg by {over_t:.0} deg and ends {late_t:.1} deg off at 90-100 s, RMS \
+             [pitch, yaw, roll] = [{:.2}, {:.1}, {:.1}] deg. What remains of the yaw RMS is the \
+             slew: a 360 deg travel step at the roll limit takes tens of seconds on this rig \
+             model. The thesis printed no RMS for Q2.",
             settings.q[3],
             settings.horizon as f64 * settings.dt,
             small.max_roll_deg,
             f.max_roll_deg,
-            f.rms_deg[1]
+            f.rms_deg[1],
+            tuned.rms_deg[0],
+            tuned.rms_deg[1],
+            tuned.rms_deg[2]
         )))
 }
 
