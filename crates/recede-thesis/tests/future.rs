@@ -36,3 +36,19 @@ fn the_ramp_limit_rises_to_the_obstacle_and_the_pulse_jumps() {
     assert_eq!(Shape::Pulse.limit(5.0), h);
     assert_eq!(Shape::Ramp.limit(7.1), f64::NEG_INFINITY);
 }
+
+#[test]
+fn the_future_work_controller_is_stable_and_damped_at_every_horizon_compared() {
+    use recede::linear::Constraints;
+    use recede_thesis::experiments::future_common::{heli_mpc, loop_margins};
+    // Stable for every horizon from the thesis's 10 to 80 (the thesis
+    // weights are not for l of about 12..30), damped at those compared.
+    for l in 10..=80 {
+        let (radius, zeta) =
+            loop_margins(&heli_mpc(l, true, |_: &mut Constraints| {}, None).unwrap()).unwrap();
+        assert!(radius < 1.0, "l = {l}: spectral radius {radius}");
+        if HORIZONS.contains(&l) {
+            assert!(zeta > 0.2, "l = {l}: damping ratio {zeta}");
+        }
+    }
+}

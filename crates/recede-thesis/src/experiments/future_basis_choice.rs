@@ -6,13 +6,13 @@
 //! controller time per step.
 
 use super::common::{pendulum_model, pendulum_mpc, pendulum_plant};
-use super::future_common::{fly, heli_mpc, Feed};
+use super::future_common::{fly, future_q, heli_mpc, Feed};
 use crate::error::Result;
 use crate::report::{num, nums, Check, Experiment};
 use recede::basis::{BasisKind, BasisSpec};
 use recede::linear::{Constraints, LinearMpc, LinearMpcSettings, Weights};
 use recede::Controller;
-use recede_sim::helicopter::{CH6_DT, CH6_Q, CH6_R};
+use recede_sim::helicopter::{CH6_DT, CH6_R};
 use recede_sim::plant::Plant;
 use recede_sim::plot::{Figure, Panel};
 use recede_sim::sim::simulate;
@@ -150,19 +150,19 @@ impl Feed for HeliShape {
     }
 }
 
-/// The Chapter 6 helicopter (|u| <= 1.25 N) tracking `shape` on pitch
-/// (10 deg) and travel (40 deg), with `basis` or pulses.
+/// The future-work helicopter controller ([`heli_mpc`]: the Chapter 6
+/// model, |u| <= 1.25 N, Q(travel rate) and the soft roll limit) tracking
+/// `shape` on pitch (10 deg) and travel (40 deg), with `basis` or pulses;
+/// the cost is the controller's own (Q of [`future_q`], R of (6.1)).
 ///
 /// # Errors
 /// Controller or plant errors.
 pub fn heli_run(shape: ShapeKind, basis: Option<BasisSpec>) -> Result<Outcome> {
     let mut mpc = heli_mpc(HORIZON, true, |_: &mut Constraints| {}, basis)?;
     let run = fly(&mut mpc, HORIZON, &mut HeliShape(shape), HELI_RUN_S)?;
-    let mut cost = 0.0;
+    let (mut cost, q) = (0.0, future_q());
     for ((x, r), u) in run.x.iter().zip(&run.r).zip(&run.u) {
-        cost += (0..6)
-            .map(|i| CH6_Q[i] * (x[i] - r[i]).powi(2))
-            .sum::<f64>()
+        cost += (0..6).map(|i| q[i] * (x[i] - r[i]).powi(2)).sum::<f64>()
             + CH6_R * (u[0] * u[0] + u[1] * u[1]);
     }
     Ok(Outcome {
@@ -284,6 +284,11 @@ pub fn future_basis_choice() -> Result<Experiment> {
             "step_time_s: mean controller time per step of each family (pulse_step_time_s: with \
              pulses); the x axis of the figure numbers the families in the order of `families`.",
         )
+        .note(format!(
+            "Helicopter: {} The closed-loop cost sums the controller's own stage cost \
+             (that Q, R) over the run.",
+            super::future_common::settings_note(&format!("l = m = {HORIZON}"))
+        ))
         .note(format!(
             "Expected (Section 10.1): the choice of basis should follow the plant and the \
              reference. Found, the family with the lowest closed-loop cost per case: {}.",
