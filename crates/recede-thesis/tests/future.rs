@@ -52,3 +52,47 @@ fn the_future_work_controller_is_stable_and_damped_at_every_horizon_compared() {
         }
     }
 }
+
+#[test]
+fn the_pilot_is_followed_within_the_roll_limit_and_far_from_the_table() {
+    use recede_thesis::experiments::future_common::ROLL_LIMIT_DEG;
+    use recede_thesis::experiments::future_pilot::{
+        combined, pilot_run, stick_rms_deg, Prediction, AMPLITUDE_DEG,
+    };
+    let mut rms = Vec::new();
+    for how in [
+        Prediction::Constant,
+        Prediction::Extrapolated,
+        Prediction::Known,
+    ] {
+        let run = pilot_run(how).unwrap();
+        let [sp, sy] = stick_rms_deg(&run);
+        let hover = combined(sp, sy);
+        let track = combined(run.rms_deg(0), run.rms_deg(2));
+        // Following the stick: the error is well below that of staying at
+        // hover (the stick's own RMS, 13 deg), so at most 3/4 of it. Before
+        // the fix the travel ran away (523 deg).
+        assert!(
+            track < 0.75 * hover,
+            "{}: tracking RMS {track} deg, hover {hover} deg",
+            how.name()
+        );
+        // The soft roll limit holds (up to its relaxation, a fraction of a
+        // degree); the arm never comes near the table (-25 deg) and the
+        // travel never goes far beyond the stick's peak.
+        let roll = run.deg(4).iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(roll < ROLL_LIMIT_DEG + 1.0, "{}: roll {roll}", how.name());
+        let low = run.deg(0).iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(
+            low > -AMPLITUDE_DEG.0 - 5.0,
+            "{}: pitch down to {low}",
+            how.name()
+        );
+        let far = run.deg(2).iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(far < 1.5 * AMPLITUDE_DEG.1, "{}: travel {far}", how.name());
+        assert_eq!(run.failures, 0);
+        rms.push(track);
+    }
+    // Knowing the stick's future is the best of the three.
+    assert!(rms[2] < rms[0] && rms[2] < rms[1], "{rms:?}");
+}

@@ -4,9 +4,10 @@
 //! constant (preview off), extrapolated from the last samples, or (for
 //! comparison) the true future of the signal.
 
-use super::future_common::{fly, heli_mpc, Feed};
+use super::common::DEG;
+use super::future_common::{fly, heli_mpc, settings_note, Feed, Loop, ROLL_LIMIT_DEG};
 use crate::error::Result;
-use crate::report::{num, Check, Experiment};
+use crate::report::{num, nums, Check, Experiment};
 use recede::linear::Constraints;
 use recede_sim::helicopter::CH6_DT;
 use recede_sim::plot::{Figure, Panel};
@@ -24,11 +25,15 @@ const TONES: usize = 8;
 pub const BAND_HZ: (f64, f64) = (0.02, 0.3);
 /// Stick amplitudes: pitch and travel (deg, the largest the signal reaches).
 pub const AMPLITUDE_DEG: (f64, f64) = (10.0, 60.0);
+/// The stick leaves the centre smoothly over this time (s): the pilot starts
+/// from hover, not with a step.
+pub const FADE_IN_S: f64 = 2.0;
 /// The extrapolation looks at the slope over this many samples.
 pub const SLOPE_SAMPLES: usize = 8;
 
 /// A seeded band-limited signal: a sum of sinusoids with frequencies spread
-/// over [`BAND_HZ`] and phases from SplitMix64, scaled to `amplitude` peak.
+/// over [`BAND_HZ`] and phases from SplitMix64, scaled to `amplitude` peak,
+/// faded in from 0 over [`FADE_IN_S`] (smoothstep).
 #[derive(Debug, Clone)]
 pub struct Stick {
     tones: Vec<(f64, f64, f64)>,
@@ -67,10 +72,13 @@ impl Stick {
 
     /// The value at `t` (rad).
     pub fn at(&self, t: f64) -> f64 {
-        self.tones
+        let w = (t / FADE_IN_S).clamp(0.0, 1.0);
+        let fade = w * w * (3.0 - 2.0 * w);
+        fade * self
+            .tones
             .iter()
             .map(|&(f, a, p)| a * (std::f64::consts::TAU * f * t + p).sin())
-            .sum()
+            .sum::<f64>()
     }
 }
 
@@ -133,6 +141,37 @@ impl Feed for Pilot {
     }
 }
 
+/// Flies the stick for [`RUN_S`] s at l = [`HORIZON`], predicted `how`.
+///
+/// # Errors
+/// Controller or plant errors.
+pub fn pilot_run(how: Prediction) -> Result<Loop> {
+    let mut feed = Pilot {
+        pitch: Stick::new(SEED, AMPLITUDE_DEG.0.to_radians()),
+        yaw: Stick::new(SEED + 1, AMPLITUDE_DEG.1.to_radians()),
+        how,
+    };
+    let mut mpc = heli_mpc(
+        HORIZON,
+        how != Prediction::Constant,
+        |_: &mut Constraints| {},
+        None,
+    )?;
+    fly(&mut mpc, HORIZON, &mut feed, RUN_S)
+}
+
+/// `sqrt((a^2 + b^2) / 2)`: one number for the pitch and travel RMS.
+pub fn combined(a: f64, b: f64) -> f64 {
+    ((a * a + b * b) / 2.0).sqrt()
+}
+
+/// The RMS (deg) of the stick itself over a recorded flight, `[pitch,
+/// travel]`: the error of a helicopter that stays at hover.
+pub fn stick_rms_deg(run: &Loop) -> [f64; 2] {
+    let n = run.r.len().max(1) as f64;
+    [0usize, 2].map(|i| (run.r.iter().map(|r| (r[i] * DEG).powi(2)).sum::<f64>() / n).sqrt())
+}
+
 /// The experiment.
 ///
 /// # Errors
@@ -146,34 +185,34 @@ pub fn future_pilot() -> Result<Experiment> {
     let mut rms = serde_json::Map::new();
     let mut rms_pitch = serde_json::Map::new();
     let mut rms_yaw = serde_json::Map::new();
+    let mut roll_peak = serde_json::Map::new();
     let mut pitch_panel = Panel::new("Pitch", "t (s)", "pitch (deg)");
     let mut yaw_panel = Panel::new("Travel (yaw)", "t (s)", "yaw (deg)");
+    let mut roll_panel = Panel::new("Roll", "t (s)", "roll (deg)")
+        .hline(ROLL_LIMIT_DEG, format!("+{ROLL_LIMIT_DEG} deg (soft)"))
+        .hline(-ROLL_LIMIT_DEG, format!("-{ROLL_LIMIT_DEG} deg"));
     let mut overall = Vec::new();
+    let mut pitch_rms = Vec::new();
+    let mut hover = [0.0; 2];
     for (i, how) in preds.into_iter().enumerate() {
-        let mut feed = Pilot {
-            pitch: Stick::new(SEED, AMPLITUDE_DEG.0.to_radians()),
-            yaw: Stick::new(SEED + 1, AMPLITUDE_DEG.1.to_radians()),
-            how,
-        };
-        let mut mpc = heli_mpc(
-            HORIZON,
-            how != Prediction::Constant,
-            |_: &mut Constraints| {},
-            None,
-        )?;
-        let run = fly(&mut mpc, HORIZON, &mut feed, RUN_S)?;
+        let run = pilot_run(how)?;
         let (p, y) = (run.rms_deg(0), run.rms_deg(2));
-        let both = ((p * p + y * y) / 2.0).sqrt();
+        let both = combined(p, y);
         overall.push(both);
+        pitch_rms.push(p);
         rms.insert(how.name().into(), num(both));
         rms_pitch.insert(how.name().into(), num(p));
         rms_yaw.insert(how.name().into(), num(y));
+        let peak = run.deg(4).iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        roll_peak.insert(how.name().into(), num(peak));
         if i == 0 {
+            hover = stick_rms_deg(&run);
             pitch_panel = pitch_panel.dashed("stick", run.t.clone(), run.ref_deg(0));
             yaw_panel = yaw_panel.dashed("stick", run.t.clone(), run.ref_deg(2));
         }
         pitch_panel = pitch_panel.line(how.name(), run.t.clone(), run.deg(0));
         yaw_panel = yaw_panel.line(how.name(), run.t.clone(), run.deg(2));
+        roll_panel = roll_panel.line(how.name(), run.t.clone(), run.deg(4));
     }
     let why = "the thesis names piloted references as future work (Section 10.1) without results";
     let fig = Figure::new(
@@ -181,7 +220,8 @@ pub fn future_pilot() -> Result<Experiment> {
         "A pilot's stick as the reference, predicted three ways (l = 40, 40 Hz)",
     )
     .panel(pitch_panel)
-    .panel(yaw_panel);
+    .panel(yaw_panel)
+    .panel(roll_panel);
     let mut e = Experiment::new(
         "future-pilot",
         "Piloted reference: the stick predicted as constant, extrapolated, known (10.1)",
@@ -191,7 +231,8 @@ pub fn future_pilot() -> Result<Experiment> {
          {} deg pitch and {} deg travel) is the helicopter's reference for {RUN_S} s at l = \
          {HORIZON} (1 s). The controller sees it over its horizon as the present value held \
          (preview off), as extrapolated with the slope of the last {SLOPE_SAMPLES} samples, or \
-         as the true future (an upper bound a real pilot cannot give).",
+         as the true future (an upper bound a real pilot cannot give). The stick starts \
+         centred and is faded in over {FADE_IN_S} s.",
         BAND_HZ.0, BAND_HZ.1, AMPLITUDE_DEG.0, AMPLITUDE_DEG.1
     ))
     .value("horizon", json!(HORIZON))
@@ -200,7 +241,10 @@ pub fn future_pilot() -> Result<Experiment> {
         "tracking_rms_pitch_deg",
         serde_json::Value::Object(rms_pitch),
     )
-    .value("tracking_rms_yaw_deg", serde_json::Value::Object(rms_yaw));
+    .value("tracking_rms_yaw_deg", serde_json::Value::Object(rms_yaw))
+    .value("stick_rms_deg", nums(&hover))
+    .value("stick_rms_combined_deg", num(combined(hover[0], hover[1])))
+    .value("max_abs_roll_deg", serde_json::Value::Object(roll_peak));
     for how in preds {
         e = e.check(Check::beyond(
             format!("tracking RMS, {} (deg)", how.name()),
@@ -209,21 +253,40 @@ pub fn future_pilot() -> Result<Experiment> {
         ));
     }
     let (c, x, k) = (overall[0], overall[1], overall[2]);
+    let (cp, xp) = (pitch_rms[0], pitch_rms[1]);
     Ok(e.figure(fig)
         .note(
             "tracking_rms_deg: sqrt of the mean of the squared RMS errors (true pitch and \
              travel against the stick) over the whole flight; per axis in \
-             tracking_rms_pitch_deg and tracking_rms_yaw_deg.",
+             tracking_rms_pitch_deg and tracking_rms_yaw_deg. stick_rms_deg: the RMS of the \
+             stick itself [pitch, travel] (the error of a helicopter that stays at hover), \
+             stick_rms_combined_deg combined the same way. max_abs_roll_deg: the largest \
+             |roll| of the true state.",
         )
+        .note(settings_note(&format!("l = m = {HORIZON}")))
         .note(format!(
             "Expected (Section 10.1): a pilot's input is not known ahead, so the preview that \
              helps a planned reference is lost. Found: held {c:.3} deg, extrapolated {x:.3} \
-             deg, known {k:.3} deg; the extrapolation recovers {:.0} % of what knowing the \
-             future gains over holding the present value.",
-            if (c - k).abs() > 1e-12 {
-                100.0 * (c - x) / (c - k)
+             deg, known {k:.3} deg, against {hv:.3} deg for staying at hover. {verdict} The \
+             travel lags the stick by about a second even when its future is known: the \
+             travel is driven through the roll, which the soft limit keeps within \
+             +-{ROLL_LIMIT_DEG} deg, so the travel acceleration is limited.",
+            hv = combined(hover[0], hover[1]),
+            verdict = if x < c && (c - k).abs() > 1e-12 {
+                format!(
+                    "The extrapolation recovers {:.0} % of what knowing the future gains over \
+                     holding the present value.",
+                    100.0 * (c - x) / (c - k)
+                )
             } else {
-                0.0
+                format!(
+                    "The extrapolation does worse than holding the present value: the slope \
+                     of the last {SLOPE_SAMPLES} samples (0.2 s) carried over the whole 1 s \
+                     horizon overshoots each reversal of the stick (the travel overshoots \
+                     them in the figure); it helps the pitch ({:.3} against {:.3} deg held) \
+                     but the travel error dominates.",
+                    xp, cp
+                )
             }
         )))
 }
