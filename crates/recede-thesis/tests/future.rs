@@ -96,3 +96,19 @@ fn the_pilot_is_followed_within_the_roll_limit_and_far_from_the_table() {
     // Knowing the stick's future is the best of the three.
     assert!(rms[2] < rms[0] && rms[2] < rms[1], "{rms:?}");
 }
+
+#[test]
+fn preview_lowers_the_step_errors_at_every_horizon() {
+    use recede_thesis::experiments::future_anticipation::step_run;
+    for &l in &HORIZONS {
+        for axis in [0, 2] {
+            let on = step_run(axis, l, true).unwrap().rms_deg;
+            let off = step_run(axis, l, false).unwrap().rms_deg;
+            assert!(on <= off, "l = {l}, axis {axis}: preview {on}, held {off}");
+            // Bounded by the step itself held as the error for the whole run
+            // after it (10 deg and 30 deg): the output goes the right way.
+            let size = if axis == 0 { 10.0 } else { 30.0 };
+            assert!(on < size, "l = {l}, axis {axis}: RMS {on} deg");
+        }
+    }
+}

@@ -3,7 +3,7 @@
 //! reference previewed over the horizon or only its present value held, at
 //! horizons of 10 (the thesis), 40 and 80 steps at 40 Hz.
 
-use super::future_common::{first_move, fly, heli_mpc, Feed, Loop};
+use super::future_common::{first_move, fly, heli_mpc, loop_margins, settings_note, Feed, Loop};
 use crate::error::Result;
 use crate::report::{nums, Check, Experiment};
 use recede::linear::Constraints;
@@ -120,7 +120,11 @@ pub fn future_anticipation() -> Result<Experiment> {
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut pitch_panel = Panel::new("Pitch step", "t (s)", "pitch (deg)");
     let mut yaw_panel = Panel::new("Travel (yaw) step", "t (s)", "yaw (deg)");
+    let (mut radius, mut damping) = (Vec::new(), Vec::new());
     for &l in &HORIZONS {
+        let (r, z) = loop_margins(&heli_mpc(l, true, |_: &mut Constraints| {}, None)?)?;
+        radius.push(r);
+        damping.push(z);
         let p_on = step_run(0, l, true)?;
         let p_off = step_run(0, l, false)?;
         let y_on = step_run(2, l, true)?;
@@ -169,6 +173,34 @@ pub fn future_anticipation() -> Result<Experiment> {
     )
     .panel(pitch_panel.vline(STEP_AT_S, "step"))
     .panel(yaw_panel.vline(STEP_AT_S, "step"));
+    let found = format!(
+        "Expected (Section 10.1): with a horizon long enough the controller would see \
+         reference changes coming and act before them. Found: with preview the pitch starts \
+         {:.3}, {:.3}, {:.3} s ahead of its step at l = {}, {}, {} (at most l Ts: it cannot \
+         react to what it does not see) and the travel {:.3}, {:.3}, {:.3} s; preview lowers \
+         the RMS error at every horizon, from {:.2}, {:.2}, {:.2} to {:.2}, {:.2}, {:.2} deg. \
+         At l = 10 (0.25 s) the travel hardly moves within the run, preview or not (its lead \
+         is negative: it leaves 0 after the step): the travel answers the thrust through the \
+         roll, a chain of four integrations whose response 0.25 s ahead is too small for the \
+         travel error to weigh in the plan, so the law leaves it to its slowest mode \
+         (closed-loop spectral radius {:.5} at l = 10).",
+        lead[0],
+        lead[1],
+        lead[2],
+        HORIZONS[0],
+        HORIZONS[1],
+        HORIZONS[2],
+        lead_yaw[0],
+        lead_yaw[1],
+        lead_yaw[2],
+        rms_off[0],
+        rms_off[1],
+        rms_off[2],
+        rms_on[0],
+        rms_on[1],
+        rms_on[2],
+        radius[0],
+    );
     let why = "the thesis ran l = 10 only and did not compare preview settings (Section 10.1 \
                leaves longer horizons to future hardware)";
     Ok(Experiment::new(
@@ -195,6 +227,8 @@ pub fn future_anticipation() -> Result<Experiment> {
         "rms_yaw_deg",
         json!({"preview": nums(&yaw_on), "no_preview": nums(&yaw_off)}),
     )
+    .value("closed_loop_radius", nums(&radius))
+    .value("closed_loop_min_damping_ratio", nums(&damping))
     .check(Check::beyond("lead time, pitch step (s)", "/lead_time_s", why).labels(labels.clone()))
     .check(
         Check::beyond("lead time, travel step (s)", "/lead_time_yaw_s", why).labels(labels.clone()),
@@ -214,9 +248,10 @@ pub fn future_anticipation() -> Result<Experiment> {
         100.0 * MOVE_FRACTION
     ))
     .note(
-        "Expected (Section 10.1): with a horizon long enough the controller would see \
-         reference changes coming and act before them. Found: with preview the response \
-         starts ahead of the step, the longer the horizon the earlier, and the RMS error \
-         falls against the held reference; the lead time is bounded by the horizon (l Ts).",
-    ))
+        "closed_loop_radius, closed_loop_min_damping_ratio: per horizon, the largest pole \
+         magnitude and the smallest damping ratio of the unconstrained law on its linear \
+         model (all below 1 and above 0: stable at every horizon compared).",
+    )
+    .note(settings_note("l = m = 10, 40, 80"))
+    .note(found))
 }

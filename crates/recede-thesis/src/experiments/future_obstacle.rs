@@ -5,7 +5,7 @@
 //! and as a ramp that ends at the obstacle.
 
 use super::common::DEG;
-use super::future_common::{fly, heli_mpc, Feed, Loop};
+use super::future_common::{fly, heli_mpc, settings_note, Feed, Loop};
 use crate::error::Result;
 use crate::report::{nums, Check, Experiment};
 use recede::linear::{BoundSchedule, Constraints, PerStepChannels, SoftPenalty};
@@ -264,12 +264,30 @@ pub fn future_obstacle() -> Result<Experiment> {
              The limit is soft (l1 and quadratic penalty): where the motors cannot reach it in \
              time the QP relaxes it instead of failing.",
         )
-        .note(
+        .note(format!(
+            "{} The pitch limit is added as a per-step soft lower limit on the pitch \
+             output; the roll limit stays in force at every step.",
+            settings_note("l = m = 10, 40, 80")
+        ))
+        .note(format!(
             "Expected (Section 10.1): obstacles could be expressed as constraints that vary \
              along the horizon, and a controller that sees them early enough climbs before \
              them. Found: with the short thesis horizon (0.25 s) a pulse is seen too late to \
-             climb 8 deg with |u| <= 1.25 N and is violated; the ramp (the thesis's question) \
-             starts the climb earlier and reduces the violation at short horizons; with 1 s or \
-             2 s of horizon both shapes are cleared.",
-        ))
+             climb {OBSTACLE_DEG} deg in time with |u| <= 1.25 N: it is violated by {:.2} deg \
+             and the late climb overshoots; the ramp starts the climb earlier and is kept \
+             (violation {:.2} deg). With 1 s or 2 s of horizon both shapes are kept to within \
+             {:.2} deg (the softened limit and the encoder quantisation). A null manoeuvre \
+             time means the travel was not within 1 deg of its end for good by the end of the \
+             run ({RUN_S} s): at l = 10 the travel follows its ramp late and slowly (the same \
+             slow travel mode as in future-anticipation at l = 10), at 1 s and 2 s it ends \
+             within {:.1} s of the end of the ramp ({TRAVEL_TO_S} s).",
+            runs[0].1[0].max_violation_deg,
+            runs[1].1[0].max_violation_deg,
+            runs.iter()
+                .flat_map(|(_, rs)| rs[1..].iter().map(|r| r.max_violation_deg))
+                .fold(0.0f64, f64::max),
+            runs.iter()
+                .flat_map(|(_, rs)| rs[1..].iter().map(|r| r.manoeuvre_s - TRAVEL_TO_S))
+                .fold(0.0f64, f64::max),
+        )))
 }
