@@ -272,3 +272,21 @@ fn the_csv_names_columns_by_the_lists_in_the_documented_order() {
         ]
     );
 }
+
+#[test]
+fn the_nonlinear_hessian_key_selects_the_curvature_model() {
+    let src = include_str!("../../../scenarios/cstr-nmpc.toml");
+    let with = |h: &str| {
+        src.replacen(
+            "kind = \"nonlinear\"",
+            &format!("kind = \"nonlinear\"\nmax_iterations = 3\nhessian = \"{h}\""),
+            1,
+        )
+    };
+    for h in ["bfgs", "gauss_newton"] {
+        let s = with(h);
+        let sc = Scenario::parse(&s, Path::new("h.toml")).unwrap();
+        sc.build(&s, Path::new("h.toml")).unwrap();
+    }
+    assert_key(&with("newton"), "controller.hessian");
+}

@@ -157,6 +157,7 @@ pub fn build(
                 basis: c.basis.cloned(),
                 iterations: Iterations {
                     max_iterations: s.max_iterations,
+                    hessian: s.hessian,
                     ..Iterations::default()
                 },
                 ..defaults

@@ -178,6 +178,10 @@ pub struct NonlinearSpec {
     /// Linearisations per control step (default 1).
     #[serde(default = "one")]
     pub max_iterations: usize,
+    /// Curvature model of the iterations beyond the first (default
+    /// `bfgs`; `gauss_newton` for M'M alone): `recede::nonlinear::Hessian`.
+    #[serde(default)]
+    pub hessian: recede::nonlinear::Hessian,
     /// The control before the run (nu): the previous control of the move
     /// penalty and rate limits, and the first nominal control history
     /// (default zero).
