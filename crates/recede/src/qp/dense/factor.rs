@@ -336,6 +336,14 @@ impl Factor {
     /// `i, i+1` (`i = l..q-1`), applied to the columns of `J` in one pass.
     #[inline(always)]
     pub(super) fn drop_k<const F: bool>(&mut self, l: usize) {
+        self.drop_rotating::<F>(l, None);
+    }
+
+    /// As [`Factor::drop_k`], also applying the rotations to a vector `d =
+    /// J' v` (n entries) given in `rotate`: afterwards it is `J' v` for the
+    /// new `J` (only entries `l..q` change; O(q) instead of an O(n^2) product).
+    #[inline(always)]
+    pub(super) fn drop_rotating<const F: bool>(&mut self, l: usize, rotate: Option<&mut [f64]>) {
         let n = self.n;
         let q = self.q;
         debug_assert!(l < q);
@@ -365,6 +373,10 @@ impl Factor {
             self.inv_diag[i] = 1.0 / self.r[i * n + i];
         }
         kernel::rotate_chain::<F>(&mut self.j, n, l, &self.cs[..2 * steps]);
+        if let Some(d) = rotate {
+            // a vector of products with the columns of J rotates as they do
+            kernel::rotate_chain::<F>(d, 1, l, &self.cs[..2 * steps]);
+        }
         self.q = q - 1;
     }
 }

@@ -131,34 +131,74 @@ impl DenseSolver {
     #[inline(always)]
     fn drop_at<const F: bool>(&mut self, l: usize) {
         self.fac.drop_k::<F>(l);
+        self.forget_at(l);
+    }
+
+    /// Removes the active constraint at position `l` and keeps `work.d =
+    /// J' n_p` current for the new factorisation.
+    #[inline(always)]
+    fn drop_at_keeping_d<const F: bool>(&mut self, l: usize) {
+        self.fac.drop_rotating::<F>(l, Some(&mut self.work.d));
+        self.forget_at(l);
+    }
+
+    /// The bookkeeping of a removal at position `l`.
+    #[inline(always)]
+    fn forget_at(&mut self, l: usize) {
         let c = self.active.remove(l);
         self.u.remove(l);
         self.is_active[c >> 1] = false;
     }
 
     /// The minimiser of the objective on the active set (as equalities) and
-    /// its multipliers: `x = J1 R^{-T} b - J2 J2' f`, `u = R^{-1} (R^{-T} b + J1' f)`.
+    /// its multipliers, `x = J1 R^{-T} b - J2 J2' f` and
+    /// `u = R^{-1} (R^{-T} b + J1' f)`, after dropping from the set, one at a
+    /// time, the inequality with the most negative multiplier until none is
+    /// negative (a dual-feasible start). Returns the number of drops.
+    ///
+    /// `g = J' f` is formed once and rotated with `J` by each removal (O(q)),
+    /// the multipliers take two triangular solves (O(q^2)) per set, and `x`
+    /// is formed once, for the final set.
     #[inline(always)]
-    fn primal_dual_on_active<const F: bool>(&mut self) {
+    fn primal_dual_on_active<const F: bool>(&mut self) -> usize {
         let n = self.n;
-        let q = self.fac.q;
         kernel::gemv_t::<F>(&self.fac.j, n, &self.f, 1.0, &mut self.work.g);
-        for l in 0..q {
-            let b = self.rhs(self.active[l]);
-            self.work.w[l] = b;
+        let mut drops = 0;
+        loop {
+            let q = self.fac.q;
+            for l in 0..q {
+                let b = self.rhs(self.active[l]);
+                self.work.w[l] = b;
+            }
+            self.fac.solve_rt_k::<F>(&mut self.work.w);
+            for l in 0..q {
+                self.work.r[l] = self.work.w[l] + self.work.g[l];
+            }
+            self.fac.solve_r_k::<F>(&mut self.work.r);
+            self.u.copy_from_slice(&self.work.r[..q]);
+            let mut worst = None;
+            let mut wv = 0.0;
+            for (l, &c) in self.active.iter().enumerate() {
+                if self.u[l] < wv && !self.is_equality(c) {
+                    wv = self.u[l];
+                    worst = Some(l);
+                }
+            }
+            let Some(l) = worst else { break };
+            self.fac.drop_rotating::<F>(l, Some(&mut self.work.g));
+            self.forget_at(l);
+            drops += 1;
         }
-        self.fac.solve_rt_k::<F>(&mut self.work.w);
-        for l in 0..q {
-            self.work.r[l] = self.work.w[l] + self.work.g[l];
+        // x = J c with c = [w1; -g2]
+        let q = self.fac.q;
+        let c = &mut self.work.z;
+        c[..q].copy_from_slice(&self.work.w[..q]);
+        for (ci, gi) in c[q..].iter_mut().zip(&self.work.g[q..]) {
+            *ci = -*gi;
         }
-        self.fac.solve_r_k::<F>(&mut self.work.r);
-        self.u.copy_from_slice(&self.work.r[..q]);
-        // x = J c with c = [w1; -g2] (g is free after this)
-        let g = &mut self.work.g;
-        g[..q].copy_from_slice(&self.work.w[..q]);
-        g[q..].iter_mut().for_each(|v| *v = -*v);
         self.x.iter_mut().for_each(|v| *v = 0.0);
-        kernel::gemv_n::<F>(&self.fac.j, n, g, &mut self.x);
+        kernel::gemv_n::<F>(&self.fac.j, n, c, &mut self.x);
+        drops
     }
 
     /// The inactive constraint with the largest violation (scaled by `1/|a|`)
@@ -341,24 +381,7 @@ impl DenseSolver {
             }
         }
         // 2. a dual-feasible start: drop negative multipliers one at a time
-        loop {
-            self.primal_dual_on_active::<F>();
-            let mut worst = None;
-            let mut wv = 0.0;
-            for (l, &c) in self.active.iter().enumerate() {
-                if self.u[l] < wv && !self.is_equality(c) {
-                    wv = self.u[l];
-                    worst = Some(l);
-                }
-            }
-            match worst {
-                Some(l) => {
-                    self.drop_at::<F>(l);
-                    iters += 1;
-                }
-                None => break,
-            }
-        }
+        iters += self.primal_dual_on_active::<F>();
         // 3. Goldfarb-Idnani iterations
         let status = self.iterate::<F>(&mut iters, limit);
         self.finish::<F>(status, iters)
@@ -377,13 +400,17 @@ impl DenseSolver {
                 return QpStatus::Solved;
             };
             let mut up = 0.0;
+            // After a partial step `d = J' n_p` is rotated with `J` by the
+            // removal, and `z = J2 d2` gains one column of `J` (the columns
+            // of `J2` before it are untouched): neither is formed again.
+            self.compute_d_k::<F>(p);
+            let mut z_valid = false;
             loop {
                 if *iters >= limit {
                     return QpStatus::MaxIterations;
                 }
                 *iters += 1;
                 let sp = self.slack::<F>(p);
-                self.compute_d_k::<F>(p);
                 let free = self.free_part();
                 let q = self.fac.q;
                 // dual step direction r = R^{-1} d1
@@ -415,12 +442,15 @@ impl DenseSolver {
                     self.dual_step(t1, q);
                     up += t1;
                     degenerate = if t1 > 0.0 { 0 } else { degenerate + 1 };
-                    self.drop_at::<F>(blk);
+                    self.drop_at_keeping_d::<F>(blk);
+                    z_valid = false;
                     continue;
                 };
                 // primal step direction z = J2 d2
-                self.fac
-                    .primal_direction::<F>(&self.work.d, &mut self.work.z);
+                if !z_valid {
+                    self.fac
+                        .primal_direction::<F>(&self.work.d, &mut self.work.z);
+                }
                 let t2 = (-sp / d2).max(0.0);
                 let t = t1.min(t2);
                 kernel::axpy::<F>(t, &self.work.z, &mut self.x);
@@ -435,7 +465,12 @@ impl DenseSolver {
                     break;
                 }
                 degenerate = if t > 0.0 { 0 } else { degenerate + 1 };
-                self.drop_at::<F>(blk);
+                self.drop_at_keeping_d::<F>(blk);
+                // J2 d2 gains column q - 1 of the new J
+                let (n, q) = (self.n, self.fac.q);
+                let dq = self.work.d[q];
+                kernel::axpy::<F>(dq, &self.fac.j[q * n..(q + 1) * n], &mut self.work.z);
+                z_valid = true;
             }
         }
     }
