@@ -209,7 +209,7 @@ impl DenseSolver {
         let tol = self.settings.primal_tol;
         let mut best = 0.0;
         let mut pick = None;
-        for j in 0..n {
+        for &j in &self.bounds_used {
             if self.is_active[j] {
                 continue;
             }

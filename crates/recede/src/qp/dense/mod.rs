@@ -144,6 +144,8 @@ pub struct DenseSolver {
     hi: Vec<f64>,
     /// Rows with at least one finite side (capacity m).
     rows_used: Vec<usize>,
+    /// Variables with at least one finite bound (capacity n).
+    bounds_used: Vec<usize>,
     fac: Factor,
     /// Active constraints as ids `2 k + side` (side 0 lower, 1 upper), in the
     /// order of the columns of `R` (capacity n).
@@ -304,6 +306,7 @@ impl DenseSolver {
             lo: vec![0.0; n + m],
             hi: vec![0.0; n + m],
             rows_used: Vec::with_capacity(m),
+            bounds_used: Vec::with_capacity(n),
             fac: Factor::new(n),
             active: Vec::with_capacity(n),
             u: Vec::with_capacity(n),
@@ -446,6 +449,12 @@ impl DenseSolver {
         self.hi[..n].copy_from_slice(ub);
         self.lo[n..].copy_from_slice(bl);
         self.hi[n..].copy_from_slice(bu);
+        self.bounds_used.clear();
+        for j in 0..n {
+            if lb[j].is_finite() || ub[j].is_finite() {
+                self.bounds_used.push(j);
+            }
+        }
         self.rows_used.clear();
         for i in 0..self.m {
             if bl[i].is_finite() || bu[i].is_finite() {
