@@ -102,7 +102,11 @@ fn a_missed_deadline_applies_the_shifted_plan_and_never_stalls() {
         let (a, b) = (w[0][0], w[1][0]);
         let (ia, ib) = (a % 100.0, b % 100.0);
         if ib > 0.0 {
-            assert_eq!(ib, ia + 1.0, "{a} -> {b}");
+            // A miss longer than the plan (under a loaded machine the slow
+            // solve can span more than 4 periods) holds the plan's last
+            // control (index 4 of 5): shifted plans never run past their end.
+            let held_at_end = ib == ia && ib == 4.0;
+            assert!(ib == ia + 1.0 || held_at_end, "{a} -> {b}");
             assert_eq!((a - ia), (b - ib), "same plan");
             seen_shift += 1;
         }
