@@ -70,8 +70,7 @@ struct Work<S> {
     pulses: bool,
     form: Formulation,
     /// Square roots of the stage weights `Q` and of the last stage's.
-    sq: DMatrix<f64>,
-    sq_last: DMatrix<f64>,
+    sq: StageRoots,
     qp: Option<QpStage>,
     lsq: LeastSquares,
     lanes: Vec<Lane<S>>,
@@ -122,6 +121,72 @@ struct Work<S> {
     /// The quasi-Newton curvature model of the Gauss-Newton loop
     /// ([`Hessian::Bfgs`] with `max_iterations > 1`).
     curv: Option<Curvature>,
+}
+
+/// The square roots of the stage weights as the block-diagonal
+/// `Sq = blockdiag(Sq, ..., Sq, Sq_last)` (`l·ny x l·ny`) that `M = [Sq G; ...]`
+/// and `b = [Sq E; ...]` need every linearisation.
+///
+/// The dense products with `Sq` (a `gemv` of 100 x 80 and 20 `gemm`s of
+/// views for the swing-up) were a sixth of a control step's instructions.
+/// The square roots are usually diagonal: then `Sq x` is an elementwise
+/// product with the diagonal; otherwise the non-zero entries of each block
+/// are applied. Skipping the zero products changes no sum (beyond the sign
+/// of a zero).
+struct StageRoots {
+    ny: usize,
+    /// The diagonal of `Sq` (l·ny), when every block is diagonal.
+    diag: Option<Vec<f64>>,
+    /// The non-zero entries `(row, col, value)` of the stage block and of
+    /// the last one, row by row.
+    stage: Vec<(usize, usize, f64)>,
+    last: Vec<(usize, usize, f64)>,
+}
+
+impl StageRoots {
+    fn new(sq: &DMatrix<f64>, sq_last: &DMatrix<f64>, l: usize) -> Self {
+        let entries = |a: &DMatrix<f64>| -> Vec<(usize, usize, f64)> {
+            (0..a.nrows())
+                .flat_map(|r| (0..a.ncols()).map(move |c| (r, c)))
+                .filter_map(|(r, c)| (a[(r, c)] != 0.0).then(|| (r, c, a[(r, c)])))
+                .collect()
+        };
+        let (stage, last) = (entries(sq), entries(sq_last));
+        let diagonal = stage.iter().chain(&last).all(|&(r, c, _)| r == c);
+        let diag = diagonal.then(|| {
+            (0..l)
+                .flat_map(|i| {
+                    let s = if i + 1 == l { sq_last } else { sq };
+                    (0..s.nrows()).map(move |r| s[(r, r)])
+                })
+                .collect()
+        });
+        StageRoots {
+            ny: sq.nrows(),
+            diag,
+            stage,
+            last,
+        }
+    }
+
+    /// `y = Sq x` (`x`, `y` of l·ny entries).
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        if let Some(d) = &self.diag {
+            for ((yi, xi), di) in y.iter_mut().zip(x).zip(d) {
+                *yi = di * xi;
+            }
+            return;
+        }
+        let ny = self.ny.max(1);
+        let n = x.len() / ny;
+        for (i, (xi, yi)) in x.chunks_exact(ny).zip(y.chunks_exact_mut(ny)).enumerate() {
+            let entries = if i + 1 == n { &self.last } else { &self.stage };
+            yi.fill(0.0);
+            for &(r, c, a) in entries {
+                yi[r] += a * xi[c];
+            }
+        }
+    }
 }
 
 /// Input, move and output limits expanded to full vectors (infinite: none).
@@ -489,8 +554,7 @@ impl<S> Work<S> {
                 .then(|| Curvature::new(rows, nz)),
             io,
             pulses,
-            sq,
-            sq_last,
+            sq: StageRoots::new(&sq, &sq_last, l),
             lsq: LeastSquares::new(rows, nz),
             lanes,
             nominal,

@@ -140,11 +140,18 @@ impl<S> Work<S> {
             let d = self.io.yref[i] - self.ybar[i];
             self.e[i] = if self.angle[i % ny] { wrap_angle(d) } else { d };
         }
+        // b = be E + bx Ubar + bu u(k-1) with be = [blockdiag(Sq); 0] and
+        // bx, bu zero in the output rows: the output rows are Sq E block
+        // by block, the rest two small products.
+        let l = self.settings.horizon;
+        self.sq
+            .apply(self.e.as_slice(), &mut self.b.as_mut_slice()[..l * ny]);
         let f = &self.form;
-        self.b.gemv(1.0, &f.be, &self.e, 0.0);
-        self.b.gemv(1.0, &f.bx, &self.ubar, 1.0);
+        let (lny, rest) = (l * ny, f.bx.nrows() - l * ny);
+        let mut tail = self.b.rows_mut(lny, rest);
+        tail.gemv(1.0, &f.bx.rows(lny, rest), &self.ubar, 0.0);
         if self.has_move_penalty {
-            self.b.gemv(1.0, &f.bu, &self.io.u_prev, 1.0);
+            tail.gemv(1.0, &f.bu.rows(lny, rest), &self.io.u_prev, 1.0);
         }
         self.last_cost = self.b.norm_squared();
         Ok(self.last_cost)
@@ -184,10 +191,17 @@ impl<S> Work<S> {
         let (ny, l) = (self.io.ny, self.settings.horizon);
         let nz = self.form.g.ncols();
         let Formulation { g, m, h, .. } = &mut self.form;
-        for i in 0..l {
-            let sq = if i + 1 == l { &self.sq_last } else { &self.sq };
-            m.view_mut((i * ny, 0), (ny, nz))
-                .gemm(1.0, sq, &g.view((i * ny, 0), (ny, nz)), 0.0);
+        // M = [Sq G; (constant rows)]: the output rows, column by column
+        // (both column-major; M has `rows >= l ny` rows).
+        let rows = m.nrows();
+        let lny = l * ny;
+        for (gc, mc) in g
+            .as_slice()
+            .chunks_exact(lny.max(1))
+            .zip(m.as_mut_slice().chunks_exact_mut(rows))
+            .take(nz)
+        {
+            self.sq.apply(gc, &mut mc[..lny]);
         }
         if self.qp.is_some() || self.curv.is_some() {
             h.gemm_tr(1.0, m, m, 0.0);
