@@ -273,11 +273,18 @@ fn check_dt(dt: f64) -> Result<()> {
     if dt.is_finite() && dt > 0.0 {
         Ok(())
     } else {
-        Err(MpcError::setting(
-            "dt",
-            format!("the step must be positive and finite, got {dt}"),
-        ))
+        Err(bad_dt(dt))
     }
+}
+
+/// The error of [`check_dt`], apart so that the check inlines into every
+/// integration step (the formatting kept it a call).
+#[cold]
+fn bad_dt(dt: f64) -> MpcError {
+    MpcError::setting(
+        "dt",
+        format!("the step must be positive and finite, got {dt}"),
+    )
 }
 
 /// `y = x + h·k` elementwise.

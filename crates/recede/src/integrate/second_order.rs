@@ -179,9 +179,21 @@ impl SecondOrderIntegrator for Euler2 {
 /// `qdot(k+1) = qdot + dt/6 (K1 + 2K2 + 2K3 + K4)`; order 4.
 #[derive(Debug, PartialEq)]
 pub struct Rk4Nystrom {
-    k: [Vec<f64>; 4],
-    qt: Vec<f64>,
-    vt: Vec<f64>,
+    /// `[K1, K2, K3, K4, q~, qdot~]`, nq each, in one buffer: a nonlinear
+    /// MPC lane copies its integrator at every sample it restarts from, and
+    /// one copy of a buffer is cheaper than six of small vectors.
+    buf: Vec<f64>,
+}
+
+/// Splits `buf` (at least `N n` entries) into its first `N` consecutive
+/// slices of `n` entries.
+fn split<const N: usize>(buf: &mut [f64], n: usize) -> [&mut [f64]; N] {
+    let mut rest = buf;
+    std::array::from_fn(|_| {
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(n);
+        rest = tail;
+        head
+    })
 }
 
 impl Rk4Nystrom {
@@ -193,13 +205,17 @@ impl Rk4Nystrom {
     /// ```
     pub fn new(nq: usize) -> Self {
         Rk4Nystrom {
-            k: std::array::from_fn(|_| vec![0.0; nq]),
-            qt: vec![0.0; nq],
-            vt: vec![0.0; nq],
+            buf: vec![0.0; 6 * nq],
         }
     }
 
-    /// The step with `K1` already in `self.k[0]` (PC4 start).
+    /// `K1` (where [`Pc4Second`] puts it before a start step).
+    fn k1_mut(&mut self) -> &mut [f64] {
+        let nq = self.nq();
+        &mut self.buf[..nq]
+    }
+
+    /// The step with `K1` already in place (PC4 start).
     #[allow(clippy::too_many_arguments)]
     fn step_from_k1<S: SecondOrder + ?Sized>(
         &mut self,
@@ -211,24 +227,24 @@ impl Rk4Nystrom {
         u: &[f64],
         v: &[f64],
     ) {
-        let [k1, k2, k3, k4] = &mut self.k;
-        let (qt, vt) = (&mut self.qt, &mut self.vt);
+        let nq = q.len();
+        let [k1, k2, k3, k4, qt, vt] = split(&mut self.buf, nq);
         let (h, h2) = (0.5 * dt, dt * dt / 8.0);
-        for i in 0..q.len() {
+        for i in 0..nq {
             qt[i] = q[i] + h * qdot[i] + h2 * k1[i];
             vt[i] = qdot[i] + h * k1[i];
         }
         model.accel(t + h, qt, vt, u, v, k2);
-        for i in 0..q.len() {
+        for i in 0..nq {
             vt[i] = qdot[i] + h * k2[i];
         }
         model.accel(t + h, qt, vt, u, v, k3);
-        for i in 0..q.len() {
+        for i in 0..nq {
             qt[i] = q[i] + dt * qdot[i] + 0.5 * dt * dt * k3[i];
             vt[i] = qdot[i] + dt * k3[i];
         }
         model.accel(t + dt, qt, vt, u, v, k4);
-        for i in 0..q.len() {
+        for i in 0..nq {
             q[i] += dt * (qdot[i] + dt / 6.0 * (k1[i] + k2[i] + k3[i]));
             qdot[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
@@ -237,7 +253,7 @@ impl Rk4Nystrom {
 
 impl SecondOrderIntegrator for Rk4Nystrom {
     fn nq(&self) -> usize {
-        self.qt.len()
+        self.buf.len() / 6
     }
     fn order(&self) -> usize {
         4
@@ -254,7 +270,7 @@ impl SecondOrderIntegrator for Rk4Nystrom {
         v: &[f64],
     ) -> Result<()> {
         check_step(self.nq(), model, dt, q, qdot, u, v)?;
-        model.accel(t, q, qdot, u, v, &mut self.k[0]);
+        model.accel(t, q, qdot, u, v, self.k1_mut());
         self.step_from_k1(model, t, dt, q, qdot, u, v);
         Ok(())
     }
@@ -275,17 +291,25 @@ impl SecondOrderIntegrator for Rk4Nystrom {
 /// `dt`, or a call that does not continue the last one (`t`, `q`, `qdot`).
 #[derive(Debug, PartialEq)]
 pub struct Pc4Second {
-    acc: [Vec<f64>; 4],
-    vel: [Vec<f64>; 4],
+    /// Four accelerations, four velocities (slot `(newest + j) % 4` of each
+    /// holds step `k - j`), `[q; qdot]` returned by the last step, and the
+    /// predicted `q*`, `w*`, `a*` (nq each), in one buffer: a ring index
+    /// instead of rotating the history, and one copy when a nonlinear MPC
+    /// lane restarts from a saved integrator (rotating and copying small
+    /// vectors were a fifth of a swing-up control step).
+    buf: Vec<f64>,
+    /// The slot of the newest history entry.
+    newest: usize,
     count: usize,
     start: Rk4Nystrom,
-    qp: Vec<f64>,
-    vp: Vec<f64>,
-    ap: Vec<f64>,
     last: Option<(f64, f64)>,
-    /// `[q; qdot]` returned by the last step.
-    x_end: Vec<f64>,
 }
+
+/// Offsets in [`Pc4Second`]'s buffer, in units of nq.
+const PC4_VEL: usize = 4;
+const PC4_X_END: usize = 8;
+const PC4_PRED: usize = 10;
+const PC4_LEN: usize = 13;
 
 impl Pc4Second {
     /// Allocates the workspace (four accelerations and velocities) for `nq`
@@ -297,15 +321,11 @@ impl Pc4Second {
     /// ```
     pub fn new(nq: usize) -> Self {
         Pc4Second {
-            acc: std::array::from_fn(|_| vec![0.0; nq]),
-            vel: std::array::from_fn(|_| vec![0.0; nq]),
+            buf: vec![0.0; PC4_LEN * nq],
+            newest: 0,
             count: 0,
             start: Rk4Nystrom::new(nq),
-            qp: vec![0.0; nq],
-            vp: vec![0.0; nq],
-            ap: vec![0.0; nq],
             last: None,
-            x_end: vec![0.0; 2 * nq],
         }
     }
 
@@ -316,14 +336,15 @@ impl Pc4Second {
 
     fn continues(&self, t: f64, dt: f64, q: &[f64], qdot: &[f64]) -> bool {
         let nq = q.len();
-        continues(self.last, t, dt, &self.x_end[..nq], q)
-            && continues(self.last, t, dt, &self.x_end[nq..], qdot)
+        let x_end = &self.buf[PC4_X_END * nq..PC4_PRED * nq];
+        continues(self.last, t, dt, &x_end[..nq], q)
+            && continues(self.last, t, dt, &x_end[nq..], qdot)
     }
 }
 
 impl SecondOrderIntegrator for Pc4Second {
     fn nq(&self) -> usize {
-        self.qp.len()
+        self.buf.len() / PC4_LEN
     }
     fn order(&self) -> usize {
         4
@@ -346,31 +367,50 @@ impl SecondOrderIntegrator for Pc4Second {
         if !self.continues(t, dt, q, qdot) {
             self.count = 0;
         }
-        self.acc.rotate_right(1);
-        self.vel.rotate_right(1);
-        model.accel(t, q, qdot, u, v, &mut self.acc[0]);
-        self.vel[0].copy_from_slice(qdot);
+        let nq = q.len();
+        // The oldest slot becomes the newest (a rotation of the history).
+        self.newest = (self.newest + 3) % 4;
+        let slot = |j: usize| ((self.newest + j) % 4) * nq;
+        let (s0, s1, s2, s3) = (slot(0), slot(1), slot(2), slot(3));
+        let (acc, rest) = self.buf.split_at_mut(PC4_VEL * nq);
+        let (vel, rest) = rest.split_at_mut(4 * nq);
+        let (x_end, pred) = rest.split_at_mut(2 * nq);
+        model.accel(t, q, qdot, u, v, &mut acc[s0..s0 + nq]);
+        vel[s0..s0 + nq].copy_from_slice(qdot);
         self.count = (self.count + 1).min(4);
         if self.count < 4 {
-            self.start.k[0].copy_from_slice(&self.acc[0]);
+            self.start.k1_mut().copy_from_slice(&acc[s0..s0 + nq]);
             self.start.step_from_k1(model, t, dt, q, qdot, u, v);
         } else {
             let h = dt / 24.0;
-            let ([a0, a1, a2, a3], [w0, w1, w2, w3]) = (&self.acc, &self.vel);
-            for i in 0..q.len() {
-                self.vp[i] = w0[i] + h * (55.0 * a0[i] - 59.0 * a1[i] + 37.0 * a2[i] - 9.0 * a3[i]);
-                self.qp[i] = q[i] + h * (55.0 * w0[i] - 59.0 * w1[i] + 37.0 * w2[i] - 9.0 * w3[i]);
+            // (Slices of exactly nq entries: the loops below need no bounds checks.)
+            let (acc, vel) = (&*acc, &*vel);
+            let (a0, a1, a2, a3) = (
+                &acc[s0..s0 + nq],
+                &acc[s1..s1 + nq],
+                &acc[s2..s2 + nq],
+                &acc[s3..s3 + nq],
+            );
+            let (w0, w1, w2, w3) = (
+                &vel[s0..s0 + nq],
+                &vel[s1..s1 + nq],
+                &vel[s2..s2 + nq],
+                &vel[s3..s3 + nq],
+            );
+            let [qp, vp, ap] = split(pred, nq);
+            for i in 0..nq {
+                vp[i] = w0[i] + h * (55.0 * a0[i] - 59.0 * a1[i] + 37.0 * a2[i] - 9.0 * a3[i]);
+                qp[i] = q[i] + h * (55.0 * w0[i] - 59.0 * w1[i] + 37.0 * w2[i] - 9.0 * w3[i]);
             }
-            model.accel(t + dt, &self.qp, &self.vp, u, v, &mut self.ap);
-            for i in 0..q.len() {
-                qdot[i] = w0[i] + h * (9.0 * self.ap[i] + 19.0 * a0[i] - 5.0 * a1[i] + a2[i]);
+            model.accel(t + dt, qp, vp, u, v, ap);
+            for i in 0..nq {
+                qdot[i] = w0[i] + h * (9.0 * ap[i] + 19.0 * a0[i] - 5.0 * a1[i] + a2[i]);
                 q[i] += h * (9.0 * qdot[i] + 19.0 * w0[i] - 5.0 * w1[i] + w2[i]);
             }
         }
         self.last = Some((t + dt, dt));
-        let nq = q.len();
-        self.x_end[..nq].copy_from_slice(q);
-        self.x_end[nq..].copy_from_slice(qdot);
+        x_end[..nq].copy_from_slice(q);
+        x_end[nq..].copy_from_slice(qdot);
         Ok(())
     }
 }
@@ -437,17 +477,13 @@ impl SecondOrderIntegrator for AnySecondOrder {
 }
 
 clone_in_place!(Euler2 { acc });
-clone_in_place!(Rk4Nystrom { k, qt, vt });
+clone_in_place!(Rk4Nystrom { buf });
 clone_in_place!(Pc4Second {
-    acc,
-    vel,
+    buf,
+    newest,
     count,
     start,
-    qp,
-    vp,
-    ap,
-    last,
-    x_end
+    last
 });
 clone_enum_in_place!(AnySecondOrder {
     Euler2,
