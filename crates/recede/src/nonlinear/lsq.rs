@@ -1,10 +1,22 @@
-//! Dense least squares `min ||M z - b||` by Householder QR in a
-//! preallocated workspace (the unconstrained solve, 7.51 / B.28 / B.32).
+//! Least squares `min ||M z - b||` by Householder QR in a preallocated
+//! workspace (the unconstrained solve, 7.51 / B.28 / B.32), exploiting the
+//! zeros of `M`.
 //!
 //! `M` changes every control step in nonlinear MPC, so the factorisation is
 //! redone each time; it never forms `M'M`. A numerically rank-deficient `M`
 //! (possible only with a singular `R`) falls back to the SVD pseudoinverse,
 //! the minimum-norm solution of (3.35-3.40) (that fallback allocates).
+//!
+//! With unit pulses (or move blocking) `M = [Sq G; Sr]` is block lower
+//! triangular: the output rows of sample `i` depend only on the controls
+//! before `i`. Taken from the last column to the first, each column's
+//! non-zeros then lie in the rows of a prefix (rows ordered by the first
+//! column, in that order, that they touch), and a Householder reflection
+//! needs only that prefix: the columns below it are still zero, and stay
+//! so. For the swing-up (100 x 20) this is a quarter of the dense
+//! factorisation's work. The order is read from the zeros of `M` at every
+//! solve (the forward order when the reverse saves nothing, which for a
+//! dense `M` is the plain dense QR).
 
 use crate::error::Result;
 use crate::linalg::pinv_of;
@@ -16,6 +28,19 @@ pub(crate) struct LeastSquares {
     qr: DMatrix<f64>,
     rhs: DVector<f64>,
     diag: DVector<f64>,
+    /// The solution in the column order of the factorisation.
+    w: DVector<f64>,
+    /// Row `i` of the factorisation is row `perm[i]` of `M`.
+    perm: Vec<usize>,
+    /// The rows that column `k` (in the factorisation's order) may touch:
+    /// `0..end[k]`.
+    end: Vec<usize>,
+    /// Per row of `M`: the first column in the factorisation's order with a
+    /// non-zero (`cols` for a zero row), for both orders.
+    first: Vec<usize>,
+    last: Vec<usize>,
+    /// Counting-sort buckets (cols + 1).
+    count: Vec<usize>,
 }
 
 impl LeastSquares {
@@ -25,6 +50,48 @@ impl LeastSquares {
             qr: DMatrix::zeros(rows, cols),
             rhs: DVector::zeros(rows),
             diag: DVector::zeros(cols),
+            w: DVector::zeros(cols),
+            perm: vec![0; rows],
+            end: vec![0; cols],
+            first: vec![0; rows],
+            last: vec![0; rows],
+            count: vec![0; cols + 1],
+        }
+    }
+
+    /// The rows each column of an order may touch, from `key` (per row:
+    /// its first non-zero column in the order, `cols` for a zero row):
+    /// `end[k]` is the number of rows with key <= k, at least k + 1 (the
+    /// diagonal, which may hold fill-in from earlier reflections). Leaves
+    /// the keys' histogram in `count`; returns the multiply-adds of the
+    /// factorisation in that order.
+    fn plan(key: &[usize], count: &mut [usize], end: &mut [usize]) -> usize {
+        let (rows, cols) = (key.len(), end.len());
+        count.fill(0);
+        for &k in key {
+            count[k] += 1;
+        }
+        let (mut acc, mut work) = (0, 0);
+        for (k, e) in end.iter_mut().enumerate() {
+            acc += count[k];
+            *e = acc.max(k + 1).min(rows);
+            work += (cols - k) * (*e - k.min(*e));
+        }
+        work
+    }
+
+    /// Stable counting sort of the rows by `key` into `perm` (`count`: the
+    /// histogram [`LeastSquares::plan`] left).
+    fn sort(key: &[usize], count: &mut [usize], perm: &mut [usize]) {
+        let mut start = 0;
+        for c in count.iter_mut() {
+            let n = *c;
+            *c = start;
+            start += n;
+        }
+        for (r, &k) in key.iter().enumerate() {
+            perm[count[k]] = r;
+            count[k] += 1;
         }
     }
 
@@ -39,18 +106,57 @@ impl LeastSquares {
         z: &mut DVector<f64>,
     ) -> Result<()> {
         let (rows, cols) = m.shape();
-        self.qr.copy_from(m);
-        self.rhs.copy_from(b);
+        if cols == 0 {
+            return Ok(());
+        }
+        // The first non-zero of each row in the forward order (`first`) and
+        // in the reverse order (`last`, from the last non-zero column).
+        self.first.fill(cols);
+        self.last.fill(cols);
+        for (j, col) in m.as_slice().chunks_exact(rows.max(1)).enumerate() {
+            for (r, &x) in col.iter().enumerate() {
+                if x != 0.0 {
+                    self.first[r] = self.first[r].min(j);
+                    self.last[r] = cols - 1 - j;
+                }
+            }
+        }
+        let forward = Self::plan(&self.first, &mut self.count, &mut self.end);
+        let reverse = Self::plan(&self.last, &mut self.count, &mut self.end);
+        let reversed = reverse < forward;
+        let key = if reversed { &self.last } else { &self.first };
+        Self::plan(key, &mut self.count, &mut self.end);
+        Self::sort(key, &mut self.count, &mut self.perm);
+        // The permuted copy: column k of the factorisation is column k of M
+        // (or cols - 1 - k reversed), row i is row perm[i].
+        let a = self.qr.as_mut_slice();
+        let src = m.as_slice();
+        for (k, col) in a.chunks_exact_mut(rows).enumerate() {
+            let j = if reversed { cols - 1 - k } else { k };
+            let mc = &src[j * rows..(j + 1) * rows];
+            for (x, &p) in col.iter_mut().zip(&self.perm) {
+                *x = mc[p];
+            }
+        }
+        for (x, &p) in self.rhs.iter_mut().zip(&self.perm) {
+            *x = b[p];
+        }
         // Column-major storage: column k is `a[k*rows..(k+1)*rows]`; the loops
         // run over contiguous slices (no index arithmetic or bounds checks in
         // the inner loops; about 60% of a swing-up step's instructions went
         // to the indexed version).
-        let a = self.qr.as_mut_slice();
         let rhs = self.rhs.as_mut_slice();
-        // Householder: column k is reflected onto -sign(a_kk)·||a_k:|| e_k.
+        // Householder: column k is reflected onto -sign(a_kk)·||a_k:|| e_k,
+        // over its rows k..end[k] (the rest are zero).
         for k in 0..cols {
+            let hi = self.end[k];
+            if k >= hi {
+                // (Only if rows < cols: no diagonal entry, rank-deficient.)
+                self.diag[k] = 0.0;
+                continue;
+            }
             let (head, tail) = a.split_at_mut((k + 1) * rows);
-            let vk = &mut head[k * rows + k..];
+            let vk = &mut head[k * rows + k..k * rows + hi];
             let norm = vk.iter().map(|x| x * x).sum::<f64>().sqrt();
             if norm == 0.0 {
                 self.diag[k] = 0.0;
@@ -62,7 +168,7 @@ impl LeastSquares {
             let vk = &*vk;
             let vtv = vk.iter().map(|x| x * x).sum::<f64>();
             for col in tail.chunks_exact_mut(rows) {
-                let aj = &mut col[k..];
+                let aj = &mut col[k..hi];
                 let mut s = 0.0;
                 for (v, x) in vk.iter().zip(aj.iter()) {
                     s += v * x;
@@ -72,7 +178,7 @@ impl LeastSquares {
                     *x -= f * v;
                 }
             }
-            let r = &mut rhs[k..];
+            let r = &mut rhs[k..hi];
             let mut s = 0.0;
             for (v, x) in vk.iter().zip(r.iter()) {
                 s += v * x;
@@ -91,13 +197,17 @@ impl LeastSquares {
             z.gemv(1.0, &p, b, 0.0);
             return Ok(());
         }
-        // Back substitution R z = Q'b (R: diag and the strict upper triangle of qr).
+        // Back substitution R w = Q'b (R: diag and the strict upper triangle of qr).
+        let w = &mut self.w;
         for k in (0..cols).rev() {
             let mut s = self.rhs[k];
             for j in k + 1..cols {
-                s -= a[(k, j)] * z[j];
+                s -= a[(k, j)] * w[j];
             }
-            z[k] = s / self.diag[k];
+            w[k] = s / self.diag[k];
+        }
+        for k in 0..cols {
+            z[if reversed { cols - 1 - k } else { k }] = w[k];
         }
         Ok(())
     }
