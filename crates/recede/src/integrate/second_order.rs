@@ -229,6 +229,8 @@ impl Rk4Nystrom {
     ) {
         let nq = q.len();
         let [k1, k2, k3, k4, qt, vt] = split(&mut self.buf, nq);
+        // (Every slice of exactly nq entries: no bounds checks in the loops.)
+        let qdot = &mut qdot[..nq];
         let (h, h2) = (0.5 * dt, dt * dt / 8.0);
         for i in 0..nq {
             qt[i] = q[i] + h * qdot[i] + h2 * k1[i];
@@ -398,6 +400,7 @@ impl SecondOrderIntegrator for Pc4Second {
                 &vel[s3..s3 + nq],
             );
             let [qp, vp, ap] = split(pred, nq);
+            let (q, qdot) = (&mut q[..nq], &mut qdot[..nq]);
             for i in 0..nq {
                 vp[i] = w0[i] + h * (55.0 * a0[i] - 59.0 * a1[i] + 37.0 * a2[i] - 9.0 * a3[i]);
                 qp[i] = q[i] + h * (55.0 * w0[i] - 59.0 * w1[i] + 37.0 * w2[i] - 9.0 * w3[i]);

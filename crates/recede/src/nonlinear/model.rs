@@ -118,13 +118,6 @@ impl<S: SecondOrder> SecondOrderForm<S> {
             layout: StateLayout::Interleaved,
         }
     }
-
-    fn index(&self, i: usize, velocity: bool) -> usize {
-        match self.layout {
-            StateLayout::Interleaved => 2 * i + usize::from(velocity),
-            StateLayout::Stacked => i + if velocity { self.model.nq() } else { 0 },
-        }
-    }
 }
 
 /// The workspace of a [`SecondOrderForm`] trajectory: the method and the
@@ -172,15 +165,31 @@ impl<S: SecondOrder + Sync> PredictionModel for SecondOrderForm<S> {
     ) -> Result<()> {
         let nq = self.model.nq();
         crate::check::len("state x", x, 2 * nq)?;
-        for i in 0..nq {
-            s.q[i] = x[self.index(i, false)];
-            s.qdot[i] = x[self.index(i, true)];
+        // Split and merge per layout (an index computation per entry cost
+        // a tenth of an integration step).
+        let (q, qdot) = (&mut s.q[..nq], &mut s.qdot[..nq]);
+        match self.layout {
+            StateLayout::Interleaved => {
+                for ((qi, vi), xi) in q.iter_mut().zip(qdot.iter_mut()).zip(x.chunks_exact(2)) {
+                    (*qi, *vi) = (xi[0], xi[1]);
+                }
+            }
+            StateLayout::Stacked => {
+                q.copy_from_slice(&x[..nq]);
+                qdot.copy_from_slice(&x[nq..]);
+            }
         }
-        s.integ
-            .step(&self.model, t, dt, &mut s.q, &mut s.qdot, u, v)?;
-        for i in 0..nq {
-            x[self.index(i, false)] = s.q[i];
-            x[self.index(i, true)] = s.qdot[i];
+        s.integ.step(&self.model, t, dt, q, qdot, u, v)?;
+        match self.layout {
+            StateLayout::Interleaved => {
+                for ((qi, vi), xi) in q.iter().zip(qdot.iter()).zip(x.chunks_exact_mut(2)) {
+                    (xi[0], xi[1]) = (*qi, *vi);
+                }
+            }
+            StateLayout::Stacked => {
+                x[..nq].copy_from_slice(q);
+                x[nq..].copy_from_slice(qdot);
+            }
         }
         Ok(())
     }
