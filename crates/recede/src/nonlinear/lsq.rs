@@ -109,16 +109,25 @@ impl LeastSquares {
         if cols == 0 {
             return Ok(());
         }
+        if rows == 0 {
+            // No equations: the minimum-norm solution.
+            z.fill(0.0);
+            return Ok(());
+        }
         // The first non-zero of each row in the forward order (`first`) and
         // in the reverse order (`last`, from the last non-zero column).
         self.first.fill(cols);
         self.last.fill(cols);
+        // (Selects, not branches: the scan vectorises.)
         for (j, col) in m.as_slice().chunks_exact(rows.max(1)).enumerate() {
-            for (r, &x) in col.iter().enumerate() {
-                if x != 0.0 {
-                    self.first[r] = self.first[r].min(j);
-                    self.last[r] = cols - 1 - j;
-                }
+            let rev = cols - 1 - j;
+            let rows = col
+                .iter()
+                .zip(self.first.iter_mut().zip(self.last.iter_mut()));
+            for (&x, (f, l)) in rows {
+                let nz = x != 0.0;
+                *f = if nz { (*f).min(j) } else { *f };
+                *l = if nz { rev } else { *l };
             }
         }
         let forward = Self::plan(&self.first, &mut self.count, &mut self.end);
@@ -128,13 +137,16 @@ impl LeastSquares {
         Self::plan(key, &mut self.count, &mut self.end);
         Self::sort(key, &mut self.count, &mut self.perm);
         // The permuted copy: column k of the factorisation is column k of M
-        // (or cols - 1 - k reversed), row i is row perm[i].
+        // (or cols - 1 - k reversed), row i is row perm[i]. Only its rows
+        // 0..end[k] are copied: the rest are zero and are never read (the
+        // reflections of the columns before it stop at their end <= end[k],
+        // and its own at end[k]).
         let a = self.qr.as_mut_slice();
         let src = m.as_slice();
-        for (k, col) in a.chunks_exact_mut(rows).enumerate() {
+        for (k, (col, &hi)) in a.chunks_exact_mut(rows).zip(&self.end).enumerate() {
             let j = if reversed { cols - 1 - k } else { k };
             let mc = &src[j * rows..(j + 1) * rows];
-            for (x, &p) in col.iter_mut().zip(&self.perm) {
+            for (x, &p) in col[..hi].iter_mut().zip(&self.perm) {
                 *x = mc[p];
             }
         }
@@ -157,7 +169,7 @@ impl LeastSquares {
             }
             let (head, tail) = a.split_at_mut((k + 1) * rows);
             let vk = &mut head[k * rows + k..k * rows + hi];
-            let norm = vk.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let norm = dot(vk, vk).sqrt();
             if norm == 0.0 {
                 self.diag[k] = 0.0;
                 continue;
@@ -166,24 +178,16 @@ impl LeastSquares {
             // v = a_k: - alpha e_k, stored in place; v'v = 2 norm (norm + |a_kk|).
             vk[0] -= alpha;
             let vk = &*vk;
-            let vtv = vk.iter().map(|x| x * x).sum::<f64>();
+            let vtv = dot(vk, vk);
             for col in tail.chunks_exact_mut(rows) {
                 let aj = &mut col[k..hi];
-                let mut s = 0.0;
-                for (v, x) in vk.iter().zip(aj.iter()) {
-                    s += v * x;
-                }
-                let f = 2.0 * s / vtv;
+                let f = 2.0 * dot(vk, aj) / vtv;
                 for (x, v) in aj.iter_mut().zip(vk) {
                     *x -= f * v;
                 }
             }
             let r = &mut rhs[k..hi];
-            let mut s = 0.0;
-            for (v, x) in vk.iter().zip(r.iter()) {
-                s += v * x;
-            }
-            let f = 2.0 * s / vtv;
+            let f = 2.0 * dot(vk, r) / vtv;
             for (x, v) in r.iter_mut().zip(vk) {
                 *x -= f * v;
             }
@@ -211,6 +215,25 @@ impl LeastSquares {
         }
         Ok(())
     }
+}
+
+/// `a'b` with four partial sums: a single running sum is a chain of
+/// dependent additions (four cycles each), which bounded the factorisation's
+/// time; the partial sums change only the rounding.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    let mut s = [0.0; 4];
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            s[i] += x[i] * y[i];
+        }
+    }
+    let mut t = (s[0] + s[1]) + (s[2] + s[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        t += x * y;
+    }
+    t
 }
 
 #[cfg(test)]

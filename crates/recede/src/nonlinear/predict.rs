@@ -317,6 +317,11 @@ pub(crate) fn sensitivities_from<M: PredictionModel, P: DisturbancePreview>(
 
 /// The first non-finite entry of `v`, as an error naming `what`.
 pub(crate) fn finite(what: &str, v: &[f64]) -> Result<()> {
+    // A reduction without an early exit (it vectorises; the sensitivity
+    // matrix is checked every step), then the position only on failure.
+    if v.iter().fold(true, |ok, x| ok & x.is_finite()) {
+        return Ok(());
+    }
     match v.iter().position(|x| !x.is_finite()) {
         None => Ok(()),
         Some(i) => Err(MpcError::NonFinite {
