@@ -148,7 +148,8 @@ impl StageRoots {
         let entries = |a: &DMatrix<f64>| -> Vec<(usize, usize, f64)> {
             (0..a.nrows())
                 .flat_map(|r| (0..a.ncols()).map(move |c| (r, c)))
-                .filter_map(|(r, c)| (a[(r, c)] != 0.0).then(|| (r, c, a[(r, c)])))
+                .filter(|&(r, c)| a[(r, c)] != 0.0)
+                .map(|(r, c)| (r, c, a[(r, c)]))
                 .collect()
         };
         let (stage, last) = (entries(sq), entries(sq_last));
