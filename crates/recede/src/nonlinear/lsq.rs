@@ -217,23 +217,15 @@ impl LeastSquares {
     }
 }
 
-/// `a'b` with four partial sums: a single running sum is a chain of
-/// dependent additions (four cycles each), which bounded the factorisation's
-/// time; the partial sums change only the rounding.
+/// `a'b`, one running sum in order (the dense case stays the plain
+/// Householder QR to the bit; four partial sums were tried: no measurable
+/// gain in time, 5k more instructions per swing-up step).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    let mut s = [0.0; 4];
-    for (x, y) in ca.zip(cb) {
-        for i in 0..4 {
-            s[i] += x[i] * y[i];
-        }
+    let mut s = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        s += x * y;
     }
-    let mut t = (s[0] + s[1]) + (s[2] + s[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        t += x * y;
-    }
-    t
+    s
 }
 
 #[cfg(test)]
