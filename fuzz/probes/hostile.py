@@ -587,7 +587,7 @@ def interrupt_cases(k0):
         shutil.copy(os.path.join(REPO, "scenarios", "pendulum-swingup.toml"),
                     os.path.join(d, "scenarios"))
         p = os.path.join(d, "scenarios", "pendulum-swingup.toml")
-        text = sub(open(p).read(), "simulation.duration", "200.0")
+        text = sub(open(p).read(), "simulation.duration", "20000.0")
         open(p, "w").write(text)
         rc, o, err, secs = execute(["run", p, "--out", "out"], d, timeout=60, signal_after=1.5)
         files = sorted(os.listdir(os.path.join(d, "out")))
