@@ -113,3 +113,21 @@ fn bad_bound_schedules_name_their_key() {
     );
     assert_eq!(key_of(&nonlinear), "bounds");
 }
+
+#[test]
+fn a_bound_schedule_with_an_estimator_is_a_typed_error() {
+    // Not supported yet (the offset-free controller works in shifted
+    // variables): the file says so at the [bounds] key instead of running
+    // without the schedule.
+    let src = format!(
+        "{}\n[bounds]\nschedule = [{{ t = 1.0, u_max = [5.0] }}]\n",
+        include_str!("../../../scenarios/dc-motor-offset-free.toml")
+    );
+    match error(&src) {
+        SimError::Scenario { key, reason, .. } => {
+            assert_eq!(key, "bounds");
+            assert!(reason.contains("[estimator]"), "{reason}");
+        }
+        e => panic!("not a scenario error: {e}"),
+    }
+}

@@ -474,3 +474,32 @@ fn per_stage_bounds_on_the_stagewise_path() {
     let mut dense = LinearMpc::new(two_state(), s).unwrap();
     assert!(dense.set_stage_bounds(&StageBounds::default()).is_err());
 }
+
+#[test]
+fn per_step_bound_schedules_stay_on_the_condensed_path() {
+    // The stagewise path does not take bound schedules yet: Auto keeps such a
+    // controller condensed even where it would choose stagewise (l >= 640),
+    // and forcing stagewise is a setting error that says why.
+    use recede::linear::PerStepChannels;
+    let cons = Constraints {
+        u_min: vec![-1.0],
+        u_max: vec![1.0],
+        per_step: PerStepChannels::outputs(&[0]),
+        ..Default::default()
+    };
+    let mut s = LinearMpcSettings::new(640, Weights::diagonal(&[1.0, 0.0], &[0.1]));
+    s.control_horizon = 4;
+    s.constraints = Some(cons);
+    assert_eq!(QpPath::Auto.resolve(&two_state(), &s), QpPath::Condensed);
+    s.qp_path = QpPath::Stagewise;
+    match LinearMpc::new(two_state(), s) {
+        Err(MpcError::Setting { name, reason }) => {
+            assert_eq!(name, "qp_path");
+            assert!(reason.contains("per-step"), "{reason}");
+        }
+        other => panic!(
+            "expected a qp_path setting error, got {:?}",
+            other.map(|_| ())
+        ),
+    }
+}
