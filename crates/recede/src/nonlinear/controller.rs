@@ -6,9 +6,10 @@ use super::lsq::LeastSquares;
 use super::model::{DisturbancePreview, NoPreview, PredictionModel};
 use super::predict::Lane;
 use super::settings::{
-    Hessian, InitialControl, NonlinearMpcSettings, Parallelism, PerturbationUnits, Sensitivity,
+    Hessian, InitialControl, NonlinearMpcSettings, Parallelism, PerturbationUnits,
     AUTO_PARALLEL_WORK,
 };
+use super::stagewise::{auto_path, unsupported, StageJacobians, StagewiseLin};
 use super::status::IterationStatus;
 use super::trim::Trim;
 use crate::basis::Basis;
@@ -17,11 +18,16 @@ use crate::error::{MpcError, Result};
 use crate::linalg::sqrt_psd;
 use crate::linear::constraints::QpStage;
 use crate::linear::cost::Formulation;
+use crate::linear::QpPath;
 use crate::mpc_common::{weights_or_default, StepBuffers};
 use nalgebra::{DMatrix, DVector};
 use std::f64::consts::PI;
 
+mod condensed;
+mod limits;
 mod step;
+pub(crate) use condensed::*;
+pub(crate) use limits::*;
 
 /// Wraps an angle difference to `[-pi, pi)`.
 pub fn wrap_angle(a: f64) -> f64 {
@@ -65,19 +71,12 @@ struct Work<S> {
     settings: NonlinearMpcSettings,
     /// Dimensions, reference, plan, prediction and `u(k-1)`.
     io: StepBuffers,
-    /// Perturbation directions: the basis matrix, or `I` for pulses (m·nu x n).
-    dirs: DMatrix<f64>,
-    pulses: bool,
-    form: Formulation,
-    /// Square roots of the stage weights `Q` and of the last stage's.
-    sq: StageRoots,
-    qp: Option<QpStage>,
-    lsq: LeastSquares,
-    lanes: Vec<Lane<S>>,
+    /// The QP path and its workspace: condensed (sensitivity matrix) or
+    /// stagewise (stage Jacobians, Riccati solver).
+    path: Path<S>,
     nominal: Lane<S>,
     angle: Vec<bool>,
     parallel: bool,
-    has_move_penalty: bool,
     // Per-step buffers.
     x: Vec<f64>,
     v_fixed: Vec<f64>,
@@ -87,10 +86,9 @@ struct Work<S> {
     ybar: DVector<f64>,
     ybar_prev: DVector<f64>,
     e: DVector<f64>,
-    b: DVector<f64>,
+    /// The step's coefficients `c` (the inputs' changes for pulses).
     z: DVector<f64>,
     du: DVector<f64>,
-    zero: Vec<f64>,
     has_plan: bool,
     /// `u_full` is to be used unshifted as the next nominal ([`NonlinearMpc::set_plan`]).
     plan_is_nominal: bool,
@@ -113,138 +111,12 @@ struct Work<S> {
     limits: Option<Limits>,
     /// Penalty parameter of the merit function (kept across steps).
     mu: f64,
-    /// `M c` (rows) and `B c` (n), for the predicted decrease and the
-    /// residual; `F c` (rows) for the curvature model `B = F'F`.
-    mz: DVector<f64>,
-    mtmz: DVector<f64>,
-    fz: DVector<f64>,
-    /// The quasi-Newton curvature model of the Gauss-Newton loop
-    /// ([`Hessian::Bfgs`] with `max_iterations > 1`).
-    curv: Option<Curvature>,
 }
 
-/// The square roots of the stage weights as the block-diagonal
-/// `Sq = blockdiag(Sq, ..., Sq, Sq_last)` (`l·ny x l·ny`) that `M = [Sq G; ...]`
-/// and `b = [Sq E; ...]` need every linearisation.
-///
-/// The dense products with `Sq` (a `gemv` of 100 x 80 and 20 `gemm`s of
-/// views for the swing-up) were a sixth of a control step's instructions.
-/// The square roots are usually diagonal: then `Sq x` is an elementwise
-/// product with the diagonal; otherwise the non-zero entries of each block
-/// are applied. Skipping the zero products changes no sum (beyond the sign
-/// of a zero).
-struct StageRoots {
-    ny: usize,
-    /// The diagonal of `Sq` (l·ny), when every block is diagonal.
-    diag: Option<Vec<f64>>,
-    /// The non-zero entries `(row, col, value)` of the stage block and of
-    /// the last one, row by row.
-    stage: Vec<(usize, usize, f64)>,
-    last: Vec<(usize, usize, f64)>,
-}
-
-impl StageRoots {
-    fn new(sq: &DMatrix<f64>, sq_last: &DMatrix<f64>, l: usize) -> Self {
-        let entries = |a: &DMatrix<f64>| -> Vec<(usize, usize, f64)> {
-            (0..a.nrows())
-                .flat_map(|r| (0..a.ncols()).map(move |c| (r, c)))
-                .filter(|&(r, c)| a[(r, c)] != 0.0)
-                .map(|(r, c)| (r, c, a[(r, c)]))
-                .collect()
-        };
-        let (stage, last) = (entries(sq), entries(sq_last));
-        let diagonal = stage.iter().chain(&last).all(|&(r, c, _)| r == c);
-        let diag = diagonal.then(|| {
-            (0..l)
-                .flat_map(|i| {
-                    let s = if i + 1 == l { sq_last } else { sq };
-                    (0..s.nrows()).map(move |r| s[(r, r)])
-                })
-                .collect()
-        });
-        StageRoots {
-            ny: sq.nrows(),
-            diag,
-            stage,
-            last,
-        }
-    }
-
-    /// `y = Sq x` (`x`, `y` of l·ny entries).
-    fn apply(&self, x: &[f64], y: &mut [f64]) {
-        if let Some(d) = &self.diag {
-            for ((yi, xi), di) in y.iter_mut().zip(x).zip(d) {
-                *yi = di * xi;
-            }
-            return;
-        }
-        let ny = self.ny.max(1);
-        let n = x.len() / ny;
-        for (i, (xi, yi)) in x.chunks_exact(ny).zip(y.chunks_exact_mut(ny)).enumerate() {
-            let entries = if i + 1 == n { &self.last } else { &self.stage };
-            yi.fill(0.0);
-            for &(r, c, a) in entries {
-                yi[r] += a * xi[c];
-            }
-        }
-    }
-}
-
-/// Input, move and output limits expanded to full vectors (infinite: none).
-struct Limits {
-    u_min: Vec<f64>,
-    u_max: Vec<f64>,
-    du_min: Vec<f64>,
-    du_max: Vec<f64>,
-    y_min: Vec<f64>,
-    y_max: Vec<f64>,
-}
-
-impl Limits {
-    fn new(c: &crate::linear::Constraints, nu: usize, ny: usize) -> Self {
-        let pad = |v: &[f64], n: usize, fill: f64| {
-            if v.len() == n {
-                v.to_vec()
-            } else {
-                vec![fill; n]
-            }
-        };
-        let inf = f64::INFINITY;
-        Limits {
-            u_min: pad(&c.u_min, nu, -inf),
-            u_max: pad(&c.u_max, nu, inf),
-            du_min: pad(&c.du_min, nu, -inf),
-            du_max: pad(&c.du_max, nu, inf),
-            y_min: pad(&c.y_min, ny, -inf),
-            y_max: pad(&c.y_max, ny, inf),
-        }
-    }
-
-    /// Total (L1) violation of the limits by the plan `u` (m·nu) after
-    /// `u_prev` and the prediction `y` (l·ny).
-    fn violation(&self, u: &[f64], u_prev: &[f64], y: &[f64]) -> f64 {
-        let over = |x: f64, lo: f64, hi: f64| (lo - x).max(0.0) + (x - hi).max(0.0);
-        let nu = u_prev.len();
-        let ny = self.y_min.len();
-        let mut v = 0.0;
-        for (i, ui) in u.chunks_exact(nu).enumerate() {
-            for j in 0..nu {
-                v += over(ui[j], self.u_min[j], self.u_max[j]);
-                let before = if i == 0 {
-                    u_prev[j]
-                } else {
-                    u[(i - 1) * nu + j]
-                };
-                v += over(ui[j] - before, self.du_min[j], self.du_max[j]);
-            }
-        }
-        for yi in y.chunks_exact(ny.max(1)) {
-            for ((&y, &lo), &hi) in yi.iter().zip(&self.y_min).zip(&self.y_max) {
-                v += over(y, lo, hi);
-            }
-        }
-        v
-    }
+/// The QP path of a [`NonlinearMpc`] (see [`QpPath`]).
+enum Path<S> {
+    Condensed(Box<Condensed<S>>),
+    Stagewise(Box<StagewiseLin<S>>),
 }
 
 impl<M: PredictionModel> NonlinearMpc<M, NoPreview> {
@@ -326,15 +198,41 @@ impl<M: PredictionModel, P: DisturbancePreview> NonlinearMpc<M, P> {
 
     /// The sensitivity matrix `Theta` of the last linearisation (7.26,
     /// 7.31): `l·ny x n`, column h the output response to the perturbation
-    /// direction h per unit of perturbation.
+    /// direction h per unit of perturbation. Empty (0 x 0) on the
+    /// stagewise path ([`NonlinearMpc::qp_path`]), which builds no `Theta`.
     pub fn sensitivity(&self) -> &DMatrix<f64> {
-        &self.w.form.g
+        match &self.w.path {
+            Path::Condensed(c) => &c.form.g,
+            Path::Stagewise(s) => s.empty(),
+        }
     }
 
     /// The perturbation directions (m·nu x n): the basis matrix, or the
-    /// identity for pulses.
+    /// identity for pulses. Empty (0 x 0) on the stagewise path.
     pub fn directions(&self) -> &DMatrix<f64> {
-        &self.w.dirs
+        match &self.w.path {
+            Path::Condensed(c) => &c.dirs,
+            Path::Stagewise(s) => s.empty(),
+        }
+    }
+
+    /// The QP path in use: [`QpPath::Condensed`] or [`QpPath::Stagewise`]
+    /// ([`NonlinearMpcSettings::qp_path`] resolved).
+    pub fn qp_path(&self) -> QpPath {
+        match &self.w.path {
+            Path::Condensed(_) => QpPath::Condensed,
+            Path::Stagewise(_) => QpPath::Stagewise,
+        }
+    }
+
+    /// The stage matrices `(A_k, B_k)` of transition `k` (`k < l - 1`) and
+    /// `(C_k, D_k)` of stage `k` of the last linearisation on the stagewise
+    /// path (`None` on the condensed path or for `k` out of range).
+    pub fn stage_jacobians(&self, k: usize) -> Option<StageJacobians<'_>> {
+        match &self.w.path {
+            Path::Condensed(_) => None,
+            Path::Stagewise(s) => s.jacobians(k),
+        }
     }
 
     /// The nominal outputs `Ybar` of the last linearisation (l·ny, unwrapped).
@@ -363,16 +261,24 @@ impl<M: PredictionModel, P: DisturbancePreview> NonlinearMpc<M, P> {
     /// # Errors
     /// As [`LinearMpc::set_bounds`](crate::linear::LinearMpc::set_bounds).
     pub fn set_bounds(&mut self, schedule: &crate::linear::BoundSchedule) -> Result<()> {
-        match &mut self.w.qp {
-            Some(q) => q.set_bounds(schedule),
-            None => Err(crate::linear::controller::unconstrained_schedule()),
+        match &mut self.w.path {
+            Path::Condensed(c) => match &mut c.qp {
+                Some(q) => q.set_bounds(schedule),
+                None => Err(crate::linear::controller::unconstrained_schedule()),
+            },
+            Path::Stagewise(s) => s.set_bounds(schedule),
         }
     }
 
     /// Returns to the static limits of the settings' constraints.
     pub fn clear_bounds(&mut self) {
-        if let Some(q) = &mut self.w.qp {
-            q.clear_bounds();
+        match &mut self.w.path {
+            Path::Condensed(c) => {
+                if let Some(q) = &mut c.qp {
+                    q.clear_bounds();
+                }
+            }
+            Path::Stagewise(s) => s.clear_bounds(),
         }
     }
 
@@ -399,13 +305,28 @@ impl<M: PredictionModel, P: DisturbancePreview> NonlinearMpc<M, P> {
     /// The QP stage of the constrained controller (tests check its KKT conditions).
     #[cfg(test)]
     pub(crate) fn qp_stage(&self) -> Option<&QpStage> {
-        self.w.qp.as_ref()
+        match &self.w.path {
+            Path::Condensed(c) => c.qp.as_ref(),
+            Path::Stagewise(_) => None,
+        }
     }
 
-    /// The least-squares form of the last linearisation.
+    /// The least-squares form of the last linearisation (condensed path).
     #[cfg(test)]
     pub(crate) fn formulation(&self) -> &Formulation {
-        &self.w.form
+        match &self.w.path {
+            Path::Condensed(c) => &c.form,
+            Path::Stagewise(_) => panic!("no formulation on the stagewise path (test accessor)"),
+        }
+    }
+
+    /// The stagewise solver of the last linearisation (stagewise path).
+    #[cfg(test)]
+    pub(crate) fn stagewise_solver(&self) -> Option<&crate::qp::stagewise::StagewiseSolver> {
+        match &self.w.path {
+            Path::Condensed(_) => None,
+            Path::Stagewise(s) => Some(s.solver()),
+        }
     }
 
     /// Sets the previous control `u(k-1)` used by the move penalty.
@@ -462,50 +383,6 @@ impl<S> Work<S> {
         for &a in &settings.angle_outputs {
             angle[a] = true;
         }
-        let dirs = match &settings.basis {
-            Some(spec) => Basis::new(spec, m, nu)?.matrix().clone(),
-            None => DMatrix::identity(m * nu, m * nu),
-        };
-        let pulses = crate::linalg::is_identity(&dirs);
-        let nz = dirs.ncols();
-        // G is a placeholder of ones until the first linearisation, so that
-        // the QP keeps every bounded output row (see QpStage::update_matrices).
-        let form = Formulation::new(
-            DMatrix::from_element(l * ny, nz, 1.0),
-            dirs.clone(),
-            DMatrix::identity(m * nu, m * nu),
-            &weights,
-            l,
-            m,
-        )?;
-        let qp = match &settings.constraints {
-            Some(c) => Some(QpStage::new(&form, c, l, m, settings.applied)?),
-            None => None,
-        };
-        let sq = sqrt_psd(&weights.q)?;
-        let sq_last = match &weights.q_terminal {
-            Some(qt) => sqrt_psd(qt)?,
-            None => sq.clone(),
-        };
-        let central = settings.sensitivity == Sensitivity::Central;
-        let lanes = (0..nz)
-            .map(|_| Lane::new(model, settings.integrator, l, central))
-            .collect();
-        let nominal = Lane::new(model, settings.integrator, l, false);
-        let work = nz * (l - 1) * settings.substeps * nx;
-        let parallel = match settings.parallel {
-            Parallelism::Sequential => false,
-            Parallelism::Parallel => true,
-            Parallelism::Auto => rayon::current_num_threads() > 1 && work >= AUTO_PARALLEL_WORK,
-        };
-        let rows = form.m.nrows();
-        let u_init = match &settings.initial_control {
-            InitialControl::Hold(u) => {
-                check::len("initial_control (held controls)", u, nu)?;
-                u.clone()
-            }
-            _ => vec![0.0; nu],
-        };
         let u_scale = resolve_input_scale(&settings, nu)?;
         let x_scale = if settings.state_scale.is_empty() {
             vec![1.0; nx]
@@ -513,17 +390,42 @@ impl<S> Work<S> {
             check::len("state_scale", &settings.state_scale, nx)?;
             settings.state_scale.clone()
         };
-        let eps = (0..nz)
-            .map(|h| match settings.perturbation_units {
-                PerturbationUnits::Absolute => settings.perturbation,
-                PerturbationUnits::InputScale => {
-                    let s = (0..m * nu)
-                        .filter(|&r| dirs[(r, h)] != 0.0)
-                        .fold(0.0f64, |a, r| a.max(u_scale[r % nu]));
-                    settings.perturbation * if s > 0.0 { s } else { 1.0 }
+        let stagewise = match settings.qp_path {
+            QpPath::Auto => auto_path(&settings, &weights) == QpPath::Stagewise,
+            QpPath::Condensed => false,
+            QpPath::Stagewise => {
+                if let Some((field, why)) = unsupported(&settings, &weights) {
+                    return Err(MpcError::setting(
+                        "qp_path",
+                        format!("stagewise: {why} (setting {field})"),
+                    ));
                 }
-            })
-            .collect();
+                true
+            }
+        };
+        let (path, eps, nz) = if stagewise {
+            let s = StagewiseLin::new(model, &settings, &weights, &u_scale, &x_scale)?;
+            let eps = (0..m * nu).map(|r| s.input_step(r % nu)).collect();
+            (Path::Stagewise(Box::new(s)), eps, m * nu)
+        } else {
+            let c = Condensed::new(model, &settings, &weights, &u_scale)?;
+            let (eps, nz) = (c.eps.clone(), c.dirs.ncols());
+            (Path::Condensed(Box::new(c)), eps, nz)
+        };
+        let nominal = Lane::new(model, settings.integrator, l, false);
+        let work = nz * (l - 1) * settings.substeps * nx;
+        let parallel = match settings.parallel {
+            Parallelism::Sequential => false,
+            Parallelism::Parallel => true,
+            Parallelism::Auto => rayon::current_num_threads() > 1 && work >= AUTO_PARALLEL_WORK,
+        };
+        let u_init = match &settings.initial_control {
+            InitialControl::Hold(u) => {
+                check::len("initial_control (held controls)", u, nu)?;
+                u.clone()
+            }
+            _ => vec![0.0; nu],
+        };
         let trim = matches!(settings.initial_control, InitialControl::Trim);
         let mut io = StepBuffers::new((nx, nu, ny, nv), l, m, settings.applied)
             .with_preview(settings.preview);
@@ -544,24 +446,11 @@ impl<S> Work<S> {
                 .as_ref()
                 .map(|c| Limits::new(c, nu, ny)),
             mu: 0.0,
-            mz: DVector::zeros(rows),
-            mtmz: DVector::zeros(nz),
-            fz: DVector::zeros(rows),
-            // The factor F = [L'; 0] needs rows >= nz (always so: M has a
-            // row per control, and nz <= m nu).
-            curv: (settings.iterations.max_iterations > 1
-                && settings.iterations.hessian == Hessian::Bfgs
-                && rows >= nz)
-                .then(|| Curvature::new(rows, nz)),
             io,
-            pulses,
-            sq: StageRoots::new(&sq, &sq_last, l),
-            lsq: LeastSquares::new(rows, nz),
-            lanes,
+            path,
             nominal,
             angle,
             parallel,
-            has_move_penalty: weights.s.is_some(),
             x: vec![0.0; nx],
             v_fixed: vec![0.0; l * nv],
             use_fixed_v: false,
@@ -570,17 +459,12 @@ impl<S> Work<S> {
             ybar: DVector::zeros(l * ny),
             ybar_prev: DVector::zeros(l * ny),
             e: DVector::zeros(l * ny),
-            b: DVector::zeros(rows),
             z: DVector::zeros(nz),
             du: DVector::zeros(m * nu),
-            zero: vec![0.0; nz],
             has_plan: false,
             plan_is_nominal: false,
             linearisations: 0,
             last_cost: f64::NAN,
-            dirs,
-            form,
-            qp,
             settings,
         })
     }

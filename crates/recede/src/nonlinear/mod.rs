@@ -84,6 +84,7 @@ mod lsq;
 mod model;
 mod predict;
 mod settings;
+mod stagewise;
 mod status;
 #[cfg(test)]
 mod tests;
@@ -98,4 +99,5 @@ pub use settings::{
     Hessian, InitialControl, Iterations, NonlinearMpcSettings, Parallelism, PerturbationUnits,
     Sensitivity, AUTO_PARALLEL_WORK,
 };
+pub use stagewise::{StageJacobians, NONLINEAR_STAGEWISE_FROM_HORIZON};
 pub use status::IterationStatus;

@@ -60,6 +60,19 @@ impl<S> Lane<S> {
             snap: (0..horizon).map(|_| model.stepper(kind)).collect(),
         }
     }
+
+    /// The state at the start of sample `i` of the last recorded
+    /// (nominal) trajectory (`i < horizon`).
+    pub(crate) fn recorded_state(&self, i: usize) -> &[f64] {
+        let nx = self.x.len();
+        &self.snap_x[i * nx..(i + 1) * nx]
+    }
+
+    /// The integrator workspace at the start of sample `i` of the last
+    /// recorded trajectory.
+    pub(crate) fn recorded_stepper(&self, i: usize) -> &S {
+        &self.snap[i]
+    }
 }
 
 /// Propagates `x0` over the horizon with `u(i) = ubar(i) + eps·dir(i)`

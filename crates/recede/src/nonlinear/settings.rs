@@ -4,7 +4,7 @@
 use crate::basis::BasisSpec;
 use crate::error::{MpcError, Result};
 use crate::integrate::IntegratorKind;
-use crate::linear::{Constraints, Weights};
+use crate::linear::{Constraints, QpPath, Weights};
 use serde::{Deserialize, Serialize};
 
 /// How the sensitivity columns `Theta[:, h]` are computed.
@@ -216,6 +216,18 @@ pub struct NonlinearMpcSettings {
     /// as given; `false` uses only its present value, held over the horizon
     /// (as [`LinearMpcSettings::preview`](crate::linear::LinearMpcSettings::preview)).
     pub preview: bool,
+    /// Which subproblem each linearisation solves (scenario key
+    /// `controller.qp_path`): [`QpPath::Condensed`] (the sensitivity matrix
+    /// from one perturbed trajectory per unknown, any basis),
+    /// [`QpPath::Stagewise`] (stage Jacobians from perturbed one-step
+    /// simulations, the Riccati solver of [`crate::qp::stagewise`]: pulses
+    /// only, a one-step integrator, the Gauss-Newton Hessian), or
+    /// [`QpPath::Auto`] (the default: stagewise from
+    /// [`NONLINEAR_STAGEWISE_FROM_HORIZON`](super::NONLINEAR_STAGEWISE_FROM_HORIZON)
+    /// steps on where it can represent the problem, else condensed). A
+    /// forced stagewise path the problem does not fit is an
+    /// [`MpcError::Setting`] naming `qp_path` and the setting in the way.
+    pub qp_path: QpPath,
 }
 
 impl Default for NonlinearMpcSettings {
@@ -240,6 +252,7 @@ impl Default for NonlinearMpcSettings {
             iterations: Iterations::default(),
             parallel: Parallelism::Auto,
             preview: true,
+            qp_path: QpPath::Auto,
         }
     }
 }

@@ -2,14 +2,13 @@
 //! [`Controller`] trait (nominal trajectory, sensitivities, least squares or
 //! QP, Gauss-Newton iterations). Construction is in the parent module.
 
-use super::{NonlinearMpc, Work};
+use super::{NonlinearMpc, Path, Work};
 use crate::controller::{ControlOutput, Controller, SolveStats};
 use crate::error::{MpcError, Result};
 use crate::linear::constraints::QpOutcome;
-use crate::linear::cost::Formulation;
 use crate::mpc_common::shift_hold;
 use crate::nonlinear::model::{DisturbancePreview, PredictionModel};
-use crate::nonlinear::predict::{finite, propagate, sensitivities_from, Shared};
+use crate::nonlinear::predict::{finite, propagate, Shared};
 use crate::nonlinear::status::IterationStatus;
 use crate::nonlinear::trim::TrimProblem;
 use crate::nonlinear::wrap_angle;
@@ -117,8 +116,8 @@ impl<S> Work<S> {
     }
 
     /// Propagates the nominal (7.18-7.22), forms the wrapped tracking error
-    /// `E` (7.36) and the least-squares right-hand side `b`; returns the
-    /// nominal cost `||b||^2`.
+    /// `E` (7.36) and, on the condensed path, the least-squares right-hand
+    /// side `b`; returns the nominal cost (`||b||^2`).
     fn nominal<M: PredictionModel<Stepper = S>, P: DisturbancePreview>(
         &mut self,
         model: &M,
@@ -140,27 +139,19 @@ impl<S> Work<S> {
             let d = self.io.yref[i] - self.ybar[i];
             self.e[i] = if self.angle[i % ny] { wrap_angle(d) } else { d };
         }
-        // b = be E + bx Ubar + bu u(k-1) with be = [blockdiag(Sq); 0] and
-        // bx, bu zero in the output rows: the output rows are Sq E block
-        // by block, the rest two small products.
-        let l = self.settings.horizon;
-        self.sq
-            .apply(self.e.as_slice(), &mut self.b.as_mut_slice()[..l * ny]);
-        let f = &self.form;
-        let (lny, rest) = (l * ny, f.bx.nrows() - l * ny);
-        let mut tail = self.b.rows_mut(lny, rest);
-        tail.gemv(1.0, &f.bx.rows(lny, rest), &self.ubar, 0.0);
-        if self.has_move_penalty {
-            tail.gemv(1.0, &f.bu.rows(lny, rest), &self.io.u_prev, 1.0);
-        }
-        self.last_cost = self.b.norm_squared();
+        self.last_cost = match &mut self.path {
+            Path::Condensed(c) => c.cost(&self.e, &self.ubar, &self.io.u_prev),
+            Path::Stagewise(s) => s.cost(
+                self.e.as_slice(),
+                self.ubar.as_slice(),
+                self.io.u_prev.as_slice(),
+            ),
+        };
         Ok(self.last_cost)
     }
 
-    /// The perturbed trajectories (7.23-7.26, 7.29-7.31) into `G`, then
-    /// `M = [Sq G; ...]` and, for the QP, `H = M'M` or the quasi-Newton
-    /// model `B` (after the `first` linearisation of a step, see
-    /// [`Curvature`](crate::nonlinear::curvature::Curvature)).
+    /// The linearisation about the nominal: the sensitivity matrix
+    /// (condensed) or the stage Jacobians (stagewise).
     fn linearise<M: PredictionModel<Stepper = S>, P: DisturbancePreview>(
         &mut self,
         model: &M,
@@ -171,92 +162,49 @@ impl<S> Work<S> {
     where
         S: Send,
     {
-        // Perturbed trajectories restart from the nominal's recording at
-        // their first changed sample (bit for bit the full trajectories).
-        sensitivities_from(
-            &shared!(self, model, preview, t),
-            Some(&self.nominal),
-            &mut self.lanes,
-            &self.dirs,
-            &self.eps,
-            self.settings.sensitivity,
-            self.ybar.as_slice(),
-            &mut self.form.g,
-            self.parallel,
-        )?;
-        finite(
-            "sensitivity matrix (perturbed trajectories)",
-            self.form.g.as_slice(),
-        )?;
-        let (ny, l) = (self.io.ny, self.settings.horizon);
-        let nz = self.form.g.ncols();
-        let Formulation { g, m, h, .. } = &mut self.form;
-        // M = [Sq G; (constant rows)]: the output rows, column by column
-        // (both column-major; M has `rows >= l ny` rows).
-        let rows = m.nrows();
-        let lny = l * ny;
-        for (gc, mc) in g
-            .as_slice()
-            .chunks_exact(lny.max(1))
-            .zip(m.as_mut_slice().chunks_exact_mut(rows))
-            .take(nz)
-        {
-            self.sq.apply(gc, &mut mc[..lny]);
+        let sh = shared!(self, model, preview, t);
+        match &mut self.path {
+            Path::Condensed(c) => c.linearise(
+                &sh,
+                &self.nominal,
+                self.settings.sensitivity,
+                self.ybar.as_slice(),
+                self.parallel,
+                first,
+            ),
+            Path::Stagewise(s) => s.linearise(
+                &sh,
+                &self.nominal,
+                self.settings.sensitivity,
+                self.ybar.as_slice(),
+                self.e.as_slice(),
+                self.io.u_prev.as_slice(),
+                first,
+            ),
         }
-        if self.qp.is_some() || self.curv.is_some() {
-            h.gemm_tr(1.0, m, m, 0.0);
-        }
-        if let Some(c) = &mut self.curv {
-            if first {
-                c.begin(m, &self.b);
-            } else {
-                c.update(m, &self.b, h);
-            }
-        }
-        if let Some(qp) = &mut self.qp {
-            match &self.curv {
-                Some(c) if c.active() => qp.update_matrices_factored(&self.form, c.factor())?,
-                _ => qp.update_matrices(&self.form)?,
-            }
-        }
-        Ok(())
     }
 
-    /// Solves for the coefficients `z` of the perturbation (7.51 / 7.55,
-    /// B.28 / B.29, B.32 / B.38) and expands `dU = Phi_b z`.
+    /// Solves the subproblem for the step `dU` (and its coefficients `z`).
     fn solve(&mut self) -> Result<QpOutcome> {
-        let out = match &mut self.qp {
-            Some(qp) => qp.solve(
+        match &mut self.path {
+            Path::Condensed(c) => c.solve(
                 &self.e,
                 &self.ubar,
                 &self.io.u_prev,
                 &self.ybar,
-                &self.form,
-                &self.zero,
                 &mut self.z,
-            )?,
-            None => {
-                match &self.curv {
-                    Some(c) if c.active() => c.newton_step(&mut self.z),
-                    _ => self.lsq.solve(&self.form.m, &self.b, &mut self.z)?,
-                }
-                QpOutcome {
-                    status: QpStatus::Solved,
-                    iterations: 0,
-                    relaxed: 0,
-                    max_relaxation: 0.0,
-                }
-            }
-        };
-        if self.pulses {
-            self.du.copy_from(&self.z);
-        } else {
-            self.du.gemv(1.0, &self.dirs, &self.z, 0.0);
+                &mut self.du,
+            ),
+            Path::Stagewise(s) => s.solve(
+                self.ubar.as_slice(),
+                self.ybar.as_slice(),
+                &mut self.z,
+                &mut self.du,
+            ),
         }
-        Ok(out)
     }
 
-    /// `U = base + du`, `Y = ybar + G z`.
+    /// `U = base + du`, `Y = ybar + G z` (the linearised prediction).
     fn finish(&mut self, from_prev: bool) {
         let base = if from_prev {
             &self.ubar_prev
@@ -270,8 +218,20 @@ impl<S> Work<S> {
         } else {
             &self.ybar
         };
-        self.io.y_pred.copy_from(yb);
-        self.io.y_pred.gemv(1.0, &self.form.g, &self.z, 1.0);
+        match &self.path {
+            Path::Condensed(c) => c.predict(yb, &self.z, &mut self.io.y_pred),
+            Path::Stagewise(s) => s.predict(yb, &mut self.io.y_pred),
+        }
+    }
+
+    /// Drops the step: `dU = 0`, `z = 0` (the plan is then the nominal and
+    /// its prediction the exact one).
+    fn clear_step(&mut self) {
+        self.du.fill(0.0);
+        self.z.fill(0.0);
+        if let Path::Stagewise(s) = &mut self.path {
+            s.clear_step();
+        }
     }
 }
 
@@ -288,37 +248,21 @@ impl<S> Work<S> {
         (step, size)
     }
 
-    /// `M c`, `B c` (`B = M'M`, or `F'F` for the quasi-Newton model);
-    /// returns the first-order residual `max |B c|` (at the subproblem's
-    /// solution `B c = M'b - A'lambda`, minus half the gradient of the
-    /// Lagrangian at `c = 0`, whatever the model `B`).
+    /// The first-order residual `max |B c|` of the step (see
+    /// [`IterationStatus`]).
     fn residual(&mut self) -> f64 {
-        self.mz.gemv(1.0, &self.form.m, &self.z, 0.0);
-        match &self.curv {
-            Some(c) if c.active() => {
-                self.fz.gemv(1.0, c.factor(), &self.z, 0.0);
-                self.mtmz.gemv_tr(1.0, c.factor(), &self.fz, 0.0);
-            }
-            _ => self.mtmz.gemv_tr(1.0, &self.form.m, &self.mz, 0.0),
+        match &mut self.path {
+            Path::Condensed(c) => c.residual(&self.z),
+            Path::Stagewise(s) => s.residual(self.du.as_slice()),
         }
-        self.mtmz.amax()
     }
 
-    /// The change of the cost the subproblem predicts for the step `c`:
-    /// `|M c - b|^2 - |b|^2`, or `c'Bc - 2 b'M c` with the quasi-Newton model
-    /// (after [`Work::residual`]).
-    fn predicted_change(&self, cost: f64) -> f64 {
-        match &self.curv {
-            Some(c) if c.active() => self.fz.norm_squared() - 2.0 * self.b.dot(&self.mz),
-            // |M dz - b|^2 without a temporary vector (the step allocates nothing).
-            _ => {
-                self.mz
-                    .iter()
-                    .zip(self.b.iter())
-                    .map(|(a, b)| (a - b) * (a - b))
-                    .sum::<f64>()
-                    - cost
-            }
+    /// The change of the cost the subproblem predicts for the step (after
+    /// [`Work::residual`]).
+    fn predicted_change(&mut self, cost: f64) -> f64 {
+        match &mut self.path {
+            Path::Condensed(c) => c.predicted_change(cost),
+            Path::Stagewise(s) => s.predicted_change(cost, self.io.u_prev.as_slice()),
         }
     }
 
@@ -431,8 +375,10 @@ impl<S> Work<S> {
                         {
                             cost = c;
                             accepted = true;
-                            if let Some(cv) = &mut self.curv {
-                                cv.accept(alpha, &self.z);
+                            if let Path::Condensed(c) = &mut self.path {
+                                if let Some(cv) = &mut c.curv {
+                                    cv.accept(alpha, &self.z);
+                                }
                             }
                             break;
                         }
@@ -446,8 +392,7 @@ impl<S> Work<S> {
             if !accepted {
                 if n > 1 {
                     // Keep the last accepted plan and its exact prediction.
-                    self.du.fill(0.0);
-                    self.z.fill(0.0);
+                    self.clear_step();
                 }
                 // (After the first linearisation: the real-time step.)
                 self.finish(true);
@@ -461,8 +406,7 @@ impl<S> Work<S> {
             }
             if n >= it.max_iterations {
                 // The accepted plan with its exact prediction.
-                self.du.fill(0.0);
-                self.z.fill(0.0);
+                self.clear_step();
                 self.finish(false);
                 self.status = IterationStatus::IterationLimit {
                     iterations: n,
@@ -540,6 +484,9 @@ where
         w.prev_given = false;
         w.status = IterationStatus::NotRun;
         w.trim_pending = w.trim.is_some();
+        if let Path::Stagewise(s) = &mut w.path {
+            s.reset();
+        }
         match w.settings.initial_control {
             crate::nonlinear::InitialControl::Hold(_) => w.io.u_prev.copy_from_slice(&w.u_init),
             _ => w.io.u_prev.fill(0.0),

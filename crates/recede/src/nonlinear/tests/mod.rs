@@ -6,6 +6,7 @@ mod agreement;
 mod conditioning;
 mod inputs;
 mod iterations;
+mod stagewise;
 
 use super::*;
 use crate::basis::{BasisKind, BasisSpec};

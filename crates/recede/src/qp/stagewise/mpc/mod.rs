@@ -8,6 +8,7 @@ use crate::qp::QpStatus;
 use crate::weights::{SoftPenalty, Weights};
 use nalgebra::DMatrix;
 
+mod nonlinear;
 mod solve;
 mod update;
 #[allow(unused_imports)]
