@@ -154,6 +154,7 @@ pub fn build(
                 constraints: c.constraints.map(|cs| cs.build(&[], &[])),
                 angle_outputs: s.angle_outputs.clone().unwrap_or(angle_default),
                 preview: s.preview,
+                qp_path: s.qp_path,
                 basis: c.basis.cloned(),
                 iterations: Iterations {
                     max_iterations: s.max_iterations,

@@ -190,6 +190,10 @@ pub struct NonlinearSpec {
     /// Reference preview (default true), as for the linear controller.
     #[serde(default = "yes")]
     pub preview: bool,
+    /// Condensed or stagewise QP of each linearisation (default `auto`:
+    /// `recede::nonlinear::NonlinearMpcSettings::qp_path`).
+    #[serde(default)]
+    pub qp_path: recede::linear::QpPath,
 }
 
 /// Limits of a constrained controller; `inf`/`-inf` and absent mean none.

@@ -7,6 +7,10 @@ use crate::nonlinear::model::{DisturbancePreview, PredictionModel};
 use crate::nonlinear::predict::{Lane, Shared};
 use crate::nonlinear::settings::Sensitivity;
 
+/// The relative step of the state differences (that of
+/// [`crate::model::linearize`]).
+const STATE_STEP: f64 = 6e-6;
+
 /// The disturbance of sample `k` at the state `x`: the time-indexed
 /// preview, or the preview function evaluated there (as the trajectories
 /// do at the start of every sample).
@@ -95,7 +99,7 @@ impl<S> StagewiseLin<S> {
             let yb = &ybar[k * ny..(k + 1) * ny];
             // C_k, D_k: the output at perturbed states and inputs.
             for i in 0..nx {
-                let h = self.x_step[i];
+                let h = STATE_STEP * xb[i].abs().max(self.x_step[i]);
                 self.xw.copy_from_slice(xb);
                 self.xw[i] = xb[i] + h;
                 let hp = self.xw[i] - xb[i];
@@ -171,7 +175,7 @@ impl<S> StagewiseLin<S> {
                 &mut self.vw,
             )?;
             for i in 0..nx {
-                let h = self.x_step[i];
+                let h = STATE_STEP * xb[i].abs().max(self.x_step[i]);
                 self.fp.copy_from_slice(xb);
                 self.fp[i] = xb[i] + h;
                 let hp = self.fp[i] - xb[i];

@@ -30,108 +30,31 @@
 //!
 //! **Perturbations.** An input `j` is perturbed by the pulse perturbation of
 //! the condensed path (`perturbation · s_u,j`, or `perturbation` in absolute
-//! units); a state `i` by `rho · s_x,i`, `rho` the relative input
-//! perturbation (`perturbation`, or `min_j perturbation / s_u,j` in absolute
-//! units) and `s_x` the state scale. The step actually taken (after
-//! rounding) divides the difference.
+//! units), so that `B_k` is the same difference quotient as the condensed
+//! path's first sensitivity row of that pulse. States have no perturbation
+//! on the condensed path (and the thesis's unit pulse in control units, the
+//! scenario default, would be a secant over a whole radian of a pendulum
+//! state): a state `i` is perturbed as [`crate::model::linearize`] does,
+//! by `rel_step · max(|xbar_i|, s_x,i)` (`rel_step` of
+//! [`LinearizeSettings`](crate::model::LinearizeSettings), 6e-6; `s_x` the
+//! state scale). The step actually taken (after rounding) divides the
+//! difference.
 //!
 //! **Rules.** [`auto_path`] is the [`QpPath::Auto`] rule; [`unsupported`]
 //! says what the path cannot do (a basis, PC4's multistep predictions, the
 //! quasi-Newton Hessian, per-step bound channels, other QP backends, an
 //! input weight `R + S` that is not positive definite).
 
-use super::settings::{Hessian, NonlinearMpcSettings, PerturbationUnits};
+use super::settings::{NonlinearMpcSettings, PerturbationUnits};
 use crate::error::{MpcError, Result};
-use crate::integrate::IntegratorKind;
 use crate::linear::constraints::QpOutcome;
-use crate::linear::{BoundSchedule, QpPath, Weights};
+use crate::linear::{BoundSchedule, Weights};
 use crate::qp::stagewise::{StageBounds, StagewiseProblem, StagewiseSolver};
-use crate::qp::Backend;
 use nalgebra::{DMatrix, DVector};
 
 mod jacobian;
-
-/// [`QpPath::Auto`] picks the stagewise path of a nonlinear MPC from this
-/// prediction horizon on (when the path can represent the problem, see
-/// [`unsupported`]).
-///
-/// Measured with `cargo bench -p recede --bench nonlinear_horizon` (one
-/// real-time-iteration step of the damped pendulum, RK4, pulses,
-/// unconstrained and with input and move limits; see the bench's header for
-/// the numbers): the stagewise step is faster from about l = 40 on; the
-/// threshold is set above the horizons of the existing nonlinear scenarios
-/// and tests so that they keep the condensed path they were tuned on.
-pub const NONLINEAR_STAGEWISE_FROM_HORIZON: usize = 100;
-
-/// Why the stagewise path cannot solve this problem: the setting to change
-/// and the reason, or `None`.
-pub(crate) fn unsupported(
-    settings: &NonlinearMpcSettings,
-    weights: &Weights,
-) -> Option<(&'static str, &'static str)> {
-    if settings.basis.is_some() {
-        return Some((
-            "basis",
-            "the stagewise path decides the controls themselves: a basis of the control history \
-             needs qp_path = condensed",
-        ));
-    }
-    if settings.integrator == IntegratorKind::Pc4 {
-        return Some((
-            "integrator",
-            "PC4 is a multistep method: its step depends on earlier samples, so a sample has no \
-             Jacobians of (x_k, u_k) alone; use rk4, euler, radau2 or implicit_euler, or \
-             qp_path = condensed",
-        ));
-    }
-    if settings.iterations.max_iterations > 1 && settings.iterations.hessian == Hessian::Bfgs {
-        return Some((
-            "iterations.hessian",
-            "the stagewise path has the Gauss-Newton Hessian only (no quasi-Newton correction): \
-             set hessian = gauss_newton, or qp_path = condensed",
-        ));
-    }
-    if let Some(c) = &settings.constraints {
-        if !(c.per_step.u.is_empty() && c.per_step.du.is_empty() && c.per_step.y.is_empty()) {
-            return Some((
-                "constraints.per_step",
-                "per-step bound channels are honoured on the condensed path only",
-            ));
-        }
-        if c.backend != Backend::Builtin {
-            return Some((
-                "constraints.backend",
-                "the backend selects a solver of the condensed QP",
-            ));
-        }
-    }
-    let mut r = weights.r.clone();
-    if let Some(s) = &weights.s {
-        if s.shape() == r.shape() {
-            r += s;
-        }
-    }
-    if r.cholesky().is_none() {
-        return Some((
-            "weights",
-            "the Riccati recursion needs the input weight R + S positive definite",
-        ));
-    }
-    None
-}
-
-/// The [`QpPath::Auto`] rule of a nonlinear MPC: condensed when the
-/// stagewise path cannot represent the problem ([`unsupported`]), else
-/// stagewise from [`NONLINEAR_STAGEWISE_FROM_HORIZON`] on, else condensed.
-pub(crate) fn auto_path(settings: &NonlinearMpcSettings, weights: &Weights) -> QpPath {
-    if unsupported(settings, weights).is_some() {
-        QpPath::Condensed
-    } else if settings.horizon >= NONLINEAR_STAGEWISE_FROM_HORIZON {
-        QpPath::Stagewise
-    } else {
-        QpPath::Condensed
-    }
-}
+mod rules;
+pub use rules::*;
 
 /// The stage matrices of one stage of the last linearisation
 /// ([`NonlinearMpc::stage_jacobians`](super::NonlinearMpc::stage_jacobians)).
@@ -172,7 +95,7 @@ pub(crate) struct StagewiseLin<S> {
     reference: Vec<f64>,
     /// The tracking error `E` of the linearisation (l·ny).
     err: Vec<f64>,
-    /// Perturbations of the inputs (nu) and states (nx).
+    /// Perturbations of the inputs (nu); the state scales (nx).
     u_step: Vec<f64>,
     x_step: Vec<f64>,
     /// One-step simulation workspace.
@@ -263,13 +186,7 @@ impl<S> StagewiseLin<S> {
                 PerturbationUnits::InputScale => settings.perturbation * u_scale[j],
             })
             .collect();
-        let rel = match settings.perturbation_units {
-            PerturbationUnits::InputScale => settings.perturbation,
-            PerturbationUnits::Absolute => (0..nu)
-                .map(|j| settings.perturbation / u_scale[j])
-                .fold(f64::INFINITY, f64::min),
-        };
-        let x_step = x_scale.iter().map(|s| rel * s).collect();
+        let x_step = x_scale.to_vec();
         let cap = |n: usize| StageBounds {
             u_min: Vec::with_capacity(m * nu),
             u_max: Vec::with_capacity(m * nu),

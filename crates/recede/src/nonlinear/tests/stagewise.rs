@@ -178,8 +178,8 @@ fn on_a_linear_model_the_stage_jacobians_are_the_zoh_model_and_the_plan_is_linea
 fn stage_jacobians_of_an_euler_pendulum_are_the_analytic_ones() {
     // Euler over one sample: f(x, u) = x + Ts [x1; -sin x0 - 0.1 x1 + u],
     // A = [1, Ts; -Ts cos x0, 1 - 0.1 Ts], B = [0; Ts]. Central differences
-    // at eps = 1e-4 (states and input): truncation error eps^2 Ts |sin| / 6
-    // ~ 3e-10, round-off 1e-16 / 1e-4 = 1e-12; checked to 1e-8.
+    // (input eps = 1e-4, states 6e-6 max(|x|, 1)): truncation error at most
+    // eps^2 Ts / 6 ~ 3e-10, round-off 1e-16 / 6e-6 ~ 2e-11; checked to 1e-8.
     let ts = 0.2;
     let settings = NonlinearMpcSettings {
         integrator: IntegratorKind::Euler,
