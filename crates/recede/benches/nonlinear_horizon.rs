@@ -13,8 +13,16 @@
 //! The controller first runs 20 closed-loop steps (so the plan is warm),
 //! then each bench iteration is one control step at the state reached (the
 //! plan shifts, the state stays). The condensed path is run up to l = 640
-//! unconstrained and l = 160 constrained (its dense QP at 640 controls
-//! takes seconds per step). `NLH_L=160` runs one horizon only.
+//! unconstrained and l = 160 constrained (at 640 its build and dense QP of
+//! 640 controls would dominate the bench's run time; not measured). `NLH_L=160` runs one horizon only.
+//!
+//! Measured (criterion mean, load about 4.8 on the shared 2-core machine):
+//!
+//! | l | unconstrained: condensed / stagewise | input limits: condensed / stagewise |
+//! |---|---|---|
+//! | 40 | 81 us / 82 us | 393 us / 131 us |
+//! | 160 | 2.12 ms / 0.40 ms | 21.8 ms / 0.51 ms |
+//! | 640 | 132 ms / 1.53 ms | (not run) / 2.20 ms |
 #![allow(clippy::unwrap_used)] // bench code: a failed unwrap is a failed bench
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};

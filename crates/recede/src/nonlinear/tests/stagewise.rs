@@ -55,7 +55,8 @@ fn stagewise_and_condensed_paths_give_the_same_converged_plan() {
     // stationary point of the same exact cost up to the gradient error of
     // the central differences (~1e-8 relative at eps = 1e-4), and the
     // stationary point is isolated, so they agree to 1e-6 (the first
-    // control, in the input's units; measured in the message).
+    // control, in the input's units; measured 7e-10 at most over the five
+    // steps of both cases), after the same number of linearisations.
     for (name, make) in [
         (
             "unconstrained",
@@ -78,6 +79,11 @@ fn stagewise_and_condensed_paths_give_the_same_converged_plan() {
                 "{name} step {k}: {:?} / {:?}",
                 cond.status(),
                 stag.status()
+            );
+            assert_eq!(
+                cond.status().iterations(),
+                stag.status().iterations(),
+                "{name} step {k}: linearisations"
             );
             let d0 = (pc[0] - ps[0]).abs();
             let dmax = max_diff(&pc, &ps);
@@ -114,8 +120,9 @@ fn real_time_iterations_of_both_paths_agree_to_the_difference_error() {
     // One linearisation per step (the thesis default, forward differences at
     // 1e-3): the two paths' sensitivities differ by the truncation error of
     // their difference quotients, O(eps) = 1e-3 of the input scale times the
-    // curvature of the prediction; the first controls agree to 1e-2 of the
-    // first control's size (measured about 1e-4 relative, see the message).
+    // curvature of the prediction; the first controls agree to 1e-4 of the
+    // first control's size (measured 2.4e-6 relative: -12.616488 against
+    // -12.616518).
     let s = |path| NonlinearMpcSettings {
         horizon: 25,
         control_horizon: 25,
@@ -127,7 +134,7 @@ fn real_time_iterations_of_both_paths_agree_to_the_difference_error() {
     let uc = cond.control(0.0, &[2.0, 0.5], &[0.0, 0.0], &[]).unwrap().u[0];
     let us = stag.control(0.0, &[2.0, 0.5], &[0.0, 0.0], &[]).unwrap().u[0];
     assert!(
-        (uc - us).abs() <= 1e-2 * uc.abs(),
+        (uc - us).abs() <= 1e-4 * uc.abs(),
         "first control {uc} (condensed) vs {us} (stagewise)"
     );
     assert_eq!(cond.status().iterations(), 1);
@@ -169,7 +176,8 @@ fn on_a_linear_model_the_stage_jacobians_are_the_zoh_model_and_the_plan_is_linea
     }
     assert!(nl.stage_jacobians(l - 1).is_none());
     // The QP is linear MPC's: the same plan to the prediction error (1e-10)
-    // and the interior point's tolerance (its default, 1e-8 scaled): 1e-6.
+    // and the interior point's tolerance (its default, 1e-8 scaled): 1e-6
+    // (measured 4.9e-10).
     let d = max_diff(&un, &ul);
     assert!(d < 1e-6, "plan differs from linear MPC by {d:e}");
 }
@@ -260,9 +268,10 @@ fn a_long_horizon_holds_the_pendulum_at_its_optimal_steady_state_in_closed_loop(
     // the limits, and after 8 s the pendulum rests at the steady state the
     // weights balance (the turnpike of the long horizon): th* with
     // 10 (th - 1)^2 + 0.1 sin^2 th minimal, 20 (th* - 1) + 0.1 sin(2 th*) = 0
-    // (solved by Newton below, th* = 0.99545), u* = sin th*; to 1e-3 rad and
-    // 1e-3 in u (the closed loop settles in about 3 s; what is left after 8 s
-    // is far below that).
+    // (solved by Newton below, th* = 0.99543), u* = sin th*; to 1e-5 rad,
+    // rad/s and in u (measured 1.8e-8 rad, 3e-9 rad/s, 3.8e-8: the loop has
+    // settled; 1e-5 leaves room for other platforms' round-off while still
+    // requiring the turnpike and not just "near 1 rad").
     let settings = NonlinearMpcSettings {
         dt: 0.05,
         horizon: 400,
@@ -310,7 +319,7 @@ fn a_long_horizon_holds_the_pendulum_at_its_optimal_steady_state_in_closed_loop(
         th -= g / (20.0 + 0.2 * (2.0 * th).cos());
     }
     assert!(
-        (x[0] - th).abs() < 1e-3 && x[1].abs() < 1e-3 && (u - th.sin()).abs() < 1e-3,
+        (x[0] - th).abs() < 1e-5 && x[1].abs() < 1e-5 && (u - th.sin()).abs() < 1e-5,
         "after 8 s: x {x:?}, u {u} against th* {th}, u* {}",
         th.sin()
     );
@@ -416,4 +425,79 @@ fn path_rules_and_bad_settings_are_typed_errors() {
     // The condensed accessors are empty on this path.
     assert_eq!(c.sensitivity().shape(), (0, 0));
     assert_eq!(c.directions().shape(), (0, 0));
+}
+
+/// The exothermic CSTR of scenarios/cstr-nmpc.toml (Seborg et al.): states
+/// `[CA, T]`, input the coolant temperature `Tc`, time in minutes.
+struct Cstr;
+
+impl Dynamics for Cstr {
+    fn nx(&self) -> usize {
+        2
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn rhs(&self, _t: f64, x: &[f64], u: &[f64], _v: &[f64], dx: &mut [f64]) {
+        // q/V = 1, (-dH)/(rho Cp) = 5e4/239, UA/(V rho Cp) = 5e4/23900.
+        let k = 7.2e10 * (-8750.0 / x[1]).exp() * x[0];
+        dx[0] = 1.0 - x[0] - k;
+        dx[1] = 350.0 - x[1] + 5.0e4 / 239.0 * k + 5.0e4 / 23_900.0 * (u[0] - x[1]);
+    }
+}
+
+#[test]
+fn on_the_cstr_both_paths_converge_to_the_same_plan() {
+    // The scenario's controller (l = m = 10, Ts = 0.05 min, Q on T only,
+    // S = 0.1, Tc in [250, 350] K, at most 5 K per sample, unit
+    // perturbations in K) with Gauss-Newton iterations, at the reference
+    // step to the unstable middle steady state. Both paths converge; the
+    // plans agree to 1e-4 K (the difference quotients differ, forward at
+    // 1 K on the condensed path against 1 K on the inputs and 6e-6 relative
+    // on the states here, but at the common fixed point the gradient of the
+    // exact cost vanishes for both up to the residual tolerance; measured
+    // 1e-8 K on the first control, which sits on the move limit 305 K, and
+    // 2.8e-5 K on the whole plan).
+    let s = |path| NonlinearMpcSettings {
+        dt: 0.05,
+        horizon: 10,
+        control_horizon: 10,
+        weights: Some(Weights::diagonal(&[0.0, 1.0], &[0.0]).with_move_penalty(&[0.1])),
+        integrator: IntegratorKind::Rk4,
+        substeps: 10,
+        perturbation: 1.0,
+        perturbation_units: PerturbationUnits::Absolute,
+        initial_control: InitialControl::Hold(vec![300.0]),
+        iterations: gn(20),
+        qp_path: path,
+        constraints: Some(Constraints {
+            u_min: vec![250.0],
+            u_max: vec![350.0],
+            du_min: vec![-5.0],
+            du_max: vec![5.0],
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    let x = [0.877252946080967, 324.475443431599];
+    let r = [0.4999182859586551, 350.00552869021277];
+    let mut plans = Vec::new();
+    for path in [QpPath::Condensed, QpPath::Stagewise] {
+        let mut c = NonlinearMpc::new(Cstr, s(path)).unwrap();
+        let plan = c.control(0.0, &x, &r, &[]).unwrap().plan.to_vec();
+        assert!(c.status().is_converged(), "{path:?}: {:?}", c.status());
+        plans.push(plan);
+    }
+    let d = max_diff(&plans[0], &plans[1]);
+    assert!(
+        d < 1e-4,
+        "plans differ by {d:e} K: {:?} / {:?}",
+        plans[0],
+        plans[1]
+    );
+    assert!(
+        (plans[0][0] - 305.0).abs() < 1e-6,
+        "first control {}",
+        plans[0][0]
+    );
 }
