@@ -19,6 +19,8 @@ use serde::Deserialize;
 
 mod construct;
 mod offset;
+#[cfg(test)]
+mod tests;
 #[allow(unused_imports)]
 pub use construct::*;
 #[allow(unused_imports)]
