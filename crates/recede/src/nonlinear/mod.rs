@@ -35,6 +35,21 @@
 //! the place of `Ux x`; the QP stage is the linear controller's, with `H` and
 //! `A` updated each step.
 //!
+//! # The QP path
+//!
+//! [`NonlinearMpcSettings::qp_path`] chooses the subproblem: the condensed
+//! one above (the sensitivity matrix of `n` perturbed trajectories, `O(l^2)`
+//! integration steps and a dense least-squares problem or QP per
+//! linearisation, any basis), or the stagewise one (pulses only): the stage
+//! Jacobians `A_k`, `B_k`, `C_k`, `D_k` of the discrete step along the
+//! nominal by `nx + nu` perturbed one-step simulations per sample, handed
+//! with multiple-shooting offsets to the Riccati interior point of
+//! [`crate::qp::stagewise`] (`O(l)` per linearisation, so long horizons are
+//! possible; the Gauss-Newton Hessian, a one-step integrator). The outer
+//! loop (line search on the nonlinear cost, [`IterationStatus`]) is the
+//! same; [`NonlinearMpc::qp_path`] says which path a controller took and
+//! [`NonlinearMpc::stage_jacobians`] returns the stage matrices.
+//!
 //! # Plugging in a plant model
 //!
 //! Any [`Dynamics`](crate::Dynamics) model that is `Sync` is a

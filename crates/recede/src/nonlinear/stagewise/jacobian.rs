@@ -77,7 +77,8 @@ impl<S> StagewiseLin<S> {
     /// # Errors
     /// The integrator's errors; [`MpcError::NonFinite`] naming the stage
     /// when a perturbed simulation is not finite.
-    #[allow(clippy::too_many_arguments)]
+    // (Index loops: matrix entries and the vectors they multiply together.)
+    #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
     pub(crate) fn linearise<M: PredictionModel<Stepper = S>, P: DisturbancePreview>(
         &mut self,
         sh: &Shared<'_, M, P>,

@@ -264,7 +264,7 @@ impl<S> StagewiseLin<S> {
     /// The stage matrices of stage `k` (`A_k`, `B_k` of the last stage are
     /// those of stage `l - 2`: the last stage has no transition).
     pub(crate) fn jacobians(&self, k: usize) -> Option<StageJacobians<'_>> {
-        if k >= self.l || k + 1 >= self.l {
+        if k + 1 >= self.l {
             return None;
         }
         Some(StageJacobians {

@@ -15,7 +15,7 @@ use crate::qp::Backend;
 /// load about 4.8 on 2 cores): unconstrained, condensed / stagewise 81 / 82
 /// us at l = 40, 2.12 / 0.40 ms at l = 160, 132 / 1.5 ms at l = 640; with
 /// an input limit 393 / 131 us at l = 40, 21.8 / 0.51 ms at l = 160,
-/// - / 2.2 ms at l = 640. The paths tie at l = 40 unconstrained; the
+/// (not run) / 2.2 ms at l = 640. The paths tie at l = 40 unconstrained; the
 /// threshold sits above that, above the horizons of the existing nonlinear
 /// scenarios and tests (which keep the condensed path they were tuned on).
 pub const NONLINEAR_STAGEWISE_FROM_HORIZON: usize = 100;
