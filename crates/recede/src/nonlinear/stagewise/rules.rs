@@ -8,7 +8,7 @@ use crate::qp::Backend;
 
 /// [`QpPath::Auto`] picks the stagewise path of a nonlinear MPC from this
 /// prediction horizon on (when the path can represent the problem, see
-/// [`unsupported`]).
+/// [`NonlinearMpcSettings::qp_path`](super::super::NonlinearMpcSettings::qp_path)).
 ///
 /// Measured with `cargo bench -p recede --bench nonlinear_horizon` (one
 /// real-time-iteration step of the damped pendulum, RK4, pulses, l = m,
