@@ -16,13 +16,16 @@
 //! unconstrained and l = 160 constrained (at 640 its build and dense QP of
 //! 640 controls would dominate the bench's run time; not measured). `NLH_L=160` runs one horizon only.
 //!
-//! Measured (criterion mean, load about 4.8 on the shared 2-core machine):
+//! Measured at commit 5ae856b (criterion mean; the shared 2-core machine at
+//! load 5.2 before and 3.5 after the run; an earlier run of the same code
+//! at load 4.8 differed by up to 40 %, e.g. 2.12 against 3.02 ms for the
+//! unconstrained condensed l = 160):
 //!
 //! | l | unconstrained: condensed / stagewise | input limits: condensed / stagewise |
 //! |---|---|---|
-//! | 40 | 81 us / 82 us | 393 us / 131 us |
-//! | 160 | 2.12 ms / 0.40 ms | 21.8 ms / 0.51 ms |
-//! | 640 | 132 ms / 1.53 ms | (not run) / 2.20 ms |
+//! | 40 | 84 us / 66 us | 293 us / 86 us |
+//! | 160 | 3.02 ms / 0.38 ms | 14.7 ms / 0.44 ms |
+//! | 640 | 99.7 ms / 1.17 ms | (not run) / 2.27 ms |
 #![allow(clippy::unwrap_used)] // bench code: a failed unwrap is a failed bench
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};

@@ -11,13 +11,14 @@ use crate::qp::Backend;
 /// [`NonlinearMpcSettings::qp_path`](super::super::NonlinearMpcSettings::qp_path)).
 ///
 /// Measured with `cargo bench -p recede --bench nonlinear_horizon` (one
-/// real-time-iteration step of the damped pendulum, RK4, pulses, l = m,
-/// load about 4.8 on 2 cores): unconstrained, condensed / stagewise 81 / 82
-/// us at l = 40, 2.12 / 0.40 ms at l = 160, 132 / 1.5 ms at l = 640; with
-/// an input limit 393 / 131 us at l = 40, 21.8 / 0.51 ms at l = 160,
-/// (not run) / 2.2 ms at l = 640. The paths tie at l = 40 unconstrained; the
-/// threshold sits above that, above the horizons of the existing nonlinear
-/// scenarios and tests (which keep the condensed path they were tuned on).
+/// real-time-iteration step of the damped pendulum, RK4, pulses, l = m, on
+/// the shared 2-core machine at load 3.5 to 5; see the bench's header):
+/// unconstrained, condensed / stagewise 84 / 66 us at l = 40, 3.0 / 0.38 ms
+/// at l = 160, 100 / 1.2 ms at l = 640; with an input limit 293 / 86 us at
+/// l = 40, 14.7 / 0.44 ms at l = 160. The stagewise step is already no
+/// slower at l = 40; the threshold sits above that, above the horizons of
+/// the existing nonlinear scenarios and tests (which keep the condensed
+/// path, and its BFGS and basis options, they were tuned on).
 pub const NONLINEAR_STAGEWISE_FROM_HORIZON: usize = 100;
 
 /// Why the stagewise path cannot solve this problem: the setting to change
