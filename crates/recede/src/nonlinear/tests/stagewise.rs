@@ -501,3 +501,52 @@ fn on_the_cstr_both_paths_converge_to_the_same_plan() {
         plans[0][0]
     );
 }
+
+/// The damped pendulum with a nonlinear output `y = [sin th, th']` (the
+/// output Jacobian `C_k = [cos th_k, 0; 0, 1]` changes along the trajectory).
+struct SinOut;
+
+impl Dynamics for SinOut {
+    fn nx(&self) -> usize {
+        2
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn rhs(&self, t: f64, x: &[f64], u: &[f64], v: &[f64], dx: &mut [f64]) {
+        Swing.rhs(t, x, u, v, dx);
+    }
+    fn output(&self, _t: f64, x: &[f64], _u: &[f64], _v: &[f64], y: &mut [f64]) {
+        y[0] = x[0].sin();
+        y[1] = x[1];
+    }
+}
+
+#[test]
+fn a_nonlinear_output_map_gives_the_analytic_c_k_and_the_paths_agree() {
+    // From 1.2 rad (sin th monotone on the way down), reference y = 0, l = 20,
+    // converged Gauss-Newton on both paths (as the swing agreement test):
+    // C_k = [cos th_k, 0; 0, 1] at the nominal states (central differences
+    // at 6e-6 max(|th|, 1): error ~ (6e-6)^2 / 6 ~ 1e-11, round-off ~ 2e-11;
+    // checked to 1e-8, th_k read back as asin(ybar_k) on the monotone
+    // branch), and the first controls agree to 1e-6 as there.
+    let s = |path| NonlinearMpcSettings {
+        angle_outputs: vec![],
+        ..swing_on(path, 20)
+    };
+    let x0 = [1.2, 0.0];
+    let mut cond = NonlinearMpc::new(SinOut, s(QpPath::Condensed)).unwrap();
+    let mut stag = NonlinearMpc::new(SinOut, s(QpPath::Stagewise)).unwrap();
+    let uc = cond.control(0.0, &x0, &[0.0, 0.0], &[]).unwrap().u[0];
+    let us = stag.control(0.0, &x0, &[0.0, 0.0], &[]).unwrap().u[0];
+    assert!(cond.status().is_converged() && stag.status().is_converged());
+    assert!((uc - us).abs() < 1e-6, "first control {uc} vs {us}");
+    // The last linearisation's nominal is the converged plan's prediction.
+    let ybar = stag.nominal_outputs().to_vec();
+    for k in 0..19 {
+        let th = ybar[2 * k].asin();
+        let j = stag.stage_jacobians(k).unwrap();
+        let c = dmatrix![th.cos(), 0.0; 0.0, 1.0];
+        assert!((j.c - &c).amax() < 1e-8, "C_{k}: {} vs {c}", j.c);
+    }
+}
