@@ -19,6 +19,8 @@ use serde::Deserialize;
 
 mod construct;
 mod offset;
+#[cfg(test)]
+mod tests;
 #[allow(unused_imports)]
 pub use construct::*;
 #[allow(unused_imports)]
@@ -190,6 +192,10 @@ pub struct NonlinearSpec {
     /// Reference preview (default true), as for the linear controller.
     #[serde(default = "yes")]
     pub preview: bool,
+    /// Condensed or stagewise QP of each linearisation (default `auto`:
+    /// `recede::nonlinear::NonlinearMpcSettings::qp_path`).
+    #[serde(default)]
+    pub qp_path: recede::linear::QpPath,
 }
 
 /// Limits of a constrained controller; `inf`/`-inf` and absent mean none.
