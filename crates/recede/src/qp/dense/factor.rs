@@ -1,24 +1,40 @@
-//! Factorisation kernel of the dual active-set method (Goldfarb & Idnani 1983).
+//! Linear algebra of the dual active-set method (Goldfarb & Idnani 1983) in
+//! range-space form (as DAQP, Arnström, Bemporad & Axehill 2022, does it for
+//! its dual problem).
 //!
-//! With `H = L L'` (Cholesky) and the active normals `N` (n x q), the method
-//! keeps `J = L^{-T} Q` and the upper-triangular `R` of the QR factorisation
-//! `L^{-1} N = Q [R; 0]`. Then `J1' N = R` and `J2' N = 0`, where `J1` are the
-//! first q columns of `J` and `J2` the rest: `J2 J2'` is the reduced inverse
-//! Hessian (primal step) and `R^{-1} J1'` the dual step operator.
+//! With `H = L L'` (Cholesky), every constraint `k` (bound `j`: `a = e_j`;
+//! row `i`: `a = a_i`) has `m_k = L^{-1} a_k` (the rows of `M = A L^{-T}`;
+//! for a bound, column j of `L^{-1}`), computed once per `H`. Inner products
+//! in the metric of `H^{-1}` are `a_c' H^{-1} a_k = m_c' m_k = K[c, k]`.
+//! For a candidate normal `n_p` and the working-set normals `N_W` (signs
+//! `n = ±a`) the method needs
 //!
-//! Adding a constraint appends a column to `R` after Givens rotations of the
-//! trailing columns of `J`; dropping one removes a column of `R` and restores
-//! its triangular shape by Givens rotations of rows (and the matching columns
-//! of `J`). Both cost O(n^2); nothing is refactorised.
+//! * `d1 = R^{-T} N_W' H^{-1} n_p` and `|d2|^2 = n_p' H^{-1} n_p - |d1|^2`,
+//!   where `R'R = N_W' H^{-1} N_W` (the `R` of the QR factorisation of
+//!   `L^{-1} N_W`, as in the `J = L^{-T} Q` form);
+//! * the dual step `r = R^{-1} d1`;
+//! * the change of every constraint value along the primal step
+//!   `z = H^{-1} (n_p - N_W r)`: `a_c' z = K[c, p] - K[c, W] r`.
 //!
-//! All matrices are column-major in `Vec<f64>` buffers of n x n allocated once.
+//! So an iteration costs O(q^2) for `R` plus O((n + m) q) for the constraint
+//! values, instead of the O(n^2) rotations of `J`; `x` itself is formed only
+//! when the iteration ends (`x = L^{-T} (M_W' u - L^{-1} f)`). A column of
+//! `K` costs O((n + m) n) and is computed the first time its constraint is
+//! a candidate, then kept until `H` or `A` change.
 //!
-//! An addition uses one Householder reflection of the trailing columns of `J`
-//! (2 n (n - q) flops given the primal direction `J2 d2` the iteration has
-//! already formed, against 6 n (n - q) for the equivalent Givens sequence); a
-//! removal applies its Givens rotations to `J` in one fused pass. `R` keeps a
-//! positive diagonal whose reciprocals are stored, so the triangular solves
-//! multiply instead of divide.
+//! Accuracy: `K` is formed from `m_c' m_k`, whose round-off is relative to
+//! `|m_c| |m_k|` (as the `J` form's `J' n`), and `R` is appended column by
+//! column as a Cholesky factorisation of the Gram matrix would be. `|d2|^2`
+//! by subtraction loses digits when the candidate is nearly dependent on the
+//! working set: below `1e-8 K[p, p]` it is recomputed as
+//! `|L^{-1} (n_p - N_W r)|^2` (see `iterate.rs`). The values `a_c' x` updated
+//! along the steps drift by round-off; the solver recomputes `x` and `A x`
+//! exactly before it accepts a point as optimal.
+//!
+//! A removal drops a column of `R` and restores its triangular shape by
+//! Givens rotations of its rows (O(q^2)). `R` keeps a positive diagonal whose
+//! reciprocals are stored, so the triangular solves multiply instead of
+//! divide. All matrices are column-major in `Vec<f64>` buffers allocated once.
 
 use super::kernel::{self, givens, madd};
 
@@ -31,26 +47,32 @@ pub(super) struct NotPositiveDefinite {
     pub(super) pivot: f64,
 }
 
-/// The `J`, `R` pair of the Goldfarb-Idnani method plus the Cholesky factor.
+/// `L^{-1}`, the constraint vectors `m_k`, the cached Gram columns and the
+/// `R` of the working set.
 #[derive(Debug, Clone)]
 pub(super) struct Factor {
     n: usize,
-    /// `J = L^{-T} Q` (n x n, column-major).
-    pub(super) j: Vec<f64>,
+    /// Number of constraints, `n + m` (bounds then rows).
+    nc: usize,
     /// `R`, upper triangular in its leading q x q block (n x n buffer, column-major).
     pub(super) r: Vec<f64>,
     /// Number of active constraints (columns of `R`).
     pub(super) q: usize,
-    /// Cholesky factor `L` (lower, column-major), kept for refactorisation checks.
+    /// Cholesky factor `L` (lower, column-major).
     lfac: Vec<f64>,
-    /// `L^{-T}`: `J` of the empty active set, copied back on a cold start.
-    jinit: Vec<f64>,
+    /// `L^{-1}` (lower triangular, column-major, zeros above the diagonal).
+    linv: Vec<f64>,
+    /// `m_k = L^{-1} a_k` for every constraint k, stored by rows ((n + m) x n).
+    mvec: Vec<f64>,
+    /// Columns of `K = [m_k' m_c]` ((n + m) x (n + m), column-major); column
+    /// k is valid when `kvalid[k]`.
+    kmat: Vec<f64>,
+    kvalid: Vec<bool>,
+    /// Whether `L` is well enough conditioned for the range-space form
+    /// (`|L|_F |L^{-1}|_F <= RANGE_SPACE_MAX_COND`).
+    range: bool,
     /// `1 / R[i, i]` for the leading q entries.
     inv_diag: Vec<f64>,
-    /// Rotation pairs `(c, s)` of one removal (2 n).
-    cs: Vec<f64>,
-    /// Scratch for [`Factor::add`] (n).
-    w: Vec<f64>,
     /// `delta` of a regularised factorisation `L L' = H + delta I` (0 when
     /// `H` itself was factorised); the solver then refines (see `iterate.rs`).
     pub(super) shift: f64,
@@ -67,6 +89,15 @@ pub(super) struct Factor {
 /// rejected as indefinite.
 const SHIFTS: [f64; 6] = [1e-13, 1e-12, 1e-11, 1e-10, 1e-9, 1e-8];
 
+/// Largest `|L|_F |L^{-1}|_F` (an estimate of cond(`L`) = sqrt(cond `H`),
+/// within a factor n) for which the range-space form is used. Its `R` is a
+/// Cholesky factor of the Gram matrix `N_W' H^{-1} N_W`, whose condition is
+/// cond(`L^{-1} N_W`)^2: with an `L` this well conditioned that costs at most
+/// ~8 of the 16 digits on well-scaled normals (the recorded l = 40 pendulum
+/// has 5.7e3). Beyond it, the `J = L^{-T} Q` form (`jform.rs`), whose
+/// accuracy goes with cond(`L^{-1} N_W`) itself, is used.
+pub(super) const RANGE_SPACE_MAX_COND: f64 = 1e5;
+
 /// `a . b` (the baseline kernel; the solver's hot loops use [`kernel::dot`]).
 #[inline]
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -80,18 +111,21 @@ pub(super) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 }
 
 impl Factor {
-    /// Buffers for n variables (not yet factorised).
-    pub(super) fn new(n: usize) -> Self {
+    /// Buffers for n variables and m rows (not yet factorised).
+    pub(super) fn new(n: usize, m: usize) -> Self {
+        let nc = n + m;
         Factor {
             n,
-            j: vec![0.0; n * n],
+            nc,
             r: vec![0.0; n * n],
             q: 0,
             lfac: vec![0.0; n * n],
-            jinit: vec![0.0; n * n],
+            linv: vec![0.0; n * n],
+            mvec: vec![0.0; nc * n],
+            kmat: vec![0.0; nc * nc],
+            kvalid: vec![false; nc],
+            range: true,
             inv_diag: vec![0.0; n],
-            cs: vec![0.0; 2 * n],
-            w: vec![0.0; n],
             shift: 0.0,
             f_orig: vec![0.0; n],
             x_prev: vec![0.0; n],
@@ -99,7 +133,9 @@ impl Factor {
     }
 
     /// Cholesky-factorises `h` (n x n column-major, the lower triangle is
-    /// read) and sets `J = L^{-T}`, `q = 0`. On failure `J`, `R` are untouched.
+    /// read), sets `L^{-1}` and empties the working set; the caller then
+    /// sets the rows ([`Factor::set_rows`]). On failure `L^{-1}`, `R` are
+    /// untouched.
     ///
     /// A pivot below `1e-14 max_i H_ii` (or non-finite) counts as not positive
     /// definite: beyond that the dual step operators lose all accuracy.
@@ -114,7 +150,8 @@ impl Factor {
         let first = match self.cholesky(h, 0.0, dmax) {
             Ok(()) => {
                 self.shift = 0.0;
-                return self.finish_factor();
+                self.finish_factor();
+                return Ok(());
             }
             Err(e) => e,
         };
@@ -129,16 +166,41 @@ impl Factor {
         for rel in SHIFTS {
             if self.cholesky(h, rel * dmax, dmax).is_ok() {
                 self.shift = rel * dmax;
-                return self.finish_factor();
+                self.finish_factor();
+                return Ok(());
             }
         }
         Err(first)
     }
 
-    fn finish_factor(&mut self) -> Result<(), NotPositiveDefinite> {
-        self.set_jinit();
+    fn finish_factor(&mut self) {
+        self.set_inverse();
+        let frob = |m: &[f64]| m.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let kappa = frob(&self.lfac) * frob(&self.linv);
+        self.range = kappa <= RANGE_SPACE_MAX_COND;
         self.reset();
-        Ok(())
+    }
+
+    /// Whether the range-space form is in use (else the `J` form).
+    #[inline(always)]
+    pub(super) fn range_space(&self) -> bool {
+        self.range
+    }
+
+    /// Overrides the choice of form (tests compare the two on one problem).
+    #[cfg(test)]
+    pub(super) fn set_range_space(&mut self, on: bool) {
+        self.range = on;
+    }
+
+    /// `L^{-1}` (n x n column-major, zeros above the diagonal).
+    pub(super) fn linv(&self) -> &[f64] {
+        &self.linv
+    }
+
+    /// Forgets the cached columns of `K` (the `J` form does not use them).
+    pub(super) fn forget_rows(&mut self) {
+        self.kvalid.iter_mut().for_each(|v| *v = false);
     }
 
     /// Cholesky factor of `H + delta I` into `lfac`.
@@ -201,40 +263,124 @@ impl Factor {
             }
         }
         self.shift = 0.0;
-        self.set_jinit();
-        self.reset();
+        self.finish_factor();
         Ok(())
     }
 
-    /// `jinit = L^{-T}`: upper triangular, column c solves `L' x = e_c`.
-    fn set_jinit(&mut self) {
+    /// `linv = L^{-1}`: column c solves `L x = e_c` (zero above row c).
+    fn set_inverse(&mut self) {
         let n = self.n;
         let l = &self.lfac;
-        let ji = &mut self.jinit;
-        ji.iter_mut().for_each(|v| *v = 0.0);
+        let li = &mut self.linv;
+        li.iter_mut().for_each(|v| *v = 0.0);
         for c in 0..n {
-            for i in (0..=c).rev() {
-                let mut s = if i == c { 1.0 } else { 0.0 };
-                // sum_{k=i+1..=c} L[k, i] x[k]
-                s -= dot(
-                    &l[i * n + i + 1..i * n + c + 1],
-                    &ji[c * n + i + 1..c * n + c + 1],
-                );
-                ji[c * n + i] = s / l[i * n + i];
+            li[c * n + c] = 1.0;
+            for k in c..n {
+                let xk = li[c * n + k] / l[k * n + k];
+                li[c * n + k] = xk;
+                if xk != 0.0 && k + 1 < n {
+                    axpy(
+                        -xk,
+                        &l[k * n + k + 1..k * n + n],
+                        &mut li[c * n + k + 1..c * n + n],
+                    );
+                }
             }
         }
     }
 
-    /// Empties the active set: `J = L^{-T}`, `q = 0`.
+    /// Sets `m_k` for the bounds (columns of `L^{-1}`) and for the rows
+    /// `at` (m x n, by rows) after a factorisation, and forgets the cached
+    /// columns of `K`.
+    pub(super) fn set_rows(&mut self, at: &[f64]) {
+        let n = self.n;
+        self.mvec[..n * n].copy_from_slice(&self.linv);
+        let rows = &mut self.mvec[n * n..];
+        for i in 0..self.nc - n {
+            lower_mul::<false>(
+                &self.linv,
+                n,
+                &at[i * n..(i + 1) * n],
+                &mut rows[i * n..(i + 1) * n],
+            );
+        }
+        self.kvalid.iter_mut().for_each(|v| *v = false);
+    }
+
+    /// Empties the working set.
     pub(super) fn reset(&mut self) {
-        self.j.copy_from_slice(&self.jinit);
         self.q = 0;
     }
 
-    /// Column `i` of `J`.
-    #[cfg(test)]
-    pub(super) fn jcol(&self, i: usize) -> &[f64] {
-        &self.j[i * self.n..(i + 1) * self.n]
+    /// `m_k = L^{-1} a_k` of constraint k (n entries).
+    #[inline(always)]
+    pub(super) fn mrow(&self, k: usize) -> &[f64] {
+        &self.mvec[k * self.n..(k + 1) * self.n]
+    }
+
+    /// Column k of `K` (`a_c' H^{-1} a_k` for every constraint c); valid
+    /// after [`Factor::ensure_col`] for k.
+    #[inline(always)]
+    pub(super) fn kcol(&self, k: usize) -> &[f64] {
+        &self.kmat[k * self.nc..(k + 1) * self.nc]
+    }
+
+    /// The whole `K` buffer and the number of constraints (its leading
+    /// dimension).
+    #[inline(always)]
+    pub(super) fn kmat(&self) -> (&[f64], usize) {
+        (&self.kmat, self.nc)
+    }
+
+    /// Computes column k of `K` unless it is cached: O((n + m) n).
+    #[inline(always)]
+    pub(super) fn ensure_col<const F: bool>(&mut self, k: usize) {
+        if self.kvalid[k] {
+            return;
+        }
+        let (n, nc) = (self.n, self.nc);
+        let mk = &self.mvec[k * n..(k + 1) * n];
+        let col = &mut self.kmat[k * nc..(k + 1) * nc];
+        let row = |c: usize| &self.mvec[c * n..(c + 1) * n];
+        let mut c = 0;
+        while c + 4 <= nc {
+            let v = kernel::dot4::<F>([row(c), row(c + 1), row(c + 2), row(c + 3)], mk);
+            col[c..c + 4].copy_from_slice(&v);
+            c += 4;
+        }
+        while c < nc {
+            col[c] = kernel::dot::<F>(row(c), mk);
+            c += 1;
+        }
+        self.kvalid[k] = true;
+    }
+
+    /// `out = L^{-1} v` (n entries each).
+    #[inline(always)]
+    pub(super) fn linv_mul<const F: bool>(&self, v: &[f64], out: &mut [f64]) {
+        lower_mul::<F>(&self.linv, self.n, v, out);
+    }
+
+    /// `out = L^{-T} v` (n entries each).
+    #[inline(always)]
+    pub(super) fn linv_t_mul<const F: bool>(&self, v: &[f64], out: &mut [f64]) {
+        let n = self.n;
+        let li = &self.linv;
+        // out_i = (column i of L^{-1}) . v, over rows i.. (zero above row i)
+        let col = |c: usize, i0: usize| &li[c * n + i0..(c + 1) * n];
+        let mut i = 0;
+        while i + 4 <= n {
+            let r = kernel::dot4::<F>(
+                [col(i, i), col(i + 1, i), col(i + 2, i), col(i + 3, i)],
+                &v[i..n],
+            );
+            out[i..i + 4].copy_from_slice(&r);
+            i += 4;
+        }
+        while i < n {
+            out[i] = kernel::dot::<F>(col(i, i), &v[i..n]);
+            i += 1;
+        }
     }
 
     /// `R[i, k]`.
@@ -265,67 +411,17 @@ impl Factor {
         }
     }
 
-    /// `z = J2 d2`: the primal step direction of the constraint whose
-    /// `d = J' n_p` is given (n entries each).
+    /// Appends the constraint whose `d1 = R^{-T} N_W' H^{-1} n_p` (the
+    /// leading q entries of `d1`) and `|d2|^2 > 0` are given: column q of `R`
+    /// becomes `[d1; |d2|]`.
     #[inline(always)]
-    pub(super) fn primal_direction<const F: bool>(&self, d: &[f64], z: &mut [f64]) {
-        let (n, q) = (self.n, self.q);
-        z.iter_mut().for_each(|v| *v = 0.0);
-        kernel::gemv_n::<F>(&self.j[q * n..], n, &d[q..n], z);
-    }
-
-    /// As [`Factor::add_k`], forming the primal direction itself (baseline
-    /// kernels; used outside the iteration, when the active set is re-added).
-    pub(super) fn add(&mut self, d: &mut [f64]) {
-        let mut w = std::mem::take(&mut self.w);
-        self.primal_direction::<false>(d, &mut w);
-        self.add_k::<false>(d, &mut w);
-        self.w = w;
-    }
-
-    /// Appends the constraint whose `d = J' n_p` (n entries; clobbered) and
-    /// primal direction `z = J2 d2` (n entries; clobbered) are given. The
-    /// caller has checked that `d[q..]` is not (numerically) zero.
-    ///
-    /// One Householder reflection `P = I - beta v v'` with
-    /// `v = d2 + sign(d2[0]) |d2| e1` maps `d2` to `-sign(d2[0]) |d2| e1`;
-    /// `J2 <- J2 P = J2 - beta (J2 v) v'` with `J2 v = z + sign(d2[0]) |d2| J e_q`.
-    /// Column q of `J` is then negated so that `R[q, q] = |d2| > 0`.
-    #[inline(always)]
-    pub(super) fn add_k<const F: bool>(&mut self, d: &mut [f64], z: &mut [f64]) {
+    pub(super) fn append(&mut self, d1: &[f64], d2sq: f64) {
         let n = self.n;
         let q = self.q;
-        debug_assert!(q < n);
-        let d2 = &mut d[q..n];
-        let norm = kernel::dot::<F>(d2, d2).sqrt();
-        if q + 1 < n && d2[1..].iter().any(|&v| v != 0.0) {
-            let sg = if d2[0] < 0.0 { -1.0 } else { 1.0 };
-            let alpha = sg * norm;
-            // w = J2 v, in z
-            kernel::axpy::<F>(alpha, &self.j[q * n..(q + 1) * n], z);
-            // beta = 2 / v'v = 1 / (|d2| (|d2| + |d2[0]|)); v = d2 + alpha e1
-            let beta = 1.0 / (norm * (norm + d2[0].abs()));
-            d2[0] += alpha;
-            for (i, &vi) in d2.iter().enumerate() {
-                if vi != 0.0 {
-                    let col = &mut self.j[(q + i) * n..(q + i + 1) * n];
-                    kernel::axpy::<F>(-beta * vi, z, col);
-                }
-            }
-            // P d2 = -alpha e1: for alpha > 0 negate column q so that R[q, q] = |d2|
-            if sg > 0.0 {
-                for v in &mut self.j[q * n..(q + 1) * n] {
-                    *v = -*v;
-                }
-            }
-        } else if d2[0] < 0.0 {
-            // d2 = d2[0] e1 already: only the sign of column q
-            for v in &mut self.j[q * n..(q + 1) * n] {
-                *v = -*v;
-            }
-        }
+        debug_assert!(q < n && d2sq > 0.0);
+        let norm = d2sq.sqrt();
         let col = &mut self.r[q * n..q * n + q + 1];
-        col[..q].copy_from_slice(&d[..q]);
+        col[..q].copy_from_slice(&d1[..q]);
         col[q] = norm;
         self.inv_diag[q] = 1.0 / norm;
         self.q = q + 1;
@@ -333,28 +429,20 @@ impl Factor {
 
     /// Removes the active constraint at position `l` (0-based): `R` loses
     /// column l and is made triangular again by Givens rotations of rows
-    /// `i, i+1` (`i = l..q-1`), applied to the columns of `J` in one pass.
+    /// `i, i+1` (`i = l..q-1`). `R'R` is then the Gram matrix of the
+    /// remaining normals (the rotations are orthogonal).
     #[inline(always)]
     pub(super) fn drop_k<const F: bool>(&mut self, l: usize) {
-        self.drop_rotating::<F>(l, None);
-    }
-
-    /// As [`Factor::drop_k`], also applying the rotations to a vector `d =
-    /// J' v` (n entries) given in `rotate`: afterwards it is `J' v` for the
-    /// new `J` (only entries `l..q` change; O(q) instead of an O(n^2) product).
-    #[inline(always)]
-    pub(super) fn drop_rotating<const F: bool>(&mut self, l: usize, rotate: Option<&mut [f64]>) {
         let n = self.n;
         let q = self.q;
         debug_assert!(l < q);
         // shift columns l+1..q of R one to the left: R becomes upper Hessenberg
         self.r.copy_within((l + 1) * n..q * n, l * n);
-        let steps = q - 1 - l;
-        for (t, i) in (l..q - 1).enumerate() {
+        for i in l..q - 1 {
             // zero R[i+1, i] by rotating rows i, i+1 (columns i..q-1 of the new R)
             let a = self.r[i * n + i];
             let b = self.r[i * n + i + 1];
-            let (c, s) = if b != 0.0 {
+            if b != 0.0 {
                 let (c, s, h) = givens(a, b);
                 self.r[i * n + i] = h;
                 self.r[i * n + i + 1] = 0.0;
@@ -364,121 +452,28 @@ impl Factor {
                     self.r[k * n + i] = madd::<F>(c, x, s * y);
                     self.r[k * n + i + 1] = madd::<F>(c, y, -(s * x));
                 }
-                (c, s)
-            } else {
-                (1.0, 0.0)
-            };
-            self.cs[2 * t] = c;
-            self.cs[2 * t + 1] = s;
+            }
             self.inv_diag[i] = 1.0 / self.r[i * n + i];
-        }
-        kernel::rotate_chain::<F>(&mut self.j, n, l, &self.cs[..2 * steps]);
-        if let Some(d) = rotate {
-            // a vector of products with the columns of J rotates as they do
-            kernel::rotate_chain::<F>(d, 1, l, &self.cs[..2 * steps]);
         }
         self.q = q - 1;
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn spd(n: usize) -> Vec<f64> {
-        let mut h = vec![0.0; n * n];
-        for i in 0..n {
-            for k in 0..n {
-                h[k * n + i] = 1.0 / (1.0 + (i as f64 - k as f64).abs());
-            }
-            h[i * n + i] += n as f64;
-        }
-        h
+/// `out = L v` for the lower-triangular `l` (n x n column-major, zeros above
+/// the diagonal): four columns at a time over their rows from the first.
+#[inline(always)]
+fn lower_mul<const F: bool>(l: &[f64], n: usize, v: &[f64], out: &mut [f64]) {
+    out[..n].iter_mut().for_each(|o| *o = 0.0);
+    let mut j = 0;
+    while j + 4 <= n {
+        kernel::gemv_n::<F>(&l[j * n + j..], n, &v[j..j + 4], &mut out[j..n]);
+        j += 4;
     }
-
-    /// `J' H J = I` holds after factorising and after any add/drop (J = L^{-T} Q).
-    #[test]
-    fn j_stays_h_orthogonal() {
-        let n = 5;
-        let h = spd(n);
-        let mut f = Factor::new(n);
-        f.factorize(&h).expect("spd");
-        let mut d = vec![0.0; n];
-        for p in 0..3 {
-            for (i, di) in d.iter_mut().enumerate() {
-                *di = f.jcol(i)[p] + 0.5 * f.jcol(i)[(p + 1) % n];
-            }
-            f.add(&mut d);
-        }
-        f.drop_k::<false>(1);
-        assert_eq!(f.q, 2);
-        for a in 0..n {
-            for b in 0..n {
-                let mut s = 0.0;
-                for i in 0..n {
-                    for k in 0..n {
-                        s += f.jcol(a)[i] * h[k * n + i] * f.jcol(b)[k];
-                    }
-                }
-                let want = if a == b { 1.0 } else { 0.0 };
-                // round-off of a handful of O(n^2) rotations on O(1) data
-                assert!((s - want).abs() < 1e-12, "({a},{b}) {s}");
-            }
-        }
-        // R stays upper triangular
-        assert!(f.rij(1, 0).abs() < 1e-15);
-    }
-
-    /// `J' N = [R; 0]` for the active normals after additions (normals whose
-    /// `J' n` starts with either sign, so both Householder branches run) and a
-    /// removal, with `R` upper triangular with a positive diagonal: the
-    /// defining property of the factorisation (independent of the code).
-    #[test]
-    fn j_transpose_normals_is_r() {
-        let n = 6;
-        let h = spd(n);
-        let normal = |p: usize| -> Vec<f64> {
-            let mut v = vec![0.0; n];
-            let sg = if p % 2 == 0 { 1.0 } else { -1.0 };
-            v[p] = sg;
-            v[(p + 1) % n] = 0.5;
-            v[(p + 3) % n] = -0.25 * sg;
-            v
-        };
-        let jt =
-            |f: &Factor, v: &[f64]| -> Vec<f64> { (0..n).map(|i| dot(f.jcol(i), v)).collect() };
-        for remove in [0usize, 1, 3] {
-            let mut f = Factor::new(n);
-            f.factorize(&h).expect("spd");
-            let mut active = Vec::new();
-            for p in 0..4 {
-                let mut d = jt(&f, &normal(p));
-                f.add(&mut d);
-                active.push(p);
-            }
-            f.drop_k::<true>(remove);
-            active.remove(remove);
-            assert_eq!(f.q, 3);
-            for (l, &p) in active.iter().enumerate() {
-                let d = jt(&f, &normal(p));
-                for (i, di) in d.iter().enumerate() {
-                    let want = if i <= l { f.rij(i, l) } else { 0.0 };
-                    // round-off of a few O(n^2) updates on O(1) data
-                    assert!(
-                        (di - want).abs() < 1e-12,
-                        "remove {remove} col {l} row {i}: {di} vs {want}"
-                    );
-                }
-                assert!(f.rij(l, l) > 0.0 && (f.inv_diag[l] * f.rij(l, l) - 1.0).abs() < 1e-15);
-            }
-        }
-    }
-
-    #[test]
-    fn indefinite_is_rejected() {
-        let h = vec![1.0, 2.0, 2.0, 1.0];
-        let mut f = Factor::new(2);
-        let e = f.factorize(&h).expect_err("indefinite");
-        assert_eq!(e.index, 1);
+    while j < n {
+        kernel::axpy::<F>(v[j], &l[j * n + j..(j + 1) * n], &mut out[j..n]);
+        j += 1;
     }
 }
+
+#[cfg(test)]
+mod tests;

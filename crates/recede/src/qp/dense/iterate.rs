@@ -6,7 +6,7 @@
 //! `#[inline(always)]` and generic over the kernels' `F` (fused multiply-add),
 //! so it is compiled once for the baseline target and once for AVX2 + FMA.
 
-use super::kernel::{self, dot4, madd};
+use super::kernel::{self, madd};
 use super::{DenseSolver, Infeasibility};
 use crate::qp::{QpInfo, QpStatus};
 use std::sync::OnceLock;
@@ -37,7 +37,7 @@ impl pulp::WithSimd for Run<'_> {
 
 /// `+1` for a lower side (`n = a`), `-1` for an upper side (`n = -a`).
 #[inline]
-fn sigma(c: usize) -> f64 {
+pub(super) fn sigma(c: usize) -> f64 {
     if c & 1 == 0 {
         1.0
     } else {
@@ -48,7 +48,7 @@ fn sigma(c: usize) -> f64 {
 impl DenseSolver {
     /// Right-hand side `b` of constraint id `c` written as `n'x >= b`.
     #[inline(always)]
-    fn rhs(&self, c: usize) -> f64 {
+    pub(super) fn rhs(&self, c: usize) -> f64 {
         let k = c >> 1;
         if c & 1 == 0 {
             self.lo[k]
@@ -65,66 +65,9 @@ impl DenseSolver {
 
     /// Equality constraints (equal sides) are never dropped.
     #[inline(always)]
-    fn is_equality(&self, c: usize) -> bool {
+    pub(super) fn is_equality(&self, c: usize) -> bool {
         let k = c >> 1;
         self.lo[k] == self.hi[k]
-    }
-
-    /// `a_k' v` (a lookup for a bound).
-    #[inline(always)]
-    fn a_dot<const F: bool>(&self, k: usize, v: &[f64]) -> f64 {
-        let n = self.n;
-        if k < n {
-            v[k]
-        } else {
-            let i = k - n;
-            kernel::dot::<F>(&self.at[i * n..(i + 1) * n], v)
-        }
-    }
-
-    /// `n_c' x - b_c` (negative when violated).
-    #[inline(always)]
-    fn slack<const F: bool>(&self, c: usize) -> f64 {
-        sigma(c) * self.a_dot::<F>(c >> 1, &self.x) - self.rhs(c)
-    }
-
-    /// `work.d = J' n_c` (baseline kernels).
-    pub(super) fn compute_d(&mut self, c: usize) {
-        self.compute_d_k::<false>(c);
-    }
-
-    /// `work.d = J' n_c`.
-    #[inline(always)]
-    fn compute_d_k<const F: bool>(&mut self, c: usize) {
-        let n = self.n;
-        let k = c >> 1;
-        let sg = sigma(c);
-        let d = &mut self.work.d;
-        if k < n {
-            // J' e_k is row k of J
-            for (i, di) in d.iter_mut().enumerate() {
-                *di = sg * self.fac.j[i * n + k];
-            }
-        } else {
-            let i0 = (k - n) * n;
-            kernel::gemv_t::<F>(&self.fac.j, n, &self.at[i0..i0 + n], sg, d);
-        }
-    }
-
-    /// `|d[q..]|^2` if the constraint in `work.d` is independent of the active
-    /// set, `None` if it is (numerically) dependent.
-    #[inline(always)]
-    pub(super) fn free_part(&self) -> Option<f64> {
-        let q = self.fac.q;
-        let d = &self.work.d;
-        let d1 = kernel::dot::<false>(&d[..q], &d[..q]);
-        let d2 = kernel::dot::<false>(&d[q..], &d[q..]);
-        let tol = self.settings.dependence_tol;
-        if d2 > 0.0 && d2 > tol * tol * (d1 + d2) {
-            Some(d2)
-        } else {
-            None
-        }
     }
 
     /// Removes the active constraint at position `l`.
@@ -134,48 +77,31 @@ impl DenseSolver {
         self.forget_at(l);
     }
 
-    /// Removes the active constraint at position `l` and keeps `work.d =
-    /// J' n_p` current for the new factorisation.
-    #[inline(always)]
-    fn drop_at_keeping_d<const F: bool>(&mut self, l: usize) {
-        self.fac.drop_rotating::<F>(l, Some(&mut self.work.d));
-        self.forget_at(l);
-    }
-
     /// The bookkeeping of a removal at position `l`.
     #[inline(always)]
-    fn forget_at(&mut self, l: usize) {
+    pub(super) fn forget_at(&mut self, l: usize) {
         let c = self.active.remove(l);
         self.u.remove(l);
         self.is_active[c >> 1] = false;
     }
 
     /// The minimiser of the objective on the active set (as equalities) and
-    /// its multipliers, `x = J1 R^{-T} b - J2 J2' f` and
-    /// `u = R^{-1} (R^{-T} b + J1' f)`, after dropping from the set, one at a
-    /// time, the inequality with the most negative multiplier until none is
-    /// negative (a dual-feasible start). Returns the number of drops.
+    /// its multipliers, after dropping from the set, one at a time, the
+    /// inequality with the most negative multiplier until none is negative
+    /// (a dual-feasible start). Returns the number of drops.
     ///
-    /// `g = J' f` is formed once and rotated with `J` by each removal (O(q)),
-    /// the multipliers take two triangular solves (O(q^2)) per set, and `x`
-    /// is formed once, for the final set.
+    /// With `phi = L^{-1} f` (so `x0 = -L^{-T} phi` minimises without
+    /// constraints), `u = (N_W' H^{-1} N_W)^{-1} (b_W - N_W' x0)` takes two
+    /// triangular solves with `R` (O(q^2)) per set; `b_W - N_W' x0` is formed
+    /// once (O(q n)) and loses an entry per removal. `x` is formed once, for
+    /// the final set.
     #[inline(always)]
     fn primal_dual_on_active<const F: bool>(&mut self) -> usize {
-        let n = self.n;
-        kernel::gemv_t::<F>(&self.fac.j, n, &self.f, 1.0, &mut self.work.g);
+        self.fac.linv_mul::<F>(&self.f, &mut self.work.g);
+        self.active_rhs::<F>();
         let mut drops = 0;
         loop {
-            let q = self.fac.q;
-            for l in 0..q {
-                let b = self.rhs(self.active[l]);
-                self.work.w[l] = b;
-            }
-            self.fac.solve_rt_k::<F>(&mut self.work.w);
-            for l in 0..q {
-                self.work.r[l] = self.work.w[l] + self.work.g[l];
-            }
-            self.fac.solve_r_k::<F>(&mut self.work.r);
-            self.u.copy_from_slice(&self.work.r[..q]);
+            self.equality_multipliers::<F>();
             let mut worst = None;
             let mut wv = 0.0;
             for (l, &c) in self.active.iter().enumerate() {
@@ -185,106 +111,66 @@ impl DenseSolver {
                 }
             }
             let Some(l) = worst else { break };
-            self.fac.drop_rotating::<F>(l, Some(&mut self.work.g));
+            let q = self.fac.q;
+            self.fac.drop_k::<F>(l);
             self.forget_at(l);
+            self.work.w.copy_within(l + 1..q, l);
             drops += 1;
         }
-        // x = J c with c = [w1; -g2]
-        let q = self.fac.q;
-        let c = &mut self.work.z;
-        c[..q].copy_from_slice(&self.work.w[..q]);
-        for (ci, gi) in c[q..].iter_mut().zip(&self.work.g[q..]) {
-            *ci = -*gi;
-        }
-        self.x.iter_mut().for_each(|v| *v = 0.0);
-        kernel::gemv_n::<F>(&self.fac.j, n, c, &mut self.x);
+        self.form_x::<F>(None);
         drops
     }
 
-    /// The inactive constraint with the largest violation (scaled by `1/|a|`)
-    /// beyond the tolerance; with `bland`, the first violated one.
+    /// `work.w[l] = b_l - n_l' x0 = b_l + sigma_l m_l' phi` for the active
+    /// constraints (`phi = L^{-1} f` in `work.g`).
     #[inline(always)]
-    fn most_violated<const F: bool>(&self, bland: bool) -> Option<usize> {
+    fn active_rhs<const F: bool>(&mut self) {
         let n = self.n;
-        let tol = self.settings.primal_tol;
-        let mut best = 0.0;
-        let mut pick = None;
-        for &j in &self.bounds_used {
-            if self.is_active[j] {
-                continue;
-            }
-            let xj = self.x[j];
-            let (lo, hi) = (self.lo[j], self.hi[j]);
-            if xj < lo {
-                let v = lo - xj;
-                if v > tol * lo.abs().max(1.0) && v > best {
-                    best = v;
-                    pick = Some(2 * j);
-                }
-            } else if xj > hi {
-                let v = xj - hi;
-                if v > tol * hi.abs().max(1.0) && v > best {
-                    best = v;
-                    pick = Some(2 * j + 1);
-                }
-            }
-            if bland && pick.is_some() {
-                return pick;
+        for l in 0..self.fac.q {
+            let c = self.active[l];
+            let k = c >> 1;
+            // m_k of a bound is zero above entry k
+            let k0 = if k < n { k } else { 0 };
+            let mphi = kernel::dot::<F>(&self.fac.mrow(k)[k0..], &self.work.g[k0..]);
+            self.work.w[l] = self.rhs(c) + sigma(c) * mphi;
+        }
+    }
+
+    /// `u = R^{-1} R^{-T} work.w`: the multipliers of the equality-constrained
+    /// minimiser on the active set.
+    #[inline(always)]
+    fn equality_multipliers<const F: bool>(&mut self) {
+        let q = self.fac.q;
+        self.work.r[..q].copy_from_slice(&self.work.w[..q]);
+        self.fac.solve_rt_k::<F>(&mut self.work.r);
+        self.fac.solve_r_k::<F>(&mut self.work.r);
+        self.u.copy_from_slice(&self.work.r[..q]);
+    }
+
+    /// After iterations: the multipliers recomputed for the final active set
+    /// (free of the round-off the steps accumulated; a round-off negative
+    /// inequality multiplier, above `-1e-12 max |u|`, is clipped at 0) and
+    /// `x` formed from them. If the recomputed multipliers are negative
+    /// beyond round-off (an ill-conditioned `R`), the accumulated ones,
+    /// which are non-negative, are kept.
+    #[inline(always)]
+    fn refresh<const F: bool>(&mut self) {
+        let q = self.fac.q;
+        self.work.d[..q].copy_from_slice(&self.u);
+        self.active_rhs::<F>();
+        self.equality_multipliers::<F>();
+        let umax = self.u.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let mut ok = true;
+        for l in 0..q {
+            if self.u[l] < 0.0 && !self.is_equality(self.active[l]) {
+                ok &= self.u[l] >= -1e-12 * umax;
+                self.u[l] = 0.0;
             }
         }
-        let row = |i: usize| &self.at[i * n..(i + 1) * n];
-        let used = &self.rows_used;
-        let mut t = 0;
-        let mut ax = [0.0f64; 4];
-        while t < used.len() {
-            // four rows' products at once (the inactive ones are skipped below)
-            let len = (used.len() - t).min(4);
-            if len == 4 {
-                ax = dot4::<F>(
-                    [
-                        row(used[t]),
-                        row(used[t + 1]),
-                        row(used[t + 2]),
-                        row(used[t + 3]),
-                    ],
-                    &self.x,
-                );
-            } else {
-                for (e, &i) in used[t..t + len].iter().enumerate() {
-                    if !self.is_active[n + i] {
-                        ax[e] = kernel::dot::<F>(row(i), &self.x);
-                    }
-                }
-            }
-            for (e, &i) in used[t..t + len].iter().enumerate() {
-                let k = n + i;
-                if self.is_active[k] {
-                    continue;
-                }
-                let ax = ax[e];
-                let (lo, hi) = (self.lo[k], self.hi[k]);
-                if ax < lo {
-                    let v = lo - ax;
-                    let vs = v * self.inv_norm[i];
-                    if v > tol * lo.abs().max(1.0) && vs > best {
-                        best = vs;
-                        pick = Some(2 * k);
-                    }
-                } else if ax > hi {
-                    let v = ax - hi;
-                    let vs = v * self.inv_norm[i];
-                    if v > tol * hi.abs().max(1.0) && vs > best {
-                        best = vs;
-                        pick = Some(2 * k + 1);
-                    }
-                }
-                if bland && pick.is_some() {
-                    return pick;
-                }
-            }
-            t += len;
+        if !ok {
+            self.u.copy_from_slice(&self.work.d[..q]);
         }
-        pick
+        self.form_x::<F>(None);
     }
 
     /// One full solve from the current active set, on the best kernels for
@@ -371,51 +257,76 @@ impl DenseSolver {
         let limit = self.settings.iteration_limit(self.n, self.m);
         let mut iters = 0usize;
         // 1. constraints whose side became infinite are no longer constraints
+        let range = self.fac.range_space();
         let mut l = 0;
         while l < self.active.len() {
             if self.side_finite(self.active[l]) {
                 l += 1;
             } else {
-                self.drop_at::<F>(l);
+                if range {
+                    self.drop_at::<F>(l);
+                } else {
+                    self.j_drop_at::<F>(l);
+                }
                 iters += 1;
             }
         }
-        // 2. a dual-feasible start: drop negative multipliers one at a time
-        iters += self.primal_dual_on_active::<F>();
+        // 2. a dual-feasible start: drop negative multipliers one at a time;
         // 3. Goldfarb-Idnani iterations
-        let status = self.iterate::<F>(&mut iters, limit);
+        let status = if range {
+            iters += self.primal_dual_on_active::<F>();
+            self.iterate::<F>(&mut iters, limit)
+        } else {
+            iters += self.j_primal_dual_on_active::<F>();
+            self.j_iterate::<F>(&mut iters, limit)
+        };
         self.finish::<F>(status, iters)
     }
 
-    /// The main loop: add violated constraints until none is left.
+    /// The main loop: add violated constraints until none is left. The
+    /// constraint values `a'x` are updated along the steps from the cached
+    /// columns of `K`; before a point is accepted as optimal, the multipliers
+    /// are recomputed for its active set, `x` is formed and `A x` evaluated
+    /// exactly, and the iteration goes on if that finds a violation.
     #[inline(always)]
     fn iterate<const F: bool>(&mut self, iters: &mut usize, limit: usize) -> QpStatus {
         let mut degenerate = 0usize;
+        self.scan_values::<F>();
+        // whether `ax` is the exact `A x` of the formed `x`
+        let mut fresh = true;
+        let mut refined = false;
         loop {
             if *iters >= limit {
+                self.form_x::<F>(None);
                 return QpStatus::MaxIterations;
             }
             let bland = degenerate >= self.settings.degenerate_switch;
-            let Some(p) = self.most_violated::<F>(bland) else {
+            let Some(p) = self.pick(bland) else {
+                if !fresh {
+                    self.refresh::<F>();
+                    self.scan_values::<F>();
+                    fresh = true;
+                    continue;
+                }
+                if !refined {
+                    refined = true;
+                    if self.refine::<F>() {
+                        self.scan_values::<F>();
+                        continue;
+                    }
+                }
                 return QpStatus::Solved;
             };
             let mut up = 0.0;
-            // After a partial step `d = J' n_p` is rotated with `J` by the
-            // removal, and `z = J2 d2` gains one column of `J` (the columns
-            // of `J2` before it are untouched): neither is formed again.
-            self.compute_d_k::<F>(p);
-            let mut z_valid = false;
             loop {
                 if *iters >= limit {
+                    self.form_x::<F>(Some((p, up)));
                     return QpStatus::MaxIterations;
                 }
                 *iters += 1;
-                let sp = self.slack::<F>(p);
-                let free = self.free_part();
+                let sp = sigma(p) * self.ax[p >> 1] - self.rhs(p);
+                let free = self.probe::<F>(p);
                 let q = self.fac.q;
-                // dual step direction r = R^{-1} d1
-                self.work.r[..q].copy_from_slice(&self.work.d[..q]);
-                self.fac.solve_r_k::<F>(&mut self.work.r);
                 let rmax = self.work.r[..q].iter().fold(0.0f64, |a, v| a.max(v.abs()));
                 let rtol = 1e-13 * rmax;
                 let mut t1 = f64::INFINITY;
@@ -436,49 +347,84 @@ impl DenseSolver {
                             constraint: self.constraint_ref(p),
                             violation: -sp,
                         });
+                        self.form_x::<F>(Some((p, up)));
                         return QpStatus::Infeasible;
                     }
                     // step in the dual only, then drop the blocking constraint
                     self.dual_step(t1, q);
                     up += t1;
                     degenerate = if t1 > 0.0 { 0 } else { degenerate + 1 };
-                    self.drop_at_keeping_d::<F>(blk);
-                    z_valid = false;
+                    self.drop_at::<F>(blk);
                     continue;
                 };
-                // primal step direction z = J2 d2
-                if !z_valid {
-                    self.fac
-                        .primal_direction::<F>(&self.work.d, &mut self.work.z);
-                }
                 let t2 = (-sp / d2).max(0.0);
                 let t = t1.min(t2);
-                kernel::axpy::<F>(t, &self.work.z, &mut self.x);
+                if t > 0.0 {
+                    self.step_values::<F>(t, p);
+                    fresh = false;
+                }
                 self.dual_step(t, q);
                 up += t;
+                degenerate = if t > 0.0 { 0 } else { degenerate + 1 };
                 if t2 <= t1 {
-                    self.fac.add_k::<F>(&mut self.work.d, &mut self.work.z);
+                    self.fac.append(&self.work.d, d2);
                     self.active.push(p);
                     self.u.push(up);
                     self.is_active[p >> 1] = true;
-                    degenerate = if t > 0.0 { 0 } else { degenerate + 1 };
                     break;
                 }
-                degenerate = if t > 0.0 { 0 } else { degenerate + 1 };
-                self.drop_at_keeping_d::<F>(blk);
-                // J2 d2 gains column q - 1 of the new J
-                let (n, q) = (self.n, self.fac.q);
-                let dq = self.work.d[q];
-                kernel::axpy::<F>(dq, &self.fac.j[q * n..(q + 1) * n], &mut self.work.z);
-                z_valid = true;
+                self.drop_at::<F>(blk);
             }
         }
+    }
+
+    /// One step of iterative refinement of `x` on the active set when an
+    /// active constraint's residual `b - n'x` (from the exact `ax`) exceeds
+    /// `1e-2 primal_tol max(1, |b|)`: `R'R du = b_W - N_W' x`, `u += du`,
+    /// `x += H^{-1} N_W du` (a small correction, formed with a small
+    /// rounding error where `x` itself, through `L^{-T}` of an
+    /// ill-conditioned `H`, has a large one). Returns whether `x` changed.
+    #[inline(always)]
+    fn refine<const F: bool>(&mut self) -> bool {
+        let q = self.fac.q;
+        let tol = 1e-2 * self.settings.primal_tol;
+        let mut need = false;
+        for l in 0..q {
+            let c = self.active[l];
+            let b = self.rhs(c);
+            let e = b - sigma(c) * self.ax[c >> 1];
+            self.work.w[l] = e;
+            need |= e.abs() > tol * b.abs().max(1.0);
+        }
+        if !need {
+            return false;
+        }
+        self.work.r[..q].copy_from_slice(&self.work.w[..q]);
+        self.fac.solve_rt_k::<F>(&mut self.work.r);
+        self.fac.solve_r_k::<F>(&mut self.work.r);
+        self.work.z.iter_mut().for_each(|v| *v = 0.0);
+        for l in 0..q {
+            let c = self.active[l];
+            let du = self.work.r[l];
+            kernel::axpy::<F>(sigma(c) * du, self.fac.mrow(c >> 1), &mut self.work.z);
+            let v = self.u[l] + du;
+            self.u[l] = if v < 0.0 && !self.is_equality(c) {
+                0.0
+            } else {
+                v
+            };
+        }
+        self.fac.linv_t_mul::<F>(&self.work.z, &mut self.work.d);
+        for (xi, di) in self.x.iter_mut().zip(&self.work.d) {
+            *xi += di;
+        }
+        true
     }
 
     /// `u -= t r` on the active set (inequality multipliers clipped at 0
     /// against round-off).
     #[inline(always)]
-    fn dual_step(&mut self, t: f64, q: usize) {
+    pub(super) fn dual_step(&mut self, t: f64, q: usize) {
         for l in 0..q {
             let v = self.u[l] - t * self.work.r[l];
             self.u[l] = if v < 0.0 && !self.is_equality(self.active[l]) {
@@ -528,46 +474,4 @@ impl DenseSolver {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::qp::{kkt_residuals, DenseSettings, QpProblem, QpSolver};
-    use nalgebra::{DMatrix, DVector};
-
-    /// The baseline (`F = false`) and the FMA (`F = true`) compilations of a
-    /// solve give the same active set and solutions equal to round-off, on a
-    /// sequence of QPs with many constraint changes; both satisfy KKT to 1e-9.
-    #[test]
-    fn both_kernel_variants_agree() {
-        let n = 13;
-        let h = DMatrix::from_fn(n, n, |i, j| {
-            1.0 / (1.0 + (i as f64 - j as f64).abs()) + if i == j { 1.0 } else { 0.0 }
-        });
-        let mut p = QpProblem::unconstrained(h, DVector::zeros(n));
-        p.a = DMatrix::from_fn(9, n, |i, j| ((i * n + j) as f64 * 0.37).sin());
-        p.bl = DVector::from_element(9, -0.3);
-        p.bu = DVector::from_element(9, 0.4);
-        p.lb = DVector::from_element(n, -0.5);
-        p.ub = DVector::from_element(n, 0.6);
-        let mut a = DenseSolver::new(&p, DenseSettings::default()).unwrap();
-        let mut b = a.clone();
-        for k in 0..30 {
-            let f: Vec<f64> = (0..n)
-                .map(|i| 3.0 * ((k * 7 + i) as f64 * 0.9).cos())
-                .collect();
-            a.update_linear(&f).unwrap();
-            b.update_linear(&f).unwrap();
-            p.f = DVector::from_vec(f);
-            let (ia, ib) = (a.run_k::<false>(), b.run_k::<true>());
-            assert_eq!(ia.status, ib.status, "qp {k}");
-            assert_eq!(a.active, b.active, "qp {k}");
-            for (x, y) in a.solution().iter().zip(b.solution()) {
-                // different rounding of O(n^2) sums of O(1) terms
-                assert!((x - y).abs() < 1e-12, "qp {k}: {x} vs {y}");
-            }
-            for s in [&a, &b] {
-                let r = kkt_residuals(&p, s.solution(), s.multipliers());
-                assert!(r.max() < 1e-9, "qp {k}: {r:?}");
-            }
-        }
-    }
-}
+mod tests;

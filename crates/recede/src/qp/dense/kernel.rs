@@ -145,6 +145,20 @@ pub(super) fn gemv_n<const F: bool>(m: &[f64], ld: usize, coef: &[f64], y: &mut 
     }
 }
 
+/// `y += sum_j coef[j] x_j` for four vectors `x_j` (each at least as long as `y`).
+#[inline(always)]
+pub(super) fn axpy4<const F: bool>(coef: [f64; 4], x: [&[f64]; 4], y: &mut [f64]) {
+    let n = y.len();
+    let (a0, a1, a2, a3) = (&x[0][..n], &x[1][..n], &x[2][..n], &x[3][..n]);
+    let [b0, b1, b2, b3] = coef;
+    for i in 0..n {
+        let t = madd::<F>(b0, a0[i], y[i]);
+        let t = madd::<F>(b1, a1[i], t);
+        let t = madd::<F>(b2, a2[i], t);
+        y[i] = madd::<F>(b3, a3[i], t);
+    }
+}
+
 /// Applies the chain of rotations `(c_i, s_i)`, `i = 0..cs.len()/2`, to the
 /// consecutive columns `first + i, first + i + 1` of the column-major `m`
 /// (n rows), in order: column `first + i <- c x + s y`, column
@@ -229,10 +243,9 @@ mod tests {
             }
             let cols: Vec<Vec<f64>> = (0..6).map(|j| data(n, 0.3 + j as f64)).collect();
             let m: Vec<f64> = cols.concat();
-            let mut out = vec![0.0; 6];
-            gemv_t::<true>(&m, n, &b, -2.0, &mut out);
-            for j in 0..6 {
-                assert!((out[j] + 2.0 * naive_dot(&cols[j], &b)).abs() < 4.0 * tol);
+            let out = dot4::<true>([&cols[0], &cols[1], &cols[2], &cols[3]], &b);
+            for j in 0..4 {
+                assert!((out[j] - naive_dot(&cols[j], &b)).abs() < 4.0 * tol);
             }
             let coef = data(6, 2.1);
             let mut y = a.clone();
@@ -268,6 +281,26 @@ mod tests {
             }
             for (f, p) in fused.iter().zip(&pair) {
                 assert!((f - p).abs() < 1e-14 * 10.0, "n {n}");
+            }
+        }
+    }
+
+    /// `axpy4` equals four `axpy`s; `givens` zeroes the second entry, also
+    /// where the sum of squares would overflow.
+    #[test]
+    fn axpy4_and_givens() {
+        for n in [0usize, 1, 4, 7, 9] {
+            let xs: Vec<Vec<f64>> = (0..4).map(|j| data(n, 0.4 + j as f64)).collect();
+            let coef = [0.5, -1.5, 2.0, 0.25];
+            let mut y = data(n, 2.7);
+            let mut want = y.clone();
+            axpy4::<true>(coef, [&xs[0], &xs[1], &xs[2], &xs[3]], &mut y);
+            for j in 0..4 {
+                axpy::<false>(coef[j], &xs[j], &mut want);
+            }
+            for (a, b) in y.iter().zip(&want) {
+                // different rounding of four products of O(1) terms
+                assert!((a - b).abs() < 1e-14 * 10.0, "n {n}");
             }
         }
         let (c, s, h) = givens(3e200, 4e200);

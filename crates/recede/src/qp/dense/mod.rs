@@ -17,11 +17,17 @@
 //! solver also switches to a smallest-index rule after repeated degenerate
 //! steps and has an iteration limit.
 //!
-//! The factorisation (`J = L^{-T} Q`, `R`, see `factor.rs`) is updated by Givens
-//! rotations on every addition and removal.
+//! The linear algebra is in range-space form (see `factor.rs`): with
+//! `H = L L'`, the vectors `m_k = L^{-1} a_k` of all constraints are formed
+//! once per `H`, and the columns of their Gram matrix `K = [m_c' m_k]` the
+//! first time a constraint is a candidate. A working-set change updates only
+//! the triangular factor `R` of `N_W' H^{-1} N_W` (a column appended, or
+//! Givens rotations of its rows), and the constraint values `a'x` follow a
+//! step through `K`: an iteration costs O(q^2 + (n + m) q), and `x` is formed
+//! (O(n^2)) and checked against all constraints when no violation is left.
 //!
 //! # Warm start
-//! `J` and `R` depend only on `H` and the active normals, not on `f` or the
+//! `R` depends only on `H` and the active normals, not on `f` or the
 //! bounds. A solve therefore starts from the previous active set with its
 //! factorisation as it is: it recomputes the equality-constrained minimiser and
 //! multipliers on that set for the new `f` and bounds (O(n^2)), drops the
@@ -40,8 +46,12 @@
 
 mod factor;
 mod iterate;
+mod jform;
+mod jiterate;
 mod kernel;
+mod lsq;
 mod settings;
+mod values;
 
 pub use settings::DenseSettings;
 
@@ -49,6 +59,8 @@ use super::{QpInfo, QpProblem, QpSolver};
 use crate::check;
 use crate::error::{MpcError, Result};
 use factor::Factor;
+use jform::JFactor;
+use lsq::LsqWork;
 use nalgebra::DMatrix;
 
 /// Kind of a constraint: a simple bound on one variable or a general row.
@@ -95,15 +107,15 @@ pub struct Infeasibility {
 /// Preallocated vectors of one solve.
 #[derive(Debug, Clone)]
 struct Work {
-    /// `J' n_p` (n).
+    /// `d1 = R^{-T} N_W' H^{-1} n_p` in the leading q entries (n).
     d: Vec<f64>,
-    /// Primal step direction (n).
-    z: Vec<f64>,
-    /// Dual step direction / temporary (n).
-    r: Vec<f64>,
     /// Temporary (n).
+    z: Vec<f64>,
+    /// Dual step direction / multipliers being solved for (n).
+    r: Vec<f64>,
+    /// `b_W - N_W' x0` of the active set (n).
     w: Vec<f64>,
-    /// `J' f` (n).
+    /// `phi = L^{-1} f` (n).
     g: Vec<f64>,
 }
 
@@ -147,6 +159,8 @@ pub struct DenseSolver {
     /// Variables with at least one finite bound (capacity n).
     bounds_used: Vec<usize>,
     fac: Factor,
+    /// The `J = L^{-T} Q` form, used instead when `L` is ill-conditioned.
+    jfac: JFactor,
     /// Active constraints as ids `2 k + side` (side 0 lower, 1 upper), in the
     /// order of the columns of `R` (capacity n).
     active: Vec<usize>,
@@ -158,21 +172,13 @@ pub struct DenseSolver {
     prev: Vec<usize>,
     x: Vec<f64>,
     y: Vec<f64>,
+    /// `a_k' x` of the finite constraints, bounds then rows (n + m): exact
+    /// after a scan, updated along the steps of an iteration.
+    ax: Vec<f64>,
     work: Work,
     infeasibility: Option<Infeasibility>,
     /// Workspace of [`DenseSolver::update_least_squares`].
     lsq: LsqWork,
-}
-
-/// Workspace of the in-place QR of a least-squares matrix `M`.
-#[derive(Debug, Clone, Default)]
-struct LsqWork {
-    /// `M`, overwritten by its Householder factorisation (rows x n, column-major).
-    qr: Vec<f64>,
-    /// The diagonal of `R` (n).
-    diag: Vec<f64>,
-    /// `L = R'` with a positive diagonal (n x n, column-major).
-    lower: Vec<f64>,
 }
 
 impl DenseSolver {
@@ -186,112 +192,11 @@ impl DenseSolver {
         Self::build(problem, settings, None)
     }
 
-    /// As [`DenseSolver::new`] for a Hessian given as `H = M'M` (a
-    /// least-squares cost `|M x - b|^2 / 2`, as condensed MPC is): the factor
-    /// comes from the QR factorisation of `M` and `H` is never factorised.
-    /// The factor's condition number is sqrt(cond H), so problems whose formed
-    /// `H` is numerically indefinite (the unstable pendulum at l = 80,
-    /// cond H ~ 3e15) are still solved. `problem.h` is used for the
-    /// objective and must be `M'M`.
-    ///
-    /// # Errors
-    /// Those of [`DenseSolver::new`]; [`MpcError::Dimension`] if `M` does not
-    /// have n columns and at least n rows; [`MpcError::Weight`] if `M` is
-    /// numerically rank-deficient or `problem.h` is not `M'M`.
-    pub fn from_least_squares(
+    pub(super) fn build(
         problem: &QpProblem,
-        m: &DMatrix<f64>,
         settings: DenseSettings,
+        lower: Option<&[f64]>,
     ) -> Result<Self> {
-        let n = problem.n();
-        if m.ncols() != n || m.nrows() < n {
-            return Err(MpcError::dim(
-                "least-squares matrix M (columns; rows >= columns)",
-                n,
-                m.ncols(),
-            ));
-        }
-        check::finite_matrix("least-squares matrix M", m)?;
-        check_gram_diagonal(&problem.h, m)?;
-        let r = m.clone().qr().r();
-        // L = R' with a positive diagonal (flip the sign of rows of R).
-        let mut lower = vec![0.0; n * n];
-        for i in 0..n {
-            let sign = if r[(i, i)] < 0.0 { -1.0 } else { 1.0 };
-            for jc in i..n {
-                // L[jc, i] = sign * R[i, jc], stored column-major (column i).
-                lower[i * n + jc] = sign * r[(i, jc)];
-            }
-        }
-        let mut s = Self::build(problem, settings, Some(&lower))?;
-        s.lsq = LsqWork {
-            qr: vec![0.0; m.nrows() * n],
-            diag: vec![0.0; n],
-            lower,
-        };
-        Ok(s)
-    }
-
-    /// Replaces `H = M'M` and `A` (same shapes) given the least-squares
-    /// matrix `M` itself, and refactorises from the QR factorisation of `M`
-    /// (Householder, in the workspace): the formed `h` is used only for the
-    /// objective, never factorised. The warm start is kept as in
-    /// [`QpSolver::update_matrices`]. This is the per-step update of
-    /// nonlinear MPC, whose `M` changes every step.
-    ///
-    /// Does not allocate when `M` has the row count of the `M` given to
-    /// [`DenseSolver::from_least_squares`] (the workspace is sized there; a
-    /// solver built by [`DenseSolver::new`] sizes it on its first call).
-    ///
-    /// # Errors
-    /// [`MpcError::Dimension`] if `M` does not have n columns and at least n
-    /// rows or `h`, `a` have the wrong shapes; [`MpcError::NonFinite`];
-    /// [`MpcError::Weight`] if `M` is numerically rank-deficient or `h` is not
-    /// `M'M`. On error the solver is unchanged.
-    pub fn update_least_squares(
-        &mut self,
-        m: &DMatrix<f64>,
-        h: &DMatrix<f64>,
-        a: &DMatrix<f64>,
-    ) -> Result<()> {
-        let n = self.n;
-        let rows = m.nrows();
-        if m.ncols() != n || rows < n {
-            return Err(MpcError::dim(
-                "least-squares matrix M (columns; rows >= columns)",
-                format!("{n} columns, >= {n} rows"),
-                format!("{} columns, {rows} rows", m.ncols()),
-            ));
-        }
-        check::finite_matrix("least-squares matrix M", m)?;
-        check::shape("QP Hessian H", h, n, n)?;
-        check_gram_diagonal(h, m)?;
-        let w = &mut self.lsq;
-        if w.qr.len() != rows * n {
-            // Only when the row count differs from construction.
-            w.qr.resize(rows * n, 0.0);
-        }
-        w.diag.resize(n, 0.0);
-        w.lower.resize(n * n, 0.0);
-        w.qr.copy_from_slice(m.as_slice());
-        crate::linalg::householder_r(&mut w.qr, rows, n, &mut w.diag);
-        // L = R' with a positive diagonal: L[jc, i] = sign_i R[i, jc].
-        for i in 0..n {
-            let sign = if w.diag[i] < 0.0 { -1.0 } else { 1.0 };
-            w.lower[i * n + i] = sign * w.diag[i];
-            for jc in i + 1..n {
-                w.lower[i * n + jc] = sign * w.qr[jc * rows + i];
-            }
-        }
-        let lower = std::mem::take(&mut w.lower);
-        let res = self.set_matrices(h, a, Some(&lower));
-        self.lsq.lower = lower;
-        res?;
-        self.fac_active_lost();
-        Ok(())
-    }
-
-    fn build(problem: &QpProblem, settings: DenseSettings, lower: Option<&[f64]>) -> Result<Self> {
         problem.validate()?;
         settings.validate()?;
         let (n, m) = (problem.n(), problem.m());
@@ -307,13 +212,15 @@ impl DenseSolver {
             hi: vec![0.0; n + m],
             rows_used: Vec::with_capacity(m),
             bounds_used: Vec::with_capacity(n),
-            fac: Factor::new(n),
+            fac: Factor::new(n, m),
+            jfac: JFactor::new(n),
             active: Vec::with_capacity(n),
             u: Vec::with_capacity(n),
             is_active: vec![false; n + m],
             prev: Vec::with_capacity(n),
             x: vec![0.0; n],
             y: vec![0.0; n + m],
+            ax: vec![0.0; n + m],
             work: Work {
                 d: vec![0.0; n],
                 z: vec![0.0; n],
@@ -343,6 +250,9 @@ impl DenseSolver {
     /// unconstrained minimiser.
     pub fn reset(&mut self) {
         self.fac.reset();
+        if !self.fac.range_space() {
+            self.jfac.reset();
+        }
         self.active.clear();
         self.u.clear();
         self.is_active.iter_mut().for_each(|a| *a = false);
@@ -388,7 +298,7 @@ impl DenseSolver {
 
     /// Checks and copies `H`, `A`; refactorises (or takes the given
     /// lower-triangular factor of `H`). Leaves the solver unchanged on error.
-    fn set_matrices(
+    pub(super) fn set_matrices(
         &mut self,
         h: &DMatrix<f64>,
         a: &DMatrix<f64>,
@@ -439,6 +349,12 @@ impl DenseSolver {
             let norm = factor::dot(row, row).sqrt();
             self.inv_norm[i] = if norm > 0.0 { 1.0 / norm } else { 1.0 };
         }
+        if self.fac.range_space() {
+            self.fac.set_rows(&self.at);
+        } else {
+            self.fac.forget_rows();
+            self.jfac.set_from_linv(self.fac.linv());
+        }
         Ok(())
     }
 
@@ -480,36 +396,27 @@ impl DenseSolver {
             if !self.side_finite(c) || self.is_active[c >> 1] || self.fac.q >= self.n {
                 continue;
             }
-            self.compute_d(c);
-            if self.free_part().is_some() {
-                self.fac.add(&mut self.work.d);
+            let added = if self.fac.range_space() {
+                let d2 = self.probe::<false>(c);
+                if let Some(d2) = d2 {
+                    self.fac.append(&self.work.d, d2);
+                }
+                d2.is_some()
+            } else {
+                self.j_compute_d(c);
+                let free = self.j_free_part().is_some();
+                if free {
+                    self.jfac.add(&mut self.work.d);
+                }
+                free
+            };
+            if added {
                 self.active.push(c);
                 self.u.push(0.0);
                 self.is_active[c >> 1] = true;
             }
         }
     }
-}
-
-/// Checks that `h` is `M'M` on the diagonal (the squared column norms of
-/// `M`, to 1e-8 relative): a cheap guard against a stale or foreign `H`.
-fn check_gram_diagonal(h: &DMatrix<f64>, m: &DMatrix<f64>) -> Result<()> {
-    let k = h.ncols().min(h.nrows()).min(m.ncols());
-    let scale = (0..k)
-        .map(|j| h[(j, j)].abs())
-        .fold(0.0, f64::max)
-        .max(f64::MIN_POSITIVE);
-    for j in 0..k {
-        let c = m.column(j).norm_squared();
-        if (c - h[(j, j)]).abs() > 1e-8 * scale {
-            return Err(MpcError::Weight {
-                what: "QP Hessian H".into(),
-                required: "H = M'M for the least-squares factorisation".into(),
-                reason: format!("H[{j}][{j}] = {:e} but |M column {j}|^2 = {c:e}", h[(j, j)]),
-            });
-        }
-    }
-    Ok(())
 }
 
 impl QpSolver for DenseSolver {
@@ -594,7 +501,7 @@ impl QpSolver for DenseSolver {
 
 impl DenseSolver {
     /// After a refactorisation (`q = 0`) bring the active set back in.
-    fn fac_active_lost(&mut self) {
+    pub(super) fn fac_active_lost(&mut self) {
         if self.settings.warm_start {
             self.readd_previous();
         } else {
