@@ -193,9 +193,9 @@ impl Factor {
         self.range = on;
     }
 
-    /// `L^{-1}` (n x n column-major, zeros above the diagonal).
-    pub(super) fn linv(&self) -> &[f64] {
-        &self.linv
+    /// The Cholesky factor `L` (n x n column-major, zeros above the diagonal).
+    pub(super) fn lower(&self) -> &[f64] {
+        &self.lfac
     }
 
     /// Forgets the cached columns of `K` (the `J` form does not use them).

@@ -379,15 +379,17 @@ impl DenseSolver {
     }
 
     /// One step of iterative refinement of `x` on the active set when an
-    /// active constraint's residual `b - n'x` (from the exact `ax`) exceeds
-    /// `1e-2 primal_tol max(1, |b|)`: `R'R du = b_W - N_W' x`, `u += du`,
+    /// active constraint's residual `|b - n'x|` (from the exact `ax`) exceeds
+    /// the feasibility tolerance `primal_tol max(1, |b|)` (an active
+    /// constraint is held as an equality, to that tolerance as any other
+    /// constraint): `R'R du = b_W - N_W' x`, `u += du`,
     /// `x += H^{-1} N_W du` (a small correction, formed with a small
     /// rounding error where `x` itself, through `L^{-T}` of an
     /// ill-conditioned `H`, has a large one). Returns whether `x` changed.
     #[inline(always)]
     fn refine<const F: bool>(&mut self) -> bool {
         let q = self.fac.q;
-        let tol = 1e-2 * self.settings.primal_tol;
+        let tol = self.settings.primal_tol;
         let mut need = false;
         for l in 0..q {
             let c = self.active[l];

@@ -16,6 +16,7 @@
 //! fused pass. Both cost O(n^2). `R` keeps a positive diagonal whose
 //! reciprocals are stored.
 
+use super::factor::dot;
 use super::kernel::{self, givens, madd};
 
 /// The `J`, `R` pair of the Goldfarb-Idnani method.
@@ -53,13 +54,22 @@ impl JFactor {
         }
     }
 
-    /// `jinit = L^{-T}` from `L^{-1}` (n x n column-major) and an empty
-    /// active set.
-    pub(super) fn set_from_linv(&mut self, linv: &[f64]) {
+    /// `jinit = L^{-T}` from the Cholesky factor `L` (n x n column-major,
+    /// lower): upper triangular, column c solves `L' x = e_c` (as main did it,
+    /// so that this form's results are the same); an empty active set.
+    pub(super) fn set_from_lower(&mut self, l: &[f64]) {
         let n = self.n;
+        let ji = &mut self.jinit;
+        ji.iter_mut().for_each(|v| *v = 0.0);
         for c in 0..n {
-            for i in 0..n {
-                self.jinit[c * n + i] = linv[i * n + c];
+            for i in (0..=c).rev() {
+                let mut s = if i == c { 1.0 } else { 0.0 };
+                // sum_{k=i+1..=c} L[k, i] x[k]
+                s -= dot(
+                    &l[i * n + i + 1..i * n + c + 1],
+                    &ji[c * n + i + 1..c * n + c + 1],
+                );
+                ji[c * n + i] = s / l[i * n + i];
             }
         }
         self.reset();
@@ -224,14 +234,14 @@ impl JFactor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::qp::dense::factor::{dot, Factor};
+    use crate::qp::dense::factor::Factor;
 
-    /// `J = L^{-T}` of `h` through the range-space factor's `L^{-1}`.
+    /// `J = L^{-T}` of `h` from the range-space factor's Cholesky factor.
     fn jfactor(h: &[f64], n: usize) -> JFactor {
         let mut fr = Factor::new(n, 0);
         fr.factorize(h).expect("spd");
         let mut f = JFactor::new(n);
-        f.set_from_linv(fr.linv());
+        f.set_from_lower(fr.lower());
         f
     }
 

@@ -10,7 +10,7 @@ fn j_form_copy(s: &DenseSolver) -> DenseSolver {
     let mut j = s.clone();
     j.fac.set_range_space(false);
     j.fac.forget_rows();
-    j.jfac.set_from_linv(j.fac.linv());
+    j.jfac.set_from_lower(j.fac.lower());
     j.reset();
     j
 }
