@@ -175,9 +175,6 @@ impl Factor {
 
     fn finish_factor(&mut self) {
         self.set_inverse();
-        let frob = |m: &[f64]| m.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let kappa = frob(&self.lfac) * frob(&self.linv);
-        self.range = kappa <= RANGE_SPACE_MAX_COND;
         self.reset();
     }
 
@@ -187,15 +184,19 @@ impl Factor {
         self.range
     }
 
-    /// Overrides the choice of form (tests compare the two on one problem).
+    /// Switches a range-space factorisation to the `J` form (tests compare
+    /// the two on one problem): `L^{-1}` back to `L^{-T}` in the buffer.
     #[cfg(test)]
-    pub(super) fn set_range_space(&mut self, on: bool) {
-        self.range = on;
-    }
-
-    /// The Cholesky factor `L` (n x n column-major, zeros above the diagonal).
-    pub(super) fn lower(&self) -> &[f64] {
-        &self.lfac
+    pub(super) fn force_j_form(&mut self) {
+        assert!(self.range);
+        let n = self.n;
+        for c in 0..n {
+            for i in 0..c {
+                self.linv.swap(c * n + i, i * n + c);
+            }
+        }
+        self.range = false;
+        self.forget_rows();
     }
 
     /// Forgets the cached columns of `K` (the `J` form does not use them).
@@ -267,26 +268,44 @@ impl Factor {
         Ok(())
     }
 
-    /// `linv = L^{-1}`: column c solves `L x = e_c` (zero above row c).
+    /// `L^{-T}` into the `linv` buffer (upper triangular, column c solves
+    /// `L' x = e_c`, by the back substitution main used for `J`'s initial
+    /// value), the form's choice from `|L|_F |L^{-T}|_F`, and for the
+    /// range-space form the transposition to `L^{-1}` (O(n^2)): the `J`
+    /// form's set-up costs what it did before.
     fn set_inverse(&mut self) {
         let n = self.n;
         let l = &self.lfac;
-        let li = &mut self.linv;
-        li.iter_mut().for_each(|v| *v = 0.0);
+        let ji = &mut self.linv;
+        ji.iter_mut().for_each(|v| *v = 0.0);
         for c in 0..n {
-            li[c * n + c] = 1.0;
-            for k in c..n {
-                let xk = li[c * n + k] / l[k * n + k];
-                li[c * n + k] = xk;
-                if xk != 0.0 && k + 1 < n {
-                    axpy(
-                        -xk,
-                        &l[k * n + k + 1..k * n + n],
-                        &mut li[c * n + k + 1..c * n + n],
-                    );
+            for i in (0..=c).rev() {
+                let mut s = if i == c { 1.0 } else { 0.0 };
+                // sum_{k=i+1..=c} L[k, i] x[k]
+                s -= dot(
+                    &l[i * n + i + 1..i * n + c + 1],
+                    &ji[c * n + i + 1..c * n + c + 1],
+                );
+                ji[c * n + i] = s / l[i * n + i];
+            }
+        }
+        let frob = |m: &[f64]| m.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let kappa = frob(&self.lfac) * frob(&self.linv);
+        self.range = kappa <= RANGE_SPACE_MAX_COND;
+        if self.range {
+            for c in 0..n {
+                for i in 0..c {
+                    self.linv.swap(c * n + i, i * n + c);
                 }
             }
         }
+    }
+
+    /// `L^{-T}` (n x n column-major, upper triangular) when the `J` form is
+    /// in use (the buffer holds `L^{-1}` for the range-space form).
+    pub(super) fn linv_t(&self) -> &[f64] {
+        debug_assert!(!self.range);
+        &self.linv
     }
 
     /// Sets `m_k` for the bounds (columns of `L^{-1}`) and for the rows

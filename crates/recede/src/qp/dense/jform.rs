@@ -16,7 +16,6 @@
 //! fused pass. Both cost O(n^2). `R` keeps a positive diagonal whose
 //! reciprocals are stored.
 
-use super::factor::dot;
 use super::kernel::{self, givens, madd};
 
 /// The `J`, `R` pair of the Goldfarb-Idnani method.
@@ -54,24 +53,10 @@ impl JFactor {
         }
     }
 
-    /// `jinit = L^{-T}` from the Cholesky factor `L` (n x n column-major,
-    /// lower): upper triangular, column c solves `L' x = e_c` (as main did it,
-    /// so that this form's results are the same); an empty active set.
-    pub(super) fn set_from_lower(&mut self, l: &[f64]) {
-        let n = self.n;
-        let ji = &mut self.jinit;
-        ji.iter_mut().for_each(|v| *v = 0.0);
-        for c in 0..n {
-            for i in (0..=c).rev() {
-                let mut s = if i == c { 1.0 } else { 0.0 };
-                // sum_{k=i+1..=c} L[k, i] x[k]
-                s -= dot(
-                    &l[i * n + i + 1..i * n + c + 1],
-                    &ji[c * n + i + 1..c * n + c + 1],
-                );
-                ji[c * n + i] = s / l[i * n + i];
-            }
-        }
+    /// `jinit = L^{-T}` (n x n column-major, upper triangular, as the
+    /// range-space factor forms it) and an empty active set.
+    pub(super) fn set_from_upper(&mut self, linv_t: &[f64]) {
+        self.jinit.copy_from_slice(linv_t);
         self.reset();
     }
 
@@ -234,14 +219,15 @@ impl JFactor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::qp::dense::factor::Factor;
+    use crate::qp::dense::factor::{dot, Factor};
 
-    /// `J = L^{-T}` of `h` from the range-space factor's Cholesky factor.
+    /// `J = L^{-T}` of `h` from the factor's `L^{-T}`.
     fn jfactor(h: &[f64], n: usize) -> JFactor {
         let mut fr = Factor::new(n, 0);
         fr.factorize(h).expect("spd");
+        fr.force_j_form();
         let mut f = JFactor::new(n);
-        f.set_from_lower(fr.lower());
+        f.set_from_upper(fr.linv_t());
         f
     }
 

@@ -353,7 +353,7 @@ impl DenseSolver {
             self.fac.set_rows(&self.at);
         } else {
             self.fac.forget_rows();
-            self.jfac.set_from_lower(self.fac.lower());
+            self.jfac.set_from_upper(self.fac.linv_t());
         }
         Ok(())
     }

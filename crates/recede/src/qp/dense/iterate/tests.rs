@@ -8,9 +8,8 @@ use nalgebra::{DMatrix, DVector};
 /// the set-up makes for an ill-conditioned `L`).
 fn j_form_copy(s: &DenseSolver) -> DenseSolver {
     let mut j = s.clone();
-    j.fac.set_range_space(false);
-    j.fac.forget_rows();
-    j.jfac.set_from_lower(j.fac.lower());
+    j.fac.force_j_form();
+    j.jfac.set_from_upper(j.fac.linv_t());
     j.reset();
     j
 }
