@@ -309,7 +309,44 @@ fn bench_case(c: &mut Criterion, case: &Case, horizons: &[usize], condensed_max:
     group.finish();
 }
 
+/// One replay of the recording on the stagewise path, for instruction
+/// counts: `HORIZON_PROFILE=640 valgrind --tool=callgrind
+/// --toggle-collect='*replay_once*' target/release/deps/horizon-* --bench`
+/// (the recording and the build are outside the counted function).
+#[inline(never)]
+fn replay_once(mpc: &mut LinearMpc, rec: &Recording, refs: &[Vec<f64>]) -> usize {
+    (0..STEPS).map(|k| step(mpc, rec, refs, k)).sum()
+}
+
+/// `HORIZON_PROFILE=l`: records and replays helicopter Q3 at horizon `l`
+/// once on the stagewise path (after one unmeasured warm replay), prints
+/// the iterations, and skips criterion.
+fn profile(l: usize) {
+    let case = helicopter();
+    let rec = record(&case, l);
+    let refs: Vec<Vec<f64>> = rec
+        .t
+        .iter()
+        .map(|&t| (case.reference)(t, case.dt, l))
+        .collect();
+    let mut mpc = controller(&case, l, QpPath::Stagewise);
+    let _ = black_box(replay_once(&mut mpc, &rec, &refs));
+    let t0 = Instant::now();
+    let it = black_box(replay_once(&mut mpc, &rec, &refs));
+    println!(
+        "horizon-profile helicopter_q3/Stagewise/{l}: {STEPS} steps, {it} IPM iterations, {:.3} ms per step (wall)",
+        t0.elapsed().as_secs_f64() * 1e3 / STEPS as f64
+    );
+}
+
 fn horizons(c: &mut Criterion) {
+    if let Some(l) = std::env::var("HORIZON_PROFILE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        profile(l);
+        return;
+    }
     // HORIZON_L=640 limits the run to one horizon (for profiling).
     let only: Option<usize> = std::env::var("HORIZON_L").ok().and_then(|v| v.parse().ok());
     let hs: Vec<usize> = [40, 80, 160, 320, 640, 1280]

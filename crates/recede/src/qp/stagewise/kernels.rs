@@ -2,6 +2,36 @@
 //! the per-stage blocks of the Riccati recursion (a few to a few tens of
 //! rows): no allocation, contiguous inner loops.
 
+/// Calls `$imp` (an `#[inline(always)]` kernel whose first argument is the
+/// size that sets its loop lengths) with the size as a constant for sizes
+/// 1 to 16, so that the compiler unrolls the short loops of each copy (the
+/// blocks of an MPC stage are a few rows; generic loops of 2 to 8 entries
+/// spend more instructions on loop control than on arithmetic), and with
+/// the size at run time beyond.
+macro_rules! by_size {
+    ($n:expr, $imp:ident($($a:expr),* $(,)?)) => {
+        match $n {
+            1 => $imp(1, $($a),*),
+            2 => $imp(2, $($a),*),
+            3 => $imp(3, $($a),*),
+            4 => $imp(4, $($a),*),
+            5 => $imp(5, $($a),*),
+            6 => $imp(6, $($a),*),
+            7 => $imp(7, $($a),*),
+            8 => $imp(8, $($a),*),
+            9 => $imp(9, $($a),*),
+            10 => $imp(10, $($a),*),
+            11 => $imp(11, $($a),*),
+            12 => $imp(12, $($a),*),
+            13 => $imp(13, $($a),*),
+            14 => $imp(14, $($a),*),
+            15 => $imp(15, $($a),*),
+            16 => $imp(16, $($a),*),
+            n => $imp(n, $($a),*),
+        }
+    };
+}
+
 /// Dot product of two equally long slices.
 #[inline]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -33,34 +63,62 @@ pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 }
 
 /// `y = beta y + A x`, `A` (rows x cols) column-major.
-#[inline]
 pub(crate) fn gemv_n(a: &[f64], rows: usize, cols: usize, x: &[f64], beta: f64, y: &mut [f64]) {
+    by_size!(rows, gemv_n_impl(a, cols, x, beta, y))
+}
+
+#[inline(always)]
+fn gemv_n_impl(rows: usize, a: &[f64], cols: usize, x: &[f64], beta: f64, y: &mut [f64]) {
     let y = &mut y[..rows];
     if beta == 0.0 {
         y.fill(0.0);
     } else if beta != 1.0 {
         y.iter_mut().for_each(|v| *v *= beta);
     }
-    for (c, &xc) in x.iter().enumerate().take(cols) {
-        if xc != 0.0 {
-            axpy(xc, &a[c * rows..(c + 1) * rows], y);
-        }
+    if rows == 0 {
+        return;
+    }
+    // No test for zero entries of x: a data-dependent branch per column
+    // costs more than the few multiplications it saves on these sizes.
+    for (col, &xc) in a.chunks_exact(rows).zip(&x[..cols]) {
+        axpy(xc, col, y);
     }
 }
 
 /// `y = beta y + A' x`, `A` (rows x cols) column-major.
-#[inline]
 pub(crate) fn gemv_t(a: &[f64], rows: usize, cols: usize, x: &[f64], beta: f64, y: &mut [f64]) {
-    for c in 0..cols {
-        let d = dot(&a[c * rows..(c + 1) * rows], &x[..rows]);
-        y[c] = if beta == 0.0 { d } else { beta * y[c] + d };
+    by_size!(rows, gemv_t_impl(a, cols, x, beta, y))
+}
+
+#[inline(always)]
+fn gemv_t_impl(rows: usize, a: &[f64], cols: usize, x: &[f64], beta: f64, y: &mut [f64]) {
+    let y = &mut y[..cols];
+    if rows == 0 {
+        if beta == 0.0 {
+            y.fill(0.0);
+        } else {
+            y.iter_mut().for_each(|v| *v *= beta);
+        }
+        return;
     }
+    let x = &x[..rows];
+    for (yc, col) in y.iter_mut().zip(a.chunks_exact(rows)) {
+        let d = dot(col, x);
+        *yc = if beta == 0.0 { d } else { beta * *yc + d };
+    }
+}
+
+/// Column `c` of the `n x n` lower block of `fac` at `(off, off)` (leading
+/// dimension `ld`), from the diagonal down: `n - c` entries.
+#[inline]
+fn lcol(fac: &[f64], ld: usize, off: usize, n: usize, c: usize) -> &[f64] {
+    let s = off + c + (off + c) * ld;
+    &fac[s..s + (n - c)]
 }
 
 /// `tt = L' BA` with `L` the lower triangle of the `n x n` block of `fac`
 /// starting at `(off, off)` (leading dimension `ld`) and `BA` (n x nw):
 /// `tt[c, i] = sum_{r >= c} L[r, c] BA[r, i]` (`tt` is n x nw).
-#[inline]
 pub(crate) fn lt_times(
     fac: &[f64],
     ld: usize,
@@ -70,22 +128,53 @@ pub(crate) fn lt_times(
     nw: usize,
     tt: &mut [f64],
 ) {
-    for i in 0..nw {
-        let bcol = &ba[i * n..(i + 1) * n];
-        for c in 0..n {
-            let lcol = &fac[off + c + (off + c) * ld..off + n + (off + c) * ld];
-            tt[c + i * n] = dot(lcol, &bcol[c..]);
+    by_size!(n, lt_times_impl(fac, ld, off, ba, nw, tt))
+}
+
+#[inline(always)]
+fn lt_times_impl(
+    n: usize,
+    fac: &[f64],
+    ld: usize,
+    off: usize,
+    ba: &[f64],
+    nw: usize,
+    tt: &mut [f64],
+) {
+    if n == 0 {
+        return;
+    }
+    // Row by row of L' (column c of L): `tt[c, :] = L[c.., c]' BA[c.., :]`,
+    // the column of L loaded once for all columns of BA.
+    for c in 0..n {
+        let l = lcol(fac, ld, off, n, c);
+        for (tcol, bcol) in tt[..n * nw]
+            .chunks_exact_mut(n)
+            .zip(ba[..n * nw].chunks_exact(n))
+        {
+            tcol[c] = dot(l, &bcol[c..]);
         }
     }
 }
 
 /// `M += tt' tt` on the lower triangle (`tt` is n x nw, `M` nw x nw).
-#[inline]
 pub(crate) fn syrk_lower_add(tt: &[f64], n: usize, nw: usize, m: &mut [f64]) {
-    for j in 0..nw {
-        let tj = &tt[j * n..(j + 1) * n];
-        for i in j..nw {
-            m[i + j * nw] += dot(&tt[i * n..(i + 1) * n], tj);
+    by_size!(n, syrk_lower_add_impl(tt, nw, m))
+}
+
+#[inline(always)]
+fn syrk_lower_add_impl(n: usize, tt: &[f64], nw: usize, m: &mut [f64]) {
+    if n == 0 {
+        return;
+    }
+    let tt = &tt[..n * nw];
+    for (j, (mcol, tj)) in m[..nw * nw]
+        .chunks_exact_mut(nw)
+        .zip(tt.chunks_exact(n))
+        .enumerate()
+    {
+        for (mij, ti) in mcol[j..].iter_mut().zip(tt[j * n..].chunks_exact(n)) {
+            *mij += dot(ti, tj);
         }
     }
 }
@@ -107,33 +196,40 @@ pub(crate) enum Chol {
 /// inputs leaves a pivot of the size of `R` after elimination, which is
 /// correct and must be kept.
 pub(crate) fn chol_lower(m: &mut [f64], n: usize, nu: usize) -> Chol {
+    by_size!(n, chol_lower_impl(m, nu))
+}
+
+#[inline(always)]
+fn chol_lower_impl(n: usize, m: &mut [f64], nu: usize) -> Chol {
+    if n == 0 {
+        return Chol::Ok;
+    }
+    let m = &mut m[..n * n];
     for j in 0..n {
-        let d = m[j + j * n];
+        // Column j (rows j..n) and the columns right of it.
+        let (left, right) = m.split_at_mut((j + 1) * n);
+        let colj = &mut left[j * n + j..];
+        let d = colj[0];
         if d.is_nan() || d <= 0.0 {
             if j < nu {
                 return Chol::NotPositive;
             }
-            for r in j..n {
-                m[r + j * n] = 0.0;
-            }
+            colj.fill(0.0);
             continue;
         }
         let p = d.sqrt();
-        m[j + j * n] = p;
+        colj[0] = p;
         let inv = 1.0 / p;
-        for r in j + 1..n {
-            m[r + j * n] *= inv;
-        }
-        // Trailing update, column by column (lower part only).
-        for c in j + 1..n {
-            let lcj = m[c + j * n];
-            if lcj == 0.0 {
-                continue;
+        let below = &mut colj[1..];
+        below.iter_mut().for_each(|v| *v *= inv);
+        let below = &*below;
+        // Trailing update, column by column (lower part only): column
+        // c = j + 1 + i gets `M[c.., c] -= L[c, j] L[c.., j]`.
+        for (i, col) in right.chunks_exact_mut(n).enumerate() {
+            let lcj = below[i];
+            for (d, s) in col[j + 1 + i..].iter_mut().zip(&below[i..]) {
+                *d -= lcj * s;
             }
-            let (head, tail) = m.split_at_mut(c * n);
-            let src = &head[j * n + c..j * n + n];
-            let dst = &mut tail[c..n];
-            axpy(-lcj, src, dst);
         }
     }
     Chol::Ok
@@ -143,11 +239,13 @@ pub(crate) fn chol_lower(m: &mut [f64], n: usize, nu: usize) -> Chol {
 /// factor `l` (leading dimension `ld`).
 #[inline]
 pub(crate) fn trsv_lower(l: &[f64], ld: usize, k: usize, v: &mut [f64]) {
+    let v = &mut v[..k];
     for j in 0..k {
-        let vj = v[j] / l[j + j * ld];
+        let col = &l[j * ld + j..j * ld + k];
+        let vj = v[j] / col[0];
         v[j] = vj;
-        for r in j + 1..k {
-            v[r] -= l[r + j * ld] * vj;
+        for (vr, lr) in v[j + 1..].iter_mut().zip(&col[1..]) {
+            *vr -= lr * vj;
         }
     }
 }
@@ -155,30 +253,37 @@ pub(crate) fn trsv_lower(l: &[f64], ld: usize, k: usize, v: &mut [f64]) {
 /// Solves `L' v = b` in place for the leading `k x k` block of `l`.
 #[inline]
 pub(crate) fn trsv_lower_t(l: &[f64], ld: usize, k: usize, v: &mut [f64]) {
+    let v = &mut v[..k];
     for j in (0..k).rev() {
-        let s = dot(&l[j + 1 + j * ld..k + j * ld], &v[j + 1..k]);
-        v[j] = (v[j] - s) / l[j + j * ld];
+        let col = &l[j * ld + j..j * ld + k];
+        let s = dot(&col[1..], &v[j + 1..]);
+        v[j] = (v[j] - s) / col[0];
     }
 }
 
 /// `y = L' x` for the `n x n` lower block of `fac` at `(off, off)`.
-#[inline]
 pub(crate) fn lt_vec(fac: &[f64], ld: usize, off: usize, n: usize, x: &[f64], y: &mut [f64]) {
-    for c in 0..n {
-        let col = &fac[off + c + (off + c) * ld..off + n + (off + c) * ld];
-        y[c] = dot(col, &x[c..n]);
+    by_size!(n, lt_vec_impl(fac, ld, off, x, y))
+}
+
+#[inline(always)]
+fn lt_vec_impl(n: usize, fac: &[f64], ld: usize, off: usize, x: &[f64], y: &mut [f64]) {
+    let x = &x[..n];
+    for (c, yc) in y[..n].iter_mut().enumerate() {
+        *yc = dot(lcol(fac, ld, off, n, c), &x[c..]);
     }
 }
 
 /// `y += L x` for the `n x n` lower block of `fac` at `(off, off)`.
-#[inline]
 pub(crate) fn l_vec_add(fac: &[f64], ld: usize, off: usize, n: usize, x: &[f64], y: &mut [f64]) {
-    for c in 0..n {
-        let xc = x[c];
-        if xc != 0.0 {
-            let col = &fac[off + c + (off + c) * ld..off + n + (off + c) * ld];
-            axpy(xc, col, &mut y[c..n]);
-        }
+    by_size!(n, l_vec_add_impl(fac, ld, off, x, y))
+}
+
+#[inline(always)]
+fn l_vec_add_impl(n: usize, fac: &[f64], ld: usize, off: usize, x: &[f64], y: &mut [f64]) {
+    let y = &mut y[..n];
+    for (c, &xc) in x[..n].iter().enumerate() {
+        axpy(xc, lcol(fac, ld, off, n, c), &mut y[c..]);
     }
 }
 

@@ -30,7 +30,8 @@ pub(crate) struct OcpStage {
     pub ba: Vec<f64>,
     /// Affine term of the dynamics (nx1).
     pub b: Vec<f64>,
-    /// The rows as columns: `G'` (nw x ng).
+    /// The rows as columns: `G'` (nw x ng). Fixed once the solver is built
+    /// (the solver classifies the rows then).
     pub gt: Vec<f64>,
     /// Lower and upper sides of the rows (ng); infinite for none.
     pub lg: Vec<f64>,

@@ -14,7 +14,7 @@
 //! solves (Mehrotra predictor and corrector): `O(N (nx + nu)^3)` work.
 
 use super::kernels::{self, Chol};
-use super::ocp::Ocp;
+use super::ocp::{Ocp, OcpStage};
 use crate::error::{MpcError, Result};
 use crate::qp::QpStatus;
 
@@ -128,9 +128,62 @@ struct Row {
     rcs: f64,
 }
 
+/// The shape of a row `g = G_i w`: most rows of an MPC problem (input
+/// limits, output limits on a measured state) have one nonzero, and their
+/// products and updates are O(1) instead of O(nw).
+#[derive(Debug, Clone, Copy)]
+struct GRow {
+    /// Column of the single nonzero, `usize::MAX` for a dense row.
+    idx: usize,
+    /// Its value.
+    val: f64,
+    /// Largest absolute entry of the row.
+    max: f64,
+}
+
+impl GRow {
+    fn of(g: &[f64]) -> Self {
+        let max = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let mut nz = g.iter().enumerate().filter(|(_, v)| **v != 0.0);
+        match (nz.next(), nz.next()) {
+            (Some((j, &v)), None) => GRow {
+                idx: j,
+                val: v,
+                max,
+            },
+            _ => GRow {
+                idx: usize::MAX,
+                val: 0.0,
+                max,
+            },
+        }
+    }
+
+    /// `G_i x` (`gt` the row, `nw` entries).
+    #[inline]
+    fn dot(&self, gt: &[f64], x: &[f64]) -> f64 {
+        if self.idx != usize::MAX {
+            self.val * x[self.idx]
+        } else {
+            kernels::dot(gt, x)
+        }
+    }
+
+    /// `y += a G_i'`.
+    #[inline]
+    fn axpy(&self, a: f64, gt: &[f64], y: &mut [f64]) {
+        if self.idx != usize::MAX {
+            y[self.idx] += a * self.val;
+        } else {
+            kernels::axpy(a, gt, y);
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 struct Work {
     rows: Vec<Row>,
+    grow: Vec<GRow>,
     w: Vec<f64>,
     dw: Vec<f64>,
     pi: Vec<f64>,
@@ -150,11 +203,15 @@ struct Work {
 }
 
 impl Work {
-    fn new(nu: usize, nx: usize, nx1: usize, ng: usize) -> Self {
+    fn new(st: &OcpStage) -> Self {
+        let (nu, nx, nx1, ng) = (st.nu, st.nx, st.nx1, st.ng);
         let nw = nu + nx;
         let v = |n: usize| vec![0.0; n];
         Work {
             rows: vec![Row::default(); ng],
+            grow: (0..ng)
+                .map(|i| GRow::of(&st.gt[i * nw..(i + 1) * nw]))
+                .collect(),
             w: v(nw),
             dw: v(nw),
             pi: v(nx1),
@@ -173,6 +230,16 @@ impl Work {
             ell0: v(nw),
         }
     }
+}
+
+/// The right-hand side of a [`RiccatiIpm::solve_lq`].
+#[derive(Debug, Clone, Copy)]
+enum Rhs {
+    /// The Newton step: predictor (`None`) or corrector with the centring
+    /// target `sigma mu` (linear terms formed during the solve).
+    Newton(Option<f64>),
+    /// The linear terms already in `ell` (refinement).
+    Keep,
 }
 
 /// Residual norms of the current iterate.
@@ -214,11 +281,7 @@ fn has(v: f64) -> bool {
 impl RiccatiIpm {
     pub fn new(ocp: Ocp, settings: RiccatiSettings) -> Result<Self> {
         settings.validate()?;
-        let work = ocp
-            .stages
-            .iter()
-            .map(|s| Work::new(s.nu, s.nx, s.nx1, s.ng))
-            .collect();
+        let work = ocp.stages.iter().map(Work::new).collect();
         let tt_len = ocp.stages.iter().map(|s| s.nx1 * s.nw()).max().unwrap_or(0);
         Ok(RiccatiIpm {
             ocp,
@@ -304,8 +367,10 @@ impl RiccatiIpm {
         self.init_duals();
         let (sd, sp) = self.scales();
         let mut stalls = 0;
+        // The step of the previous iteration, taken in the residual pass.
+        let mut pending: Option<f64> = None;
         for it in 0..s.max_iter {
-            let r = self.residuals();
+            let r = self.residuals(pending.take());
             let res = self.scaled(&r, sd, sp);
             if !res.is_finite() {
                 return self.info(QpStatus::NumericalError, it, res);
@@ -316,14 +381,13 @@ impl RiccatiIpm {
             if r.lambda_max > 1e6 * sd && self.infeasibility_certificate() {
                 return self.info(QpStatus::Infeasible, it, res);
             }
-            let zmax = self.barrier_weights();
-            if self.factorize().is_err() {
-                return self.info(QpStatus::NumericalError, it, res);
-            }
-            // Predictor (affine scaling).
-            self.linear_terms(None);
-            self.solve_lq();
-            let a_aff = self.recover();
+            let zmax = match self.factorize() {
+                Ok(z) => z,
+                Err(()) => return self.info(QpStatus::NumericalError, it, res),
+            };
+            // Predictor (affine scaling), its slack and multiplier steps
+            // recovered on the forward pass.
+            let a_aff = self.solve_lq(Rhs::Newton(None), true);
             let mu_aff = self.mu_after(a_aff);
             let sigma = if r.mu > 0.0 {
                 (mu_aff / r.mu).clamp(0.0, 1.0).powi(3)
@@ -339,21 +403,23 @@ impl RiccatiIpm {
             } else {
                 0.0
             };
-            self.linear_terms(Some((sigma * r.mu).max(mu_floor)));
-            self.solve_lq();
+            let target = Rhs::Newton(Some((sigma * r.mu).max(mu_floor)));
             // Refinement only once the barrier weights are large enough to
             // cost digits (1e8: about half the digits of the factors).
-            if zmax > 1e8 {
+            let a_max = if zmax > 1e8 {
+                self.solve_lq(target, false);
                 self.refine();
-            }
-            let a_max = self.recover();
+                self.recover()
+            } else {
+                self.solve_lq(target, true)
+            };
             let alpha = (s.step_fraction * a_max).min(1.0);
             if !alpha.is_finite() {
                 return self.info(QpStatus::NumericalError, it, res);
             }
-            self.take_step(alpha);
             stalls = if alpha < 1e-8 { stalls + 1 } else { 0 };
             if stalls >= 5 {
+                self.residuals(Some(alpha));
                 let st = if self.infeasibility_certificate() {
                     QpStatus::Infeasible
                 } else {
@@ -361,8 +427,9 @@ impl RiccatiIpm {
                 };
                 return self.info(st, it + 1, res);
             }
+            pending = Some(alpha);
         }
-        let r = self.residuals();
+        let r = self.residuals(pending.take());
         let res = self.scaled(&r, sd, sp);
         if res <= s.tol {
             return self.info(QpStatus::Solved, s.max_iter, res);

@@ -20,7 +20,7 @@ impl RiccatiIpm {
                 *v = 0.0;
             }
             for i in 0..st.ng {
-                let g = kernels::dot(&st.gt[i * nw..(i + 1) * nw], &wk.w);
+                let g = wk.grow[i].dot(&st.gt[i * nw..(i + 1) * nw], &wk.w);
                 wk.rows[i].gw = g;
                 let soft = soft_on && st.soft[i];
                 let s = if soft {
@@ -59,94 +59,96 @@ impl RiccatiIpm {
         self.ncomp = ncomp;
     }
 
-    /// Residuals of the current iterate; fills `r0`, `rdyn`, `rpl`, `rpu`, `rs`.
-    pub(super) fn residuals(&mut self) -> Residuals {
+    /// Takes the step `alpha` along the current direction when given, then
+    /// computes the residuals of the (new) iterate, in one pass over the
+    /// stages; fills `r0`, `rdyn`, `rpl`, `rpu`, `rs`.
+    pub(super) fn residuals(&mut self, step: Option<f64>) -> Residuals {
         let n = self.work.len();
+        let soft_on = self.soft_on;
         let mut r = Residuals::default();
         let mut comp = 0.0;
         for k in 0..n {
-            let soft_on = self.soft_on;
             let (head, tail) = self.work.split_at_mut(k);
             let st = &self.ocp.stages[k];
-            let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
+            let (nu, nx, nw, nx1) = (st.nu, st.nx, st.nw(), st.nx1);
             let wk = &mut tail[0];
+            if let Some(alpha) = step {
+                take_stage_step(st, wk, soft_on, alpha);
+            }
             // r0 = H w + h - G' (ll - lu)
             wk.r0.copy_from_slice(&st.lin);
             kernels::gemv_n(&st.hess, nw, nw, &wk.w, 1.0, &mut wk.r0);
             // w'(H w + h) + w'h = 2 (1/2 w'Hw + h'w)
             r.obj += 0.5 * (kernels::dot(&wk.w, &wk.r0) + kernels::dot(&wk.w, &st.lin));
-            for (j, v) in wk.r0.iter().enumerate() {
-                r.dual_scale = r.dual_scale.max(v.abs()).max(st.lin[j].abs());
+            for (v, h) in wk.r0.iter().zip(&st.lin) {
+                r.dual_scale = r.dual_scale.max(v.abs()).max(h.abs());
             }
             for i in 0..st.ng {
-                let g = kernels::dot(&st.gt[i * nw..(i + 1) * nw], &wk.w);
-                wk.rows[i].gw = g;
-                let d = wk.rows[i].ll - wk.rows[i].lu;
+                let gt = &st.gt[i * nw..(i + 1) * nw];
+                let gr = wk.grow[i];
+                let g = gr.dot(gt, &wk.w);
+                let row = &mut wk.rows[i];
+                row.gw = g;
+                let d = row.ll - row.lu;
                 if d != 0.0 {
-                    kernels::axpy(-d, &st.gt[i * nw..(i + 1) * nw], &mut wk.r0);
-                    let gmax = st.gt[i * nw..(i + 1) * nw]
-                        .iter()
-                        .fold(0.0f64, |a, v| a.max(v.abs()));
-                    r.dual_scale = r.dual_scale.max(d.abs() * gmax);
+                    gr.axpy(-d, gt, &mut wk.r0);
+                    r.dual_scale = r.dual_scale.max(d.abs() * gr.max);
                 }
                 let soft = soft_on && st.soft[i];
-                let s = if soft { wk.rows[i].s } else { 0.0 };
+                let s = if soft { row.s } else { 0.0 };
                 if has(st.lg[i]) {
-                    wk.rows[i].rpl = g - st.lg[i] + s - wk.rows[i].tl;
-                    r.ineq = r.ineq.max(wk.rows[i].rpl.abs());
-                    comp += wk.rows[i].ll * wk.rows[i].tl;
-                    r.lambda_max = r.lambda_max.max(wk.rows[i].ll);
+                    row.rpl = g - st.lg[i] + s - row.tl;
+                    r.ineq = r.ineq.max(row.rpl.abs());
+                    comp += row.ll * row.tl;
+                    r.lambda_max = r.lambda_max.max(row.ll);
                 } else {
-                    wk.rows[i].rpl = 0.0;
+                    row.rpl = 0.0;
                 }
                 if has(st.ug[i]) {
-                    wk.rows[i].rpu = st.ug[i] - g + s - wk.rows[i].tu;
-                    r.ineq = r.ineq.max(wk.rows[i].rpu.abs());
-                    comp += wk.rows[i].lu * wk.rows[i].tu;
-                    r.lambda_max = r.lambda_max.max(wk.rows[i].lu);
+                    row.rpu = st.ug[i] - g + s - row.tu;
+                    r.ineq = r.ineq.max(row.rpu.abs());
+                    comp += row.lu * row.tu;
+                    r.lambda_max = r.lambda_max.max(row.lu);
                 } else {
-                    wk.rows[i].rpu = 0.0;
+                    row.rpu = 0.0;
                 }
                 if soft {
-                    wk.rows[i].rs =
-                        st.rho[i] + st.wq[i] * s - wk.rows[i].ll - wk.rows[i].lu - wk.rows[i].ls;
-                    r.stat = r.stat.max(wk.rows[i].rs.abs());
-                    comp += wk.rows[i].ls * s;
+                    row.rs = st.rho[i] + st.wq[i] * s - row.ll - row.lu - row.ls;
+                    r.stat = r.stat.max(row.rs.abs());
+                    comp += row.ls * s;
                 } else {
-                    wk.rows[i].rs = 0.0;
+                    row.rs = 0.0;
                 }
             }
             // Stationarity with the dynamics multipliers:
             // r_w = r0 + BA' pi_k - [0; pi_{k-1}].
+            let bt = &mut wk.tmp[..nw];
+            kernels::gemv_t(&st.ba, nx1, nw, &wk.pi, 0.0, bt);
+            let prev = if k > 0 { &head[k - 1].pi[..] } else { &[][..] };
             let mut m = 0.0f64;
-            for j in 0..nw {
-                let mut v = wk.r0[j];
-                if nx1 > 0 {
-                    let t = kernels::dot(&st.ba[j * nx1..(j + 1) * nx1], &wk.pi);
-                    r.dual_scale = r.dual_scale.max(t.abs());
-                    v += t;
-                }
+            for (j, (&r0, &t)) in wk.r0.iter().zip(bt.iter()).enumerate() {
+                r.dual_scale = r.dual_scale.max(t.abs());
+                let mut v = r0 + t;
                 if j >= nu && k > 0 {
-                    let t = head[k - 1].pi[j - nu];
+                    let t = prev[j - nu];
                     r.dual_scale = r.dual_scale.max(t.abs());
                     v -= t;
                 }
                 m = m.max(v.abs());
             }
             r.stat = r.stat.max(m);
-            // Dynamics: rdyn = BA w + b - x_{k+1}.
+            // Dynamics: rdyn = BA w + b - x_{k+1}; the last term once the
+            // next stage has taken its step.
             if nx1 > 0 {
                 wk.rdyn.copy_from_slice(&st.b);
                 kernels::gemv_n(&st.ba, nx1, nw, &wk.w, 1.0, &mut wk.rdyn);
             }
-        }
-        for k in 0..n.saturating_sub(1) {
-            let nu1 = self.ocp.stages[k + 1].nu;
-            let nx1 = self.ocp.stages[k].nx1;
-            let (a, b) = self.work.split_at_mut(k + 1);
-            for j in 0..nx1 {
-                a[k].rdyn[j] -= b[0].w[nu1 + j];
-                r.eq = r.eq.max(a[k].rdyn[j].abs());
+            if k > 0 {
+                let prev = &mut head[k - 1];
+                for (rd, x) in prev.rdyn.iter_mut().zip(&wk.w[nu..nu + nx]) {
+                    *rd -= x;
+                    r.eq = r.eq.max(rd.abs());
+                }
             }
         }
         r.gap = comp;
@@ -158,41 +160,13 @@ impl RiccatiIpm {
         r
     }
 
-    /// `z` (and the soft elimination weights) from the current duals;
-    /// returns the largest `z`.
-    pub(super) fn barrier_weights(&mut self) -> f64 {
-        let mut zmax = 0.0f64;
-        for k in 0..self.work.len() {
-            let soft_on = self.soft_on;
-            let st = &self.ocp.stages[k];
-            let wk = &mut self.work[k];
-            for i in 0..st.ng {
-                let zl = if has(st.lg[i]) {
-                    wk.rows[i].ll / wk.rows[i].tl
-                } else {
-                    0.0
-                };
-                let zu = if has(st.ug[i]) {
-                    wk.rows[i].lu / wk.rows[i].tu
-                } else {
-                    0.0
-                };
-                if soft_on && st.soft[i] {
-                    let ws = st.wq[i] + zl + zu + wk.rows[i].ls / wk.rows[i].s;
-                    wk.rows[i].wsoft = ws;
-                    wk.rows[i].z = zl + zu - (zl - zu) * (zl - zu) / ws;
-                } else {
-                    wk.rows[i].z = zl + zu;
-                }
-                zmax = zmax.max(wk.rows[i].z);
-            }
-        }
-        zmax
-    }
-
-    /// Backward Riccati factorisation of the Newton matrix.
-    pub(super) fn factorize(&mut self) -> std::result::Result<(), ()> {
+    /// Backward Riccati factorisation of the Newton matrix, with the
+    /// barrier weights `z` (and the soft elimination weights) from the
+    /// current duals; returns the largest `z`.
+    pub(super) fn factorize(&mut self) -> std::result::Result<f64, ()> {
         let n = self.work.len();
+        let soft_on = self.soft_on;
+        let mut zmax = 0.0f64;
         for k in (0..n).rev() {
             let (head, tail) = self.work.split_at_mut(k + 1);
             let st = &self.ocp.stages[k];
@@ -200,19 +174,30 @@ impl RiccatiIpm {
             let wk = &mut head[k];
             wk.fac.copy_from_slice(&st.hess);
             for i in 0..st.ng {
-                let z = wk.rows[i].z;
+                let row = &mut wk.rows[i];
+                let zl = if has(st.lg[i]) { row.ll / row.tl } else { 0.0 };
+                let zu = if has(st.ug[i]) { row.lu / row.tu } else { 0.0 };
+                let z = if soft_on && st.soft[i] {
+                    let ws = st.wq[i] + zl + zu + row.ls / row.s;
+                    row.wsoft = ws;
+                    zl + zu - (zl - zu) * (zl - zu) / ws
+                } else {
+                    zl + zu
+                };
+                row.z = z;
+                zmax = zmax.max(z);
                 if z == 0.0 {
                     continue;
                 }
+                let gr = wk.grow[i];
+                if gr.idx != usize::MAX {
+                    wk.fac[gr.idx * (nw + 1)] += z * gr.val * gr.val;
+                    continue;
+                }
                 let g = &st.gt[i * nw..(i + 1) * nw];
-                for b in 0..nw {
+                for (b, fcol) in wk.fac.chunks_exact_mut(nw).enumerate() {
                     let zb = z * g[b];
-                    if zb == 0.0 {
-                        continue;
-                    }
-                    for (a, ga) in g.iter().enumerate().skip(b) {
-                        wk.fac[a + b * nw] += zb * ga;
-                    }
+                    kernels::axpy(zb, &g[b..], &mut fcol[b..]);
                 }
             }
             if nx1 > 0 {
@@ -228,20 +213,29 @@ impl RiccatiIpm {
                 Chol::NotPositive => return Err(()),
             }
         }
-        Ok(())
+        Ok(zmax)
     }
 
-    /// Solves the LQ problem with the stored factorisation and linear terms
-    /// `ell`; writes `dw` and the new dynamics multipliers `pin`.
-    pub(super) fn solve_lq(&mut self) {
+    /// Solves the LQ problem with the stored factorisation; writes `dw` and
+    /// the new dynamics multipliers `pin`. With `rhs` of
+    /// [`Rhs::Newton`] the linear terms `ell` of each stage are formed on the
+    /// way (predictor or corrector), with [`Rhs::Keep`] those in `ell` are
+    /// used. With `recover` the slack and multiplier steps follow stage by
+    /// stage on the forward pass and the largest step in `(0, 1]` that keeps
+    /// them non-negative is returned (else 1).
+    pub(super) fn solve_lq(&mut self, rhs: Rhs, recover: bool) -> f64 {
         let n = self.work.len();
+        let soft_on = self.soft_on;
         // Backward: v_u = Luu^{-1} m_u, p_k = m_x - Lxu v_u with
         // m = ell + BA' (P_{k+1} rdyn + p_{k+1}).
         for k in (0..n).rev() {
             let (head, tail) = self.work.split_at_mut(k + 1);
             let st = &self.ocp.stages[k];
-            let (nu, nx, nw, nx1) = (st.nu, st.nx, st.nw(), st.nx1);
+            let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
             let wk = &mut head[k];
+            if let Rhs::Newton(corrector) = rhs {
+                stage_linear_terms(st, wk, soft_on, corrector);
+            }
             // m into dw (as scratch).
             wk.dw.copy_from_slice(&wk.ell);
             if nx1 > 0 {
@@ -257,28 +251,22 @@ impl RiccatiIpm {
             }
             kernels::trsv_lower(&wk.fac, nw, nu, &mut wk.dw);
             wk.vu.copy_from_slice(&wk.dw[..nu]);
-            for j in 0..nx {
-                let row = nu + j;
-                let mut v = wk.dw[row];
-                for c in 0..nu {
-                    v -= wk.fac[row + c * nw] * wk.vu[c];
-                }
-                wk.p[j] = v;
+            wk.p.copy_from_slice(&wk.dw[nu..]);
+            for (c, &v) in wk.vu.iter().enumerate() {
+                kernels::axpy(-v, &wk.fac[c * nw + nu..(c + 1) * nw], &mut wk.p);
             }
         }
         // Forward: u = -Luu'^{-1} (Lxu' x + v_u); x_{k+1} = BA w + rdyn;
         // pi_k = P_{k+1} x_{k+1} + p_{k+1}.
+        let mut alpha = 1.0f64;
         for k in 0..n {
             let (head, tail) = self.work.split_at_mut(k + 1);
             let st = &self.ocp.stages[k];
-            let (nu, nx, nw, nx1) = (st.nu, st.nx, st.nw(), st.nx1);
+            let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
             let wk = &mut head[k];
-            for c in 0..nu {
-                let mut v = wk.vu[c];
-                for j in 0..nx {
-                    v += wk.fac[(nu + j) + c * nw] * wk.dw[nu + j];
-                }
-                wk.dw[c] = -v;
+            let (du, dx) = wk.dw.split_at_mut(nu);
+            for (c, d) in du.iter_mut().enumerate() {
+                *d = -(wk.vu[c] + kernels::dot(&wk.fac[c * nw + nu..(c + 1) * nw], dx));
             }
             kernels::trsv_lower_t(&wk.fac, nw, nu, &mut wk.dw);
             if nx1 > 0 {
@@ -293,7 +281,11 @@ impl RiccatiIpm {
                 wk.pin.copy_from_slice(&next.p);
                 kernels::l_vec_add(&next.fac, nw1, nu1, nx1, t1, &mut wk.pin);
             }
+            if recover {
+                alpha = alpha.min(stage_recover(st, wk, soft_on));
+            }
         }
+        alpha
     }
 
     /// One step of iterative refinement of the last [`RiccatiIpm::solve_lq`]:
@@ -322,8 +314,8 @@ impl RiccatiIpm {
                 let z = wk.rows[i].z;
                 if z != 0.0 {
                     let g = &st.gt[i * nw..(i + 1) * nw];
-                    let zg = z * kernels::dot(g, &wk.dw);
-                    kernels::axpy(zg, g, rho);
+                    let gr = wk.grow[i];
+                    gr.axpy(z * gr.dot(g, &wk.dw), g, rho);
                 }
             }
             if nx1 > 0 {
@@ -343,7 +335,7 @@ impl RiccatiIpm {
                 }
             }
         }
-        self.solve_lq();
+        self.solve_lq(Rhs::Keep, false);
         for wk in self.work.iter_mut() {
             for (d, d0) in wk.dw.iter_mut().zip(&wk.dw0) {
                 *d += d0;

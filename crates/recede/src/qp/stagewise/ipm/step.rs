@@ -2,144 +2,151 @@
 
 use super::*;
 
-impl RiccatiIpm {
-    /// The complementarity right-hand sides `rc* = lambda t` plus, for the
-    /// corrector, `dlambda_aff dt_aff - sigma mu`; from them the row
-    /// corrections `c` and the LQ linear terms `ell = r0 - G' c`.
-    pub(super) fn linear_terms(&mut self, corrector: Option<f64>) {
-        for k in 0..self.work.len() {
-            let soft_on = self.soft_on;
-            let st = &self.ocp.stages[k];
-            let nw = st.nw();
-            let wk = &mut self.work[k];
-            wk.ell.copy_from_slice(&wk.r0);
-            for i in 0..st.ng {
-                let (add_l, add_u, add_s) = match corrector {
-                    Some(sm) => (
-                        wk.rows[i].dll * wk.rows[i].dtl - sm,
-                        wk.rows[i].dlu * wk.rows[i].dtu - sm,
-                        wk.rows[i].dls * wk.rows[i].ds - sm,
-                    ),
-                    None => (0.0, 0.0, 0.0),
-                };
-                wk.rows[i].rcl = if has(st.lg[i]) {
-                    wk.rows[i].ll * wk.rows[i].tl + add_l
-                } else {
-                    0.0
-                };
-                wk.rows[i].rcu = if has(st.ug[i]) {
-                    wk.rows[i].lu * wk.rows[i].tu + add_u
-                } else {
-                    0.0
-                };
-                wk.rows[i].rcs = if soft_on && st.soft[i] {
-                    wk.rows[i].ls * wk.rows[i].s + add_s
-                } else {
-                    0.0
-                };
-                let (el, zl) = if has(st.lg[i]) {
-                    (
-                        (wk.rows[i].rcl + wk.rows[i].ll * wk.rows[i].rpl) / wk.rows[i].tl,
-                        wk.rows[i].ll / wk.rows[i].tl,
-                    )
-                } else {
-                    (0.0, 0.0)
-                };
-                let (eu, zu) = if has(st.ug[i]) {
-                    (
-                        (wk.rows[i].rcu + wk.rows[i].lu * wk.rows[i].rpu) / wk.rows[i].tu,
-                        wk.rows[i].lu / wk.rows[i].tu,
-                    )
-                } else {
-                    (0.0, 0.0)
-                };
-                let c = if soft_on && st.soft[i] {
-                    let es = wk.rows[i].rcs / wk.rows[i].s;
-                    let rr = wk.rows[i].rs + el + eu + es;
-                    (zl - zu) * rr / wk.rows[i].wsoft - el + eu
-                } else {
-                    -el + eu
-                };
-                wk.rows[i].c = c;
-                if c != 0.0 {
-                    kernels::axpy(-c, &st.gt[i * nw..(i + 1) * nw], &mut wk.ell);
-                }
-            }
+/// The complementarity right-hand sides `rc* = lambda t` plus, for the
+/// corrector, `dlambda_aff dt_aff - sigma mu`; from them the row
+/// corrections `c` and the LQ linear terms `ell = r0 - G' c` of one stage.
+pub(super) fn stage_linear_terms(
+    st: &OcpStage,
+    wk: &mut Work,
+    soft_on: bool,
+    corrector: Option<f64>,
+) {
+    let nw = st.nw();
+    wk.ell.copy_from_slice(&wk.r0);
+    for i in 0..st.ng {
+        let row = &mut wk.rows[i];
+        let (add_l, add_u, add_s) = match corrector {
+            Some(sm) => (
+                row.dll * row.dtl - sm,
+                row.dlu * row.dtu - sm,
+                row.dls * row.ds - sm,
+            ),
+            None => (0.0, 0.0, 0.0),
+        };
+        let soft = soft_on && st.soft[i];
+        let (el, zl) = if has(st.lg[i]) {
+            row.rcl = row.ll * row.tl + add_l;
+            ((row.rcl + row.ll * row.rpl) / row.tl, row.ll / row.tl)
+        } else {
+            row.rcl = 0.0;
+            (0.0, 0.0)
+        };
+        let (eu, zu) = if has(st.ug[i]) {
+            row.rcu = row.lu * row.tu + add_u;
+            ((row.rcu + row.lu * row.rpu) / row.tu, row.lu / row.tu)
+        } else {
+            row.rcu = 0.0;
+            (0.0, 0.0)
+        };
+        let c = if soft {
+            row.rcs = row.ls * row.s + add_s;
+            let es = row.rcs / row.s;
+            let rr = row.rs + el + eu + es;
+            (zl - zu) * rr / row.wsoft - el + eu
+        } else {
+            row.rcs = 0.0;
+            -el + eu
+        };
+        row.c = c;
+        if c != 0.0 {
+            wk.grow[i].axpy(-c, &st.gt[i * nw..(i + 1) * nw], &mut wk.ell);
         }
     }
+}
 
-    /// Slack and multiplier steps from `dw`; returns the largest step in
-    /// `(0, 1]` that keeps them non-negative.
-    pub(super) fn recover(&mut self) -> f64 {
-        let mut alpha = 1.0f64;
-        let ratio = |v: f64, dv: f64, a: &mut f64| {
-            if dv < 0.0 {
-                *a = a.min(-v / dv);
-            }
+/// Slack and multiplier steps of one stage from its `dw`; returns the
+/// largest step in `(0, 1]` that keeps them non-negative.
+pub(super) fn stage_recover(st: &OcpStage, wk: &mut Work, soft_on: bool) -> f64 {
+    let mut alpha = 1.0f64;
+    let ratio = |v: f64, dv: f64, a: &mut f64| {
+        if dv < 0.0 {
+            *a = a.min(-v / dv);
+        }
+    };
+    let nw = st.nw();
+    for i in 0..st.ng {
+        let dg = wk.grow[i].dot(&st.gt[i * nw..(i + 1) * nw], &wk.dw);
+        let row = &mut wk.rows[i];
+        let soft = soft_on && st.soft[i];
+        let ds = if soft {
+            let (zl, el) = if has(st.lg[i]) {
+                (row.ll / row.tl, (row.rcl + row.ll * row.rpl) / row.tl)
+            } else {
+                (0.0, 0.0)
+            };
+            let (zu, eu) = if has(st.ug[i]) {
+                (row.lu / row.tu, (row.rcu + row.lu * row.rpu) / row.tu)
+            } else {
+                (0.0, 0.0)
+            };
+            let es = row.rcs / row.s;
+            -(row.rs + el + eu + es + (zl - zu) * dg) / row.wsoft
+        } else {
+            0.0
         };
-        for k in 0..self.work.len() {
-            let soft_on = self.soft_on;
-            let st = &self.ocp.stages[k];
-            let nw = st.nw();
-            let wk = &mut self.work[k];
-            for i in 0..st.ng {
-                let dg = kernels::dot(&st.gt[i * nw..(i + 1) * nw], &wk.dw);
-                let soft = soft_on && st.soft[i];
-                let ds = if soft {
-                    let zl = if has(st.lg[i]) {
-                        wk.rows[i].ll / wk.rows[i].tl
-                    } else {
-                        0.0
-                    };
-                    let zu = if has(st.ug[i]) {
-                        wk.rows[i].lu / wk.rows[i].tu
-                    } else {
-                        0.0
-                    };
-                    let el = if has(st.lg[i]) {
-                        (wk.rows[i].rcl + wk.rows[i].ll * wk.rows[i].rpl) / wk.rows[i].tl
-                    } else {
-                        0.0
-                    };
-                    let eu = if has(st.ug[i]) {
-                        (wk.rows[i].rcu + wk.rows[i].lu * wk.rows[i].rpu) / wk.rows[i].tu
-                    } else {
-                        0.0
-                    };
-                    let es = wk.rows[i].rcs / wk.rows[i].s;
-                    -(wk.rows[i].rs + el + eu + es + (zl - zu) * dg) / wk.rows[i].wsoft
-                } else {
-                    0.0
-                };
-                wk.rows[i].ds = ds;
-                if has(st.lg[i]) {
-                    let dt = dg + ds + wk.rows[i].rpl;
-                    wk.rows[i].dtl = dt;
-                    wk.rows[i].dll = -(wk.rows[i].rcl + wk.rows[i].ll * dt) / wk.rows[i].tl;
-                    ratio(wk.rows[i].tl, dt, &mut alpha);
-                    ratio(wk.rows[i].ll, wk.rows[i].dll, &mut alpha);
-                } else {
-                    wk.rows[i].dtl = 0.0;
-                    wk.rows[i].dll = 0.0;
-                }
-                if has(st.ug[i]) {
-                    let dt = -dg + ds + wk.rows[i].rpu;
-                    wk.rows[i].dtu = dt;
-                    wk.rows[i].dlu = -(wk.rows[i].rcu + wk.rows[i].lu * dt) / wk.rows[i].tu;
-                    ratio(wk.rows[i].tu, dt, &mut alpha);
-                    ratio(wk.rows[i].lu, wk.rows[i].dlu, &mut alpha);
-                } else {
-                    wk.rows[i].dtu = 0.0;
-                    wk.rows[i].dlu = 0.0;
-                }
-                if soft {
-                    wk.rows[i].dls = -(wk.rows[i].rcs + wk.rows[i].ls * ds) / wk.rows[i].s;
-                    ratio(wk.rows[i].s, ds, &mut alpha);
-                    ratio(wk.rows[i].ls, wk.rows[i].dls, &mut alpha);
-                } else {
-                    wk.rows[i].dls = 0.0;
-                }
-            }
+        row.ds = ds;
+        if has(st.lg[i]) {
+            let dt = dg + ds + row.rpl;
+            row.dtl = dt;
+            row.dll = -(row.rcl + row.ll * dt) / row.tl;
+            ratio(row.tl, dt, &mut alpha);
+            ratio(row.ll, row.dll, &mut alpha);
+        } else {
+            row.dtl = 0.0;
+            row.dll = 0.0;
+        }
+        if has(st.ug[i]) {
+            let dt = -dg + ds + row.rpu;
+            row.dtu = dt;
+            row.dlu = -(row.rcu + row.lu * dt) / row.tu;
+            ratio(row.tu, dt, &mut alpha);
+            ratio(row.lu, row.dlu, &mut alpha);
+        } else {
+            row.dtu = 0.0;
+            row.dlu = 0.0;
+        }
+        if soft {
+            row.dls = -(row.rcs + row.ls * ds) / row.s;
+            ratio(row.s, ds, &mut alpha);
+            ratio(row.ls, row.dls, &mut alpha);
+        } else {
+            row.dls = 0.0;
+        }
+    }
+    alpha
+}
+
+/// The step `alpha` of one stage: primal, dynamics multipliers, slacks and
+/// row multipliers.
+pub(super) fn take_stage_step(st: &OcpStage, wk: &mut Work, soft_on: bool, alpha: f64) {
+    kernels::axpy(alpha, &wk.dw, &mut wk.w);
+    for (p, pn) in wk.pi.iter_mut().zip(&wk.pin) {
+        *p += alpha * (pn - *p);
+    }
+    for (i, row) in wk.rows.iter_mut().enumerate() {
+        if has(st.lg[i]) {
+            row.tl += alpha * row.dtl;
+            row.ll += alpha * row.dll;
+        }
+        if has(st.ug[i]) {
+            row.tu += alpha * row.dtu;
+            row.lu += alpha * row.dlu;
+        }
+        if soft_on && st.soft[i] {
+            row.s += alpha * row.ds;
+            row.ls += alpha * row.dls;
+        }
+    }
+}
+
+impl RiccatiIpm {
+    /// Slack and multiplier steps from `dw` (all stages); returns the
+    /// largest step in `(0, 1]` that keeps them non-negative.
+    pub(super) fn recover(&mut self) -> f64 {
+        let soft_on = self.soft_on;
+        let mut alpha = 1.0f64;
+        for (st, wk) in self.ocp.stages.iter().zip(self.work.iter_mut()) {
+            alpha = alpha.min(stage_recover(st, wk, soft_on));
         }
         alpha
     }
@@ -168,32 +175,6 @@ impl RiccatiIpm {
             }
         }
         sum / self.ncomp as f64
-    }
-
-    pub(super) fn take_step(&mut self, alpha: f64) {
-        for k in 0..self.work.len() {
-            let soft_on = self.soft_on;
-            let st = &self.ocp.stages[k];
-            let wk = &mut self.work[k];
-            kernels::axpy(alpha, &wk.dw, &mut wk.w);
-            for j in 0..st.nx1 {
-                wk.pi[j] += alpha * (wk.pin[j] - wk.pi[j]);
-            }
-            for i in 0..st.ng {
-                if has(st.lg[i]) {
-                    wk.rows[i].tl += alpha * wk.rows[i].dtl;
-                    wk.rows[i].ll += alpha * wk.rows[i].dll;
-                }
-                if has(st.ug[i]) {
-                    wk.rows[i].tu += alpha * wk.rows[i].dtu;
-                    wk.rows[i].lu += alpha * wk.rows[i].dlu;
-                }
-                if soft_on && st.soft[i] {
-                    wk.rows[i].s += alpha * wk.rows[i].ds;
-                    wk.rows[i].ls += alpha * wk.rows[i].dls;
-                }
-            }
-        }
     }
 
     /// Objective `sum 1/2 w'Hw + h'w` plus the slack penalties.
@@ -273,7 +254,8 @@ impl RiccatiIpm {
             for i in 0..st.ng {
                 let d = wk.rows[i].ll - wk.rows[i].lu;
                 if d != 0.0 {
-                    kernels::axpy(-d, &st.gt[i * nw..(i + 1) * nw], &mut wk.tmp[..nw]);
+                    let g = &st.gt[i * nw..(i + 1) * nw];
+                    wk.grow[i].axpy(-d, g, &mut wk.tmp[..nw]);
                 }
                 if has(st.lg[i]) {
                     phi0 += wk.rows[i].ll * st.lg[i];
