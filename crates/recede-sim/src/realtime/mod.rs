@@ -12,6 +12,13 @@
 //! the loop never stalls, however long a solve takes. If the timing thread
 //! itself wakes after the next tick (an OS hiccup), the skipped ticks are
 //! counted as overruns and the loop re-aligns to the next tick.
+//!
+//! **Accounting.** `compute` holds the times of the solves that met their
+//! deadline; a late solve's time is kept in `late_compute` (so a run can
+//! report deadline misses while every on-time compute time is under the
+//! budget: the late ones are the misses), and the cycles that started no
+//! solve because a late one was still running are also counted as
+//! `busy_misses`.
 
 use crate::error::{Result, SimError};
 use crate::scenario::EstimateTap;
@@ -209,6 +216,16 @@ pub struct RtReport {
     pub controller_errors: usize,
     /// Compute time per cycle (s) of solves that met their deadline; NaN otherwise.
     pub compute: Vec<f64>,
+    /// Compute times (s) of the solves that finished after their deadline,
+    /// in order (adopted late as the newest plan). Not in `compute`: its
+    /// statistics are those of the on-time solves only, so a run can miss
+    /// deadlines with every entry of `compute` under the budget;
+    /// [`RtReport::solve_stats`] covers both.
+    pub late_compute: Vec<f64>,
+    /// Deadline misses of cycles that started no solve because the
+    /// previous cycle's solve was still running (one solve longer than the
+    /// budget misses its own cycle and these).
+    pub busy_misses: usize,
     /// Wake-up lateness per cycle (s).
     pub jitter: Vec<f64>,
     /// Cycle start times (s since the loop started).
@@ -285,6 +302,17 @@ impl RtReport {
     pub fn compute_stats(&self) -> Stats {
         Stats::of(&self.compute)
     }
+    /// Statistics of the compute times of every finished solve, on time or
+    /// late ([`RtReport::compute`] and [`RtReport::late_compute`]).
+    pub fn solve_stats(&self) -> Stats {
+        let all: Vec<f64> = self
+            .compute
+            .iter()
+            .chain(&self.late_compute)
+            .copied()
+            .collect();
+        Stats::of(&all)
+    }
     /// Statistics of the wake-up jitter.
     pub fn jitter_stats(&self) -> Stats {
         Stats::of(&self.jitter)
@@ -304,6 +332,17 @@ impl RtReport {
             j.mean * 1e6, j.p99 * 1e6, j.max * 1e6, l.received, l.lost, l.stale_or_duplicate,
             l.malformed, l.foreign, l.unauthenticated, l.sent
         );
+        if !self.late_compute.is_empty() {
+            let all = self.solve_stats();
+            s.push_str(&format!(
+                "\nlate solves: {} (missed their deadline; {} cycle(s) started no solve meanwhile), \
+                 all solves: p99.9 {:.1} us, max {:.1} us",
+                self.late_compute.len(),
+                self.busy_misses,
+                all.p999 * 1e6,
+                all.max * 1e6
+            ));
+        }
         if self.interrupted {
             s.push_str("\nINTERRUPTED: stopped by request before the end (partial run)");
         }

@@ -175,6 +175,8 @@ pub(super) fn timing_loop(
     let mut plan: Vec<f64> = vec![0.0; nu];
     let mut plan_k: usize = 0;
     let mut have_plan = false;
+    // The newest solve whose compute time is in the report (on time or late).
+    let mut counted_k: Option<usize> = None;
     let mut u = vec![0.0; nu];
     // The first read must succeed (it checks the link is up).
     plant.read(&mut y)?;
@@ -223,9 +225,19 @@ pub(super) fn timing_loop(
         let deadline = tick + settings.budget_fraction * period;
         let mut compute = f64::NAN;
         let mut errored = false;
+        let posted_job: bool;
         {
             let mut g = lock(shared);
+            // A solve of an earlier cycle that finished after its deadline:
+            // its time, read before this cycle's job can replace it.
+            if let Some(dk) = g.done_k {
+                if g.done_ok && dk < k && counted_k.map_or(true, |c| dk > c) {
+                    rep.late_compute.push(g.done_time);
+                    counted_k = Some(dk);
+                }
+            }
             let posted = !g.busy && !g.job_pending;
+            posted_job = posted;
             if posted {
                 g.job_y.copy_from_slice(&y);
                 g.job_ref.copy_from_slice(&preview);
@@ -258,6 +270,7 @@ pub(super) fn timing_loop(
                 if dk == k {
                     if g.done_ok {
                         compute = g.done_time;
+                        counted_k = Some(k);
                     } else {
                         errored = true;
                     }
@@ -269,6 +282,9 @@ pub(super) fn timing_loop(
             rep.controller_errors += 1;
         } else if compute.is_nan() {
             rep.deadline_misses += 1;
+            if !posted_job {
+                rep.busy_misses += 1;
+            }
         }
         // The plan computed at cycle plan_k, shifted by k - plan_k, last control held.
         let steps = plan.len() / nu;
