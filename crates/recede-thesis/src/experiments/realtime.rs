@@ -22,15 +22,29 @@ use recede_sim::realtime::{run_realtime, LocalPlant, RtReport, RtSettings, Stats
 use recede_sim::sim::simulate;
 use serde_json::{json, Value};
 
-/// The 40 Hz period (s): the compute budget of the horizon search.
+/// The 40 Hz period (s).
 const PERIOD_40HZ: f64 = 0.025;
+
+/// The compute budget of the horizon search (s): the real-time loop's
+/// deadline, [`RtSettings::budget_fraction`] (default 0.9) of the period, so
+/// that a horizon the search passes meets the loop's deadline offline (a
+/// search against the whole period passed horizons whose worst solves the
+/// loop then counted as misses).
+fn deadline_40hz() -> f64 {
+    RtSettings::default().budget_fraction * PERIOD_40HZ
+}
 /// Wall-clock budget of one horizon search (s): a probe whose predicted
 /// cost (the last probe's, scaled by `(l / l_last)^3` on the condensed
 /// path, whose build is `O(l^3)`, and by `l / l_last` on the stagewise
 /// one) would exceed what is left is not run, and the search reports that
-/// it stopped at its time cap.
+/// it stopped at its time cap. The stagewise budget covers probes of a few
+/// thousand stages (one probe at l = 1280 took about 3 s of the 241 steps).
 const BUDGET_CONDENSED_S: f64 = 8.0;
-const BUDGET_STAGEWISE_S: f64 = 15.0;
+const BUDGET_STAGEWISE_S: f64 = 30.0;
+/// Bisection steps after the first failing probe (condensed, stagewise):
+/// the stagewise bracket is wider (its probes jump, see [`next_probe`]).
+const BISECT_CONDENSED: usize = 2;
+const BISECT_STAGEWISE: usize = 4;
 /// Simulated seconds per offline probe of the horizon search.
 const PROBE_S: f64 = 6.0;
 /// Seconds of each real-time run.
@@ -106,15 +120,32 @@ fn rt_run(s: &Ch6Settings, path: QpPath) -> Result<RtReport> {
 struct Search {
     tried: Vec<(usize, Stats, f64)>,
     longest: usize,
+    /// Offline p99.9 of the probe at `longest` (s; NaN when none passed).
+    longest_p999: f64,
     /// The search stopped at its time budget, not at a failing horizon.
     capped: bool,
     /// Wall time of the search (s).
     seconds: f64,
 }
 
-/// Doubling from l = 10 until the offline p99.9 reaches the period, then two
-/// bisection steps between the last pass and the first fail; every probe
-/// is skipped when its predicted cost exceeds the time left of `budget`.
+/// The probe after a pass at `l` with offline p99.9 `p999`: doubling on the
+/// condensed path (its cost grows as `l^3`, no useful extrapolation); on the
+/// stagewise path, whose per-step cost is linear in `l`, 0.9 of the horizon
+/// that the linear extrapolation `l * deadline / p999` puts at the deadline,
+/// kept between `2 l` and `8 l` (small probes' p99.9 is mostly the
+/// machine's scheduling noise, so one probe may not jump further).
+fn next_probe(path: QpPath, l: usize, p999: f64) -> usize {
+    if path == QpPath::Condensed || !(p999 > 0.0) {
+        return 2 * l;
+    }
+    let predicted = 0.9 * l as f64 * deadline_40hz() / p999;
+    (predicted.round() as usize).clamp(2 * l, 8 * l)
+}
+
+/// From l = 10 up ([`next_probe`]) until the offline p99.9 reaches the
+/// deadline ([`deadline_40hz`]), then bisection steps between the last pass and the first fail;
+/// every probe is skipped when its predicted cost exceeds the time left of
+/// `budget`.
 fn search(basis: bool, path: QpPath, budget: f64) -> Result<Search> {
     let start = std::time::Instant::now();
     let growth = if path == QpPath::Condensed { 3 } else { 1 };
@@ -131,7 +162,7 @@ fn search(basis: bool, path: QpPath, budget: f64) -> Result<Search> {
         let (st, roll) = offline_p999(&long_settings(l, PERIOD_40HZ, basis), path)?;
         last = Some((l, t0.elapsed().as_secs_f64()));
         tried.push((l, st, roll));
-        Ok(Some(st.p999 < PERIOD_40HZ))
+        Ok(Some(st.p999 < deadline_40hz()))
     };
     let (mut good, mut bad) = (0usize, None);
     let mut capped = false;
@@ -140,7 +171,8 @@ fn search(basis: bool, path: QpPath, budget: f64) -> Result<Search> {
         match probe(l, &mut tried)? {
             Some(true) => {
                 good = l;
-                l *= 2;
+                let p999 = tried.last().map_or(f64::NAN, |t| t.1.p999);
+                l = next_probe(path, l, p999);
             }
             Some(false) => {
                 bad = Some(l);
@@ -156,7 +188,12 @@ fn search(basis: bool, path: QpPath, budget: f64) -> Result<Search> {
     // budget skipped) while the budget allows.
     let mut hi = bad.unwrap_or(l);
     let mut lo = good;
-    for _ in 0..2 {
+    let steps = if path == QpPath::Condensed {
+        BISECT_CONDENSED
+    } else {
+        BISECT_STAGEWISE
+    };
+    for _ in 0..steps {
         let mid = (lo + hi) / 2;
         if mid <= lo || mid >= hi {
             break;
@@ -170,9 +207,14 @@ fn search(basis: bool, path: QpPath, budget: f64) -> Result<Search> {
             }
         }
     }
+    let longest_p999 = tried
+        .iter()
+        .find(|t| t.0 == lo)
+        .map_or(f64::NAN, |t| t.1.p999);
     Ok(Search {
         tried,
         longest: lo,
+        longest_p999,
         capped,
         seconds: start.elapsed().as_secs_f64(),
     })
@@ -187,6 +229,8 @@ fn rt_values(r: &RtReport) -> Value {
         "overruns": r.overruns, "samples": c.n, "compute_mean_s": c.mean, "compute_p999_s": c.p999,
         "compute_max_s": c.max, "jitter_p99_s": j.p99, "jitter_max_s": j.max,
         "max_abs_roll_deg": roll,
+        "late_solves": r.late_compute.len(), "busy_misses": r.busy_misses,
+        "solve_p999_s": r.solve_stats().p999, "solve_max_s": r.solve_stats().max,
         "pitch_at_end_deg": r.y.last().map_or(f64::NAN, |y| y[0] * DEG),
     })
 }
@@ -223,17 +267,24 @@ pub fn realtime() -> Result<Experiment> {
         .summary(format!(
             "The Chapter 6 controller in the fixed-rate loop against the nonlinear helicopter \
              simulated in the same process in wall-clock time (Q3 from rest). Longest horizon: \
-             l = m doubled from 10 (then bisected twice) while the p99.9 of the per-step \
-             compute time over {PROBE_S} s of Q3 simulated offline ({} steps) stays under the \
-             25 ms period, on each QP path of LinearMpc: condensed (the thesis's; pulses and \
-             the basis) and stagewise (pulses; Riccati interior point, nothing condensed). \
+             l = m from 10 up while the p99.9 of the per-step compute time over {PROBE_S} s \
+             of Q3 simulated offline ({} steps) stays under the loop's deadline (90% of the \
+             25 ms period: 22.5 ms), then bisected \
+             between the last pass and the first fail, on each QP path of LinearMpc: condensed \
+             (the thesis's; pulses and the basis; doubled, bisected {BISECT_CONDENSED} times) \
+             and stagewise (pulses; Riccati interior point, nothing condensed; its cost is \
+             linear in l, so each next probe is 0.9 of the horizon the last pass extrapolates \
+             to the deadline, 2 to 8 times the last; bisected {BISECT_STAGEWISE} times). \
              Each search has a time budget ({BUDGET_CONDENSED_S} s condensed, \
              {BUDGET_STAGEWISE_S} s stagewise): a probe whose predicted cost exceeds what is \
              left is skipped and the search reports its time cap. Each winner is then run \
              {RT_S} s in the real loop. Long-horizon runs use Q(psidot) = {BASIS_Q_PSIDOT} and \
              a soft roll limit of 35 deg; the basis is Legendre, 10 per input. Rates: l = m = \
              10 at 40, 200 and 1000 Hz (prediction 0.25, 0.05, 0.01 s), {RT_S} s each. With \
-             fewer than 1000 samples the p99.9 is the maximum (conservative).",
+             fewer than 1000 samples the p99.9 is the maximum (conservative). In the real \
+             loop a solve that ends after its deadline (90% of the period) is adopted late \
+             and its time is kept apart from the on-time compute times (late_solves, \
+             solve_p999_s over both); the cycles it overlaps start no solve (busy_misses).",
             (PROBE_S / PERIOD_40HZ).round() as usize + 1
         ))
         .value(
@@ -248,6 +299,10 @@ pub fn realtime() -> Result<Experiment> {
         .value(
             "longest_horizon_40hz_stagewise_capped",
             Value::from(stagewise.capped),
+        )
+        .value(
+            "longest_horizon_40hz_stagewise_p999_s",
+            num(stagewise.longest_p999),
         )
         .value(
             "search_seconds",
@@ -360,6 +415,7 @@ pub fn realtime() -> Result<Experiment> {
     );
     let e = e
         .value("period_40hz_s", num(PERIOD_40HZ))
+        .value("search_deadline_s", num(deadline_40hz()))
         .check(Check::at(
             "longest 40 Hz horizon, pulses (condensed)",
             "/longest_horizon_40hz_condensed",
