@@ -135,7 +135,7 @@ struct Search {
 /// kept between `2 l` and `8 l` (small probes' p99.9 is mostly the
 /// machine's scheduling noise, so one probe may not jump further).
 fn next_probe(path: QpPath, l: usize, p999: f64) -> usize {
-    if path == QpPath::Condensed || !(p999 > 0.0) {
+    if path == QpPath::Condensed || p999.is_nan() || p999 <= 0.0 {
         return 2 * l;
     }
     let predicted = 0.9 * l as f64 * deadline_40hz() / p999;
