@@ -135,7 +135,10 @@ fn soft_fallback_keeps_the_loop_running_from_outside_the_limits() {
     // 1e-9 ft is the QP's primal feasibility tolerance (the dense solver of
     // issue 14 ends this run at 6 + 1e-15 ft, main's before it below 6).
     let last = xs.last().unwrap();
-    assert!(last[0].abs() <= 6.0 + 1e-9 && last[2].abs() < 1e-2, "{last:?}");
+    assert!(
+        last[0].abs() <= 6.0 + 1e-9 && last[2].abs() < 1e-2,
+        "{last:?}"
+    );
 }
 
 fn recorded_sequence(l: usize, limit: f64, prestabilize: bool) -> (QpSequence, SimResult) {

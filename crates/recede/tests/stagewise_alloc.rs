@@ -121,3 +121,45 @@ fn linear_mpc_steps_on_the_stagewise_path_do_not_allocate() {
         assert_eq!(softened > 0, constrained, "x = [1.5, 0] violates |y1| <= 1");
     }
 }
+
+#[test]
+fn bound_schedules_on_the_stagewise_path_do_not_allocate() {
+    // LinearMpc::set_bounds with a full schedule (a declared per-step
+    // output channel without a static limit, the input limits changed per
+    // step), then `control`, and `clear_bounds`: counted together.
+    use recede::linear::{BoundSchedule, Constraints, LinearMpc, LinearMpcSettings};
+    use recede::linear::{PerStepChannels, QpPath};
+    use recede::{Controller, LinearModel};
+    let model = LinearModel::discrete(
+        dmatrix![1.1, 0.1; 0.0, 1.0],
+        dmatrix![0.005; 0.1],
+        DMatrix::identity(2, 2),
+        DMatrix::zeros(2, 1),
+        0.1,
+    )
+    .unwrap();
+    let mut s = LinearMpcSettings::new(20, Weights::diagonal(&[1.0, 0.1], &[0.1]));
+    s.qp_path = QpPath::Stagewise;
+    s.constraints = Some(Constraints {
+        u_min: vec![-3.0],
+        u_max: vec![3.0],
+        per_step: PerStepChannels::outputs(&[0]),
+        ..Default::default()
+    });
+    let mut mpc = LinearMpc::new(model, s).unwrap();
+    let mut b = BoundSchedule::unbounded(20, 20, 1, 2);
+    let r = [1.0, 0.0];
+    let before = counting_alloc::this_thread();
+    for step in 0..4 {
+        for k in 0..20 {
+            b.y_max[2 * k] = 0.5 + 0.05 * (step + k) as f64;
+        }
+        b.u_max.fill(2.0 + step as f64 * 0.1);
+        mpc.set_bounds(&b).unwrap();
+        let out = mpc.control(0.0, &[0.0, 0.0], &r, &[]).unwrap();
+        assert!(out.stats.status.is_solved(), "{:?}", out.stats);
+    }
+    mpc.clear_bounds();
+    let after = counting_alloc::this_thread();
+    assert_eq!(after - before, 0, "allocations with bound schedules");
+}

@@ -476,30 +476,101 @@ fn per_stage_bounds_on_the_stagewise_path() {
 }
 
 #[test]
-fn per_step_bound_schedules_stay_on_the_condensed_path() {
-    // The stagewise path does not take bound schedules yet: Auto keeps such a
-    // controller condensed even where it would choose stagewise (l >= 640),
-    // and forcing stagewise is a setting error that says why.
-    use recede::linear::PerStepChannels;
+fn per_step_bound_schedules_agree_on_both_paths() {
+    // A moving upper limit on the position (a channel declared in
+    // `per_step` without a static limit, so its rows are reserved) and a
+    // tighter input limit on the first free controls, changed every step as
+    // issue 19's obstacles do: both paths give the same first control to
+    // 1e-7 over the closed loop, the limits bind (the plan would exceed
+    // them otherwise), and `clear_bounds` returns to the static limits.
+    use recede::linear::{BoundSchedule, PerStepChannels};
+    let (l, m) = (30, 30);
     let cons = Constraints {
-        u_min: vec![-1.0],
-        u_max: vec![1.0],
-        per_step: PerStepChannels::outputs(&[0]),
+        u_min: vec![-3.0],
+        u_max: vec![3.0],
+        per_step: PerStepChannels {
+            u: vec![0],
+            du: vec![],
+            y: vec![0],
+        },
         ..Default::default()
     };
-    let mut s = LinearMpcSettings::new(640, Weights::diagonal(&[1.0, 0.0], &[0.1]));
-    s.control_horizon = 4;
+    let mut s = LinearMpcSettings::new(l, Weights::diagonal(&[1.0, 0.1], &[0.01]));
+    s.control_horizon = m;
     s.constraints = Some(cons);
-    assert_eq!(QpPath::Auto.resolve(&two_state(), &s), QpPath::Condensed);
-    s.qp_path = QpPath::Stagewise;
-    match LinearMpc::new(two_state(), s) {
-        Err(MpcError::Setting { name, reason }) => {
-            assert_eq!(name, "qp_path");
-            assert!(reason.contains("per-step"), "{reason}");
+    // At the default interior-point tolerance (1e-9 on the scaled
+    // residuals) one step of this loop, with the wall nearly degenerate
+    // against the input limit, differed by 1.2e-7; 1e-10 leaves the margin
+    // the other cases have.
+    s.stagewise.tol = 1e-10;
+    // Auto still picks by size and stability (the schedule no longer pins
+    // the condensed path).
+    let mut long = s.clone();
+    long.horizon = 640;
+    long.control_horizon = 4;
+    assert_eq!(QpPath::Auto.resolve(&two_state(), &long), QpPath::Stagewise);
+    let build = |path: QpPath| {
+        let mut c = s.clone();
+        c.qp_path = path;
+        LinearMpc::new(two_state(), c).unwrap()
+    };
+    let (mut dense, mut sw) = (build(QpPath::Condensed), build(QpPath::Stagewise));
+    let mut sched = BoundSchedule::unbounded(l, m, 1, 2);
+    // Track x = 1 from x = 0 with a wall below it that recedes step by step.
+    let r = [1.0, 0.0];
+    let mut x = DVector::from_column_slice(&[0.0, 0.0]);
+    let (mut worst, mut bound_active) = (0.0f64, false);
+    for step in 0..25 {
+        for k in 0..l {
+            let wall = 0.3 + 0.03 * (step + k) as f64;
+            sched.y_max[k * 2] = wall;
         }
-        other => panic!(
-            "expected a qp_path setting error, got {:?}",
-            other.map(|_| ())
-        ),
+        for i in 0..m {
+            sched.u_max[i] = if i < 3 { 1.0 } else { 3.0 };
+            sched.u_min[i] = -3.0;
+        }
+        dense.set_bounds(&sched).unwrap();
+        sw.set_bounds(&sched).unwrap();
+        let od = dense.control(0.0, x.as_slice(), &r, &[]).unwrap();
+        let (ud, plan_d, sd) = (od.u[0], od.predicted.to_vec(), od.stats);
+        let os = sw.control(0.0, x.as_slice(), &r, &[]).unwrap();
+        assert!(
+            sd.status.is_solved() && os.stats.status.is_solved(),
+            "step {step}"
+        );
+        let d = (ud - os.u[0]).abs() / (1.0 + ud.abs());
+        worst = worst.max(d);
+        assert!(
+            d < 1e-7,
+            "step {step}: condensed {ud}, stagewise {}",
+            os.u[0]
+        );
+        // The predicted positions obey the wall (to the solvers' tolerance).
+        for k in 0..l {
+            let wall = 0.3 + 0.03 * (step + k) as f64;
+            assert!(plan_d[k * 2] <= wall + 1e-8, "step {step} k {k}");
+            bound_active |= (plan_d[k * 2] - wall).abs() < 1e-6;
+        }
+        let u = DVector::from_column_slice(&[ud]);
+        x = &two_state().a * &x + &two_state().b * u;
     }
+    assert!(
+        bound_active,
+        "the wall never bound: the test checks nothing"
+    );
+    println!("bound schedules: worst relative difference {worst:e}");
+    // Back to the static limits: the same control as a fresh controller.
+    sw.clear_bounds();
+    dense.clear_bounds();
+    let a = sw.control(0.0, x.as_slice(), &r, &[]).unwrap().u[0];
+    let b = dense.control(0.0, x.as_slice(), &r, &[]).unwrap().u[0];
+    assert!((a - b).abs() / (1.0 + b.abs()) < 1e-7, "{a} {b}");
+    // A finite limit on a channel without rows is a typed error on both.
+    let mut bad = BoundSchedule::unbounded(l, m, 1, 2);
+    bad.y_max[1] = 1.0; // output 1 is neither limited nor declared
+    assert!(matches!(sw.set_bounds(&bad), Err(MpcError::Setting { .. })));
+    assert!(matches!(
+        dense.set_bounds(&bad),
+        Err(MpcError::Setting { .. })
+    ));
 }

@@ -482,12 +482,12 @@ impl LinearMpc {
     /// [`MpcError::NonFinite`] for NaN; [`MpcError::Bounds`] for a lower limit
     /// above its upper. On error the previous limits stay.
     pub fn set_bounds(&mut self, schedule: &BoundSchedule) -> Result<()> {
-        if matches!(self.path, Path::Stagewise { .. }) {
-            return Err(MpcError::setting(
-                "qp_path",
-                "bound schedules are honoured on the condensed path only so far: \
-                 build the controller with qp_path = Condensed",
-            ));
+        if let Path::Stagewise { stage, .. } = &mut self.path {
+            return if self.settings.constraints.is_some() {
+                stage.set_schedule(schedule)
+            } else {
+                Err(unconstrained_schedule())
+            };
         }
         match &mut self.qp {
             Some(q) => q.set_bounds(schedule),
@@ -497,6 +497,11 @@ impl LinearMpc {
 
     /// Returns to the static limits of [`LinearMpcSettings::constraints`].
     pub fn clear_bounds(&mut self) {
+        if let Path::Stagewise { stage, .. } = &mut self.path {
+            if self.settings.constraints.is_some() {
+                stage.clear_schedule();
+            }
+        }
         if let Some(q) = &mut self.qp {
             q.clear_bounds();
         }

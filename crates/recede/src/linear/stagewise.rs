@@ -8,6 +8,7 @@
 //! limits, soft penalty, move blocking and disturbance preview as the
 //! condensed controller) is private to the controller.
 
+use super::constraints::BoundSchedule;
 use super::controller::LinearMpcSettings;
 use super::cost::Weights;
 use crate::error::{MpcError, Result};
@@ -125,14 +126,6 @@ fn unsupported(model: &LinearModel, settings: &LinearMpcSettings) -> Option<&'st
              use qp_path = condensed)",
         );
     }
-    if settings.constraints.as_ref().is_some_and(|c| {
-        !(c.per_step.u.is_empty() && c.per_step.du.is_empty() && c.per_step.y.is_empty())
-    }) {
-        return Some(
-            "per-step bound schedules (Constraints::per_step) are honoured on the condensed path \
-             only so far (use qp_path = condensed)",
-        );
-    }
     if model.dt.is_none() {
         return Some("the stagewise path needs a discrete model: discretise it first");
     }
@@ -169,6 +162,8 @@ pub(crate) struct StagewiseStage {
     ny: usize,
     nv: usize,
     l: usize,
+    /// Control horizon (free controls).
+    m: usize,
     applied: usize,
     model: LinearModel,
     /// `Bd v_k`, `k < l-1` (stage-major).
@@ -183,6 +178,39 @@ pub(crate) struct StagewiseStage {
     /// Simulation workspace of the fallback plan.
     xs: Vec<f64>,
     xn: Vec<f64>,
+    /// The settings' limits (what [`LinearMpc::clear_bounds`](super::LinearMpc::clear_bounds)
+    /// returns to) and the buffer a [`BoundSchedule`] is expanded into.
+    static_bounds: StageBounds,
+    scheduled: StageBounds,
+}
+
+/// `v` (empty: no limit, else `n` entries) with a finite placeholder on the
+/// channels of `reserve` that `v` leaves unlimited, so that the solver
+/// builds rows for them (`lower`: a lower limit). The placeholder is
+/// replaced by the true (infinite) limit before any solve.
+fn reserved(v: &[f64], n: usize, reserve: &[usize], lower: bool) -> Vec<f64> {
+    let unlimited = if lower {
+        f64::NEG_INFINITY
+    } else {
+        f64::INFINITY
+    };
+    let mut out = if v.is_empty() {
+        vec![unlimited; n]
+    } else {
+        v.to_vec()
+    };
+    let mut any = !v.is_empty();
+    for &j in reserve {
+        if j < n && !out[j].is_finite() {
+            out[j] = if lower { -1e30 } else { 1e30 };
+            any = true;
+        }
+    }
+    if any {
+        out
+    } else {
+        Vec::new()
+    }
 }
 
 impl StagewiseStage {
@@ -212,9 +240,10 @@ impl StagewiseStage {
             weights,
         );
         p.control_horizon = m;
+        let mut static_bounds = StageBounds::default();
         if let Some(c) = &settings.constraints {
             c.validate(nu, ny)?;
-            p.bounds = StageBounds {
+            static_bounds = StageBounds {
                 u_min: c.u_min.clone(),
                 u_max: c.u_max.clone(),
                 du_min: c.du_min.clone(),
@@ -222,15 +251,43 @@ impl StagewiseStage {
                 y_min: c.y_min.clone(),
                 y_max: c.y_max.clone(),
             };
+            // The channels a schedule may bound get rows now (the solver
+            // has rows only for limits given at construction), inactive
+            // until a schedule gives them a finite limit.
+            let ps = &c.per_step;
+            p.bounds = StageBounds {
+                u_min: reserved(&c.u_min, nu, &ps.u, true),
+                u_max: reserved(&c.u_max, nu, &ps.u, false),
+                du_min: reserved(&c.du_min, nu, &ps.du, true),
+                du_max: reserved(&c.du_max, nu, &ps.du, false),
+                y_min: reserved(&c.y_min, ny, &ps.y, true),
+                y_max: reserved(&c.y_max, ny, &ps.y, false),
+            };
             p.soft_outputs = c.soft_outputs;
         }
+        let mut solver = StagewiseSolver::new(&p, settings.stagewise)?;
+        if settings.constraints.is_some() {
+            solver.set_bounds(&static_bounds)?;
+        }
+        let cap = |n: usize| Vec::with_capacity(n);
+        let scheduled = StageBounds {
+            u_min: cap(m * nu),
+            u_max: cap(m * nu),
+            du_min: cap(m * nu),
+            du_max: cap(m * nu),
+            y_min: cap(l * ny),
+            y_max: cap(l * ny),
+        };
         Ok(StagewiseStage {
-            solver: StagewiseSolver::new(&p, settings.stagewise)?,
+            solver,
+            static_bounds,
+            scheduled,
             nx,
             nu,
             ny,
             nv,
             l,
+            m,
             applied: settings.applied,
             model: model.clone(),
             affine: vec![0.0; l.saturating_sub(1) * nx],
@@ -248,6 +305,47 @@ impl StagewiseStage {
     /// Those of [`StagewiseSolver::set_bounds`].
     pub(crate) fn set_bounds(&mut self, b: &StageBounds) -> Result<()> {
         self.solver.set_bounds(b)
+    }
+
+    /// The limits of a [`BoundSchedule`] for the following steps: an empty
+    /// field keeps the settings' limit of that field, a full one (`m·nu`
+    /// inputs, `l·ny` outputs, time-major as the stages) replaces it. Does
+    /// not allocate (the buffer has the full capacity).
+    ///
+    /// # Errors
+    /// [`MpcError::Dimension`] for a field of another length; those of
+    /// [`StagewiseSolver::set_bounds`] (a finite limit on a channel without
+    /// rows is a `Setting` error naming `bounds`). On error the previous
+    /// limits stay.
+    pub(crate) fn set_schedule(&mut self, s: &BoundSchedule) -> Result<()> {
+        let (l, m, nu, ny) = (self.l, self.m, self.nu, self.ny);
+        let st = &self.static_bounds;
+        let b = &mut self.scheduled;
+        for (what, dst, given, fixed, n) in [
+            ("u_min", &mut b.u_min, &s.u_min, &st.u_min, m * nu),
+            ("u_max", &mut b.u_max, &s.u_max, &st.u_max, m * nu),
+            ("du_min", &mut b.du_min, &s.du_min, &st.du_min, m * nu),
+            ("du_max", &mut b.du_max, &s.du_max, &st.du_max, m * nu),
+            ("y_min", &mut b.y_min, &s.y_min, &st.y_min, l * ny),
+            ("y_max", &mut b.y_max, &s.y_max, &st.y_max, l * ny),
+        ] {
+            if !given.is_empty() && given.len() != n {
+                return Err(MpcError::dim(
+                    format!("bound schedule {what}"),
+                    format!("0 or {n}"),
+                    given.len(),
+                ));
+            }
+            dst.clear();
+            dst.extend_from_slice(if given.is_empty() { fixed } else { given });
+        }
+        self.solver.set_bounds(&self.scheduled)
+    }
+
+    /// Back to the settings' limits.
+    pub(crate) fn clear_schedule(&mut self) {
+        // The static limits were accepted at construction.
+        let _ = self.solver.set_bounds(&self.static_bounds);
     }
 
     /// One control step: state `x`, previous control `u_prev`, the

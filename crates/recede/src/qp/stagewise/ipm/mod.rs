@@ -293,6 +293,17 @@ impl RiccatiIpm {
         })
     }
 
+    /// Re-reads the shape of stage `k`'s rows from `ocp.stages[k].gt` (the
+    /// single-nonzero shortcut and the row maxima of the dual scaling are
+    /// cached at construction): call after changing a stage's rows.
+    pub fn refresh_rows(&mut self, k: usize) {
+        let st = &self.ocp.stages[k];
+        let nw = st.nw();
+        for (i, g) in self.work[k].grow.iter_mut().enumerate() {
+            *g = GRow::of(&st.gt[i * nw..(i + 1) * nw]);
+        }
+    }
+
     /// The primal of stage `k` (`[u_k; x_k]`).
     pub fn w(&self, k: usize) -> &[f64] {
         &self.work[k].w

@@ -123,6 +123,8 @@ impl StagewiseSolver {
                 st.gt[r * nwk + col] = yw[col * ny + j];
             }
         }
+        // The rows' cached shapes (single nonzero, maxima) follow them.
+        self.ipm.refresh_rows(k);
         Ok(())
     }
 }
