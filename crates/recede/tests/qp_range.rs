@@ -144,3 +144,83 @@ fn ill_conditioned_h_sequence_keeps_kkt() {
         eprintln!("cond(H) {cond:e}: worst relative KKT residual {worst:e}");
     }
 }
+
+/// Rows of very different scale: `tests/data/qp-row-scaled-1e12.json` is a
+/// mutated copy of the shipped pendulum sequence that the fuzz probe wrote
+/// (`fuzz/probes/hostile.py --seed 13`, case 630: 8 of its QPs, `A[2, 16]`
+/// set from 0 to 1e12). The Gram matrix of the range-space form carries the
+/// squared ratio of the constraint norms (3e14 here), and before the scale
+/// check (`RANGE_SPACE_MAX_SCALE`) six of the eight QPs came back "solved"
+/// at points violating their limits by 1e-3 .. 19; the `J` form, used for
+/// such a problem now, gives feasible points. Checked as the probe does:
+/// every point called solved satisfies its bounds and rows, here to 1e-9
+/// relative to `1 + |x|` (and the row's size for rows).
+#[test]
+fn rows_of_very_different_scale_give_feasible_solutions() {
+    let text = include_str!("data/qp-row-scaled-1e12.json");
+    let v: serde_json::Value = serde_json::from_str(text).unwrap();
+    let num = |x: &serde_json::Value, inf: f64| x.as_f64().unwrap_or(inf);
+    let (n, m) = (
+        v["H"]["rows"].as_u64().unwrap() as usize,
+        v["A"]["rows"].as_u64().unwrap() as usize,
+    );
+    let row_major = |key: &str, r: usize| {
+        let d: Vec<f64> = v[key]["data"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| num(x, 0.0))
+            .collect();
+        DMatrix::from_row_slice(r, n, &d)
+    };
+    let (h, a) = (row_major("H", n), row_major("A", m));
+    let vec_of = |q: &serde_json::Value, key: &str, inf: f64| -> Vec<f64> {
+        q[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| num(x, inf))
+            .collect()
+    };
+    let qps = v["qps"].as_array().unwrap();
+    let mut p = QpProblem::unconstrained(h, DVector::zeros(n));
+    p.a = a;
+    p.lb = DVector::from_vec(vec_of(&qps[0], "lb", f64::NEG_INFINITY));
+    p.ub = DVector::from_vec(vec_of(&qps[0], "ub", f64::INFINITY));
+    p.bl = DVector::from_vec(vec_of(&qps[0], "A_lower", f64::NEG_INFINITY));
+    p.bu = DVector::from_vec(vec_of(&qps[0], "A_upper", f64::INFINITY));
+    let mut s = DenseSolver::new(&p, DenseSettings::default()).unwrap();
+    let (mut worst, mut solved) = (0.0f64, 0);
+    for q in qps {
+        let (lb, ub) = (
+            vec_of(q, "lb", f64::NEG_INFINITY),
+            vec_of(q, "ub", f64::INFINITY),
+        );
+        let (bl, bu) = (
+            vec_of(q, "A_lower", f64::NEG_INFINITY),
+            vec_of(q, "A_upper", f64::INFINITY),
+        );
+        s.update_linear(&vec_of(q, "f", 0.0)).unwrap();
+        s.update_bounds(&lb, &ub, &bl, &bu).unwrap();
+        if !s.solve().status.is_solved() {
+            continue;
+        }
+        solved += 1;
+        let x = DVector::from_column_slice(s.solution());
+        let scale = 1.0 + x.amax();
+        let ax = &p.a * &x;
+        for i in 0..m {
+            let size = 1.0 + p.a.row(i).iter().map(|v| v.abs()).sum::<f64>();
+            worst = worst.max((ax[i] - bu[i]).max(bl[i] - ax[i]).max(0.0) / (size * scale));
+        }
+        for j in 0..n {
+            worst = worst.max((x[j] - ub[j]).max(lb[j] - x[j]).max(0.0) / scale);
+        }
+    }
+    println!("{solved} solved, worst relative violation {worst:e}");
+    assert!(solved >= 6, "only {solved} of 8 solved");
+    assert!(
+        worst < 1e-9,
+        "a solved point violates its limits by {worst:e}"
+    );
+}

@@ -98,6 +98,15 @@ const SHIFTS: [f64; 6] = [1e-13, 1e-12, 1e-11, 1e-10, 1e-9, 1e-8];
 /// accuracy goes with cond(`L^{-1} N_W`) itself, is used.
 pub(super) const RANGE_SPACE_MAX_COND: f64 = 1e5;
 
+/// Largest ratio of the norms `|m_k| = |L^{-1} n_k|` over the constraints
+/// (bounds and rows, zero rows left out) for which the range-space form is
+/// kept: the Gram matrix `K` carries the squares of these norms, so rows of
+/// very different scale cost digits in its Cholesky factor `R` that the
+/// `J` form does not lose. The recorded l = 40 pendulum has 317; a mutated
+/// sequence with one row scaled by 1e12 (3e14) gave "solved" points that
+/// violated their limits by up to 19 before this check (fuzz probe, seed 13).
+pub(super) const RANGE_SPACE_MAX_SCALE: f64 = 1e4;
+
 /// `a . b` (the baseline kernel; the solver's hot loops use [`kernel::dot`]).
 #[inline]
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -189,14 +198,7 @@ impl Factor {
     #[cfg(test)]
     pub(super) fn force_j_form(&mut self) {
         assert!(self.range);
-        let n = self.n;
-        for c in 0..n {
-            for i in 0..c {
-                self.linv.swap(c * n + i, i * n + c);
-            }
-        }
-        self.range = false;
-        self.forget_rows();
+        self.to_j_form();
     }
 
     /// Forgets the cached columns of `K` (the `J` form does not use them).
@@ -324,6 +326,31 @@ impl Factor {
             );
         }
         self.kvalid.iter_mut().for_each(|v| *v = false);
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for k in 0..self.nc {
+            let mk = &self.mvec[k * n..(k + 1) * n];
+            let norm = dot(mk, mk).sqrt();
+            if norm > 0.0 {
+                lo = lo.min(norm);
+                hi = hi.max(norm);
+            }
+        }
+        if hi > RANGE_SPACE_MAX_SCALE * lo {
+            self.to_j_form();
+        }
+    }
+
+    /// Switches a range-space factorisation to the `J` form: `L^{-1}` back
+    /// to `L^{-T}` in the buffer, the rows forgotten.
+    fn to_j_form(&mut self) {
+        let n = self.n;
+        for c in 0..n {
+            for i in 0..c {
+                self.linv.swap(c * n + i, i * n + c);
+            }
+        }
+        self.range = false;
+        self.forget_rows();
     }
 
     /// Empties the working set.

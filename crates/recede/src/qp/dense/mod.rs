@@ -350,8 +350,10 @@ impl DenseSolver {
             self.inv_norm[i] = if norm > 0.0 { 1.0 / norm } else { 1.0 };
         }
         if self.fac.range_space() {
+            // May switch to the J form (rows of very different scale).
             self.fac.set_rows(&self.at);
-        } else {
+        }
+        if !self.fac.range_space() {
             self.fac.forget_rows();
             self.jfac.set_from_upper(self.fac.linv_t());
         }
