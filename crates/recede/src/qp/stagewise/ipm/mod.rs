@@ -196,6 +196,7 @@ struct Work {
     rdyn: Vec<f64>,
     tmp: Vec<f64>,
     dw0: Vec<f64>,
+    w_start: Vec<f64>,
     pin0: Vec<f64>,
     rdyn0: Vec<f64>,
     ell0: Vec<f64>,
@@ -223,6 +224,7 @@ impl Work {
             rdyn: v(nx1),
             tmp: v(nx1.max(nw)),
             dw0: v(nw),
+            w_start: v(nw),
             pin0: v(nx1),
             rdyn0: v(nx1),
             ell0: v(nw),
@@ -336,6 +338,20 @@ impl RiccatiIpm {
     pub fn w_pair(&mut self, k: usize, j: usize) -> (&mut [f64], &[f64]) {
         let (a, b) = self.work.split_at_mut(j);
         (&mut a[k].w, &b[0].w)
+    }
+
+    /// Remembers the current primal as the start of a later solve.
+    pub fn save_start(&mut self) {
+        for wk in self.work.iter_mut() {
+            wk.w_start.copy_from_slice(&wk.w);
+        }
+    }
+
+    /// Restores the primal saved by [`RiccatiIpm::save_start`].
+    pub fn restore_start(&mut self) {
+        for wk in self.work.iter_mut() {
+            wk.w.copy_from_slice(&wk.w_start);
+        }
     }
 
     /// Makes the states consistent with the inputs of the current primal:

@@ -2,19 +2,6 @@
 
 use super::*;
 
-/// How far from its bounds a soft row's slacks start (and its slack
-/// variable `s`, above the violation): `init / (rho + q init)`, so their
-/// multipliers start near `rho`, where they end on an active soft row. At
-/// the hard rows' distance `init` the multipliers started near 1 against a
-/// penalty gradient `rho` (1e5 by default): the slack's stationarity
-/// residual was that large, the first soft iterations took steps of ~1e-3,
-/// and the soft solve needed 27-29 iterations on the realtime helicopter
-/// (issue 15); 12-16 with this floor and the soft solve started from the
-/// hard attempt's last iterate.
-fn soft_floor(st: &OcpStage, i: usize, t0: f64) -> f64 {
-    t0 / (st.rho[i] + st.wq[i] * t0).max(1.0)
-}
-
 impl RiccatiIpm {
     pub(super) fn is_soft(&self, k: usize, i: usize) -> bool {
         self.soft_on && self.ocp.stages[k].soft[i]
@@ -45,15 +32,14 @@ impl RiccatiIpm {
                         viol = viol.max(g - st.ug[i]);
                     }
                     ncomp += 1;
-                    viol + soft_floor(st, i, t0)
+                    viol + t0
                 } else {
                     0.0
                 };
                 wk.rows[i].s = s;
                 wk.rows[i].ls = if soft { t0 / s } else { 0.0 };
-                let tmin = if soft { soft_floor(st, i, t0) } else { t0 };
                 if has(st.lg[i]) {
-                    wk.rows[i].tl = (g - st.lg[i] + s).max(tmin);
+                    wk.rows[i].tl = (g - st.lg[i] + s).max(t0);
                     wk.rows[i].ll = t0 / wk.rows[i].tl;
                     ncomp += 1;
                 } else {
@@ -61,12 +47,23 @@ impl RiccatiIpm {
                     wk.rows[i].ll = 0.0;
                 }
                 if has(st.ug[i]) {
-                    wk.rows[i].tu = (st.ug[i] - g + s).max(tmin);
+                    wk.rows[i].tu = (st.ug[i] - g + s).max(t0);
                     wk.rows[i].lu = t0 / wk.rows[i].tu;
                     ncomp += 1;
                 } else {
                     wk.rows[i].tu = 1.0;
                     wk.rows[i].lu = 0.0;
+                }
+                if soft {
+                    // The slack's multiplier starts where its stationarity
+                    // `rho + q s - ll - lu - ls = 0` holds: at `init / s`
+                    // the residual was the penalty itself (rho = 1e5 by
+                    // default) and the first soft iterations took steps of
+                    // ~1e-3 (issue 15: 27-29 soft iterations on the realtime
+                    // helicopter, 17-21 with this start; 21-27 against 14-20
+                    // in tests/stagewise_soft.rs).
+                    let row = &mut wk.rows[i];
+                    row.ls = row.ls.max(st.rho[i] + st.wq[i] * s - row.ll - row.lu);
                 }
             }
         }

@@ -80,6 +80,7 @@ impl StagewiseSolver {
             }
             self.explicit_warm = false;
         }
+        self.ipm.save_start();
     }
 
     /// Solves the problem with the current step data: the hard problem, and
@@ -99,9 +100,7 @@ impl StagewiseSolver {
             softened: false,
         };
         if hard.status == QpStatus::Infeasible && self.soft.is_some() {
-            // The soft solve starts from the hard attempt's last primal (not
-            // the warm start): on the realtime helicopter 12-16 soft
-            // iterations against 16-21 from the warm start (issue 15).
+            self.ipm.restore_start();
             self.ipm.soft_on = true;
             let soft: RiccatiInfo = self.ipm.solve();
             info.status = soft.status;
