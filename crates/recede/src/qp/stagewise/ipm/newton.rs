@@ -54,6 +54,17 @@ impl RiccatiIpm {
                     wk.rows[i].tu = 1.0;
                     wk.rows[i].lu = 0.0;
                 }
+                if soft {
+                    // The slack's multiplier starts where its stationarity
+                    // `rho + q s - ll - lu - ls = 0` holds: at `init / s`
+                    // the residual was the penalty itself (rho = 1e5 by
+                    // default) and the first soft iterations took steps of
+                    // ~1e-3 (issue 15: 27-29 soft iterations on the realtime
+                    // helicopter, 17-21 with this start; 21-27 against 14-20
+                    // in tests/stagewise_soft.rs).
+                    let row = &mut wk.rows[i];
+                    row.ls = row.ls.max(st.rho[i] + st.wq[i] * s - row.ll - row.lu);
+                }
             }
         }
         self.ncomp = ncomp;
