@@ -198,7 +198,7 @@ impl Factor {
     #[cfg(test)]
     pub(super) fn force_j_form(&mut self) {
         assert!(self.range);
-        self.to_j_form();
+        self.switch_to_j_form();
     }
 
     /// Forgets the cached columns of `K` (the `J` form does not use them).
@@ -336,13 +336,13 @@ impl Factor {
             }
         }
         if hi > RANGE_SPACE_MAX_SCALE * lo {
-            self.to_j_form();
+            self.switch_to_j_form();
         }
     }
 
     /// Switches a range-space factorisation to the `J` form: `L^{-1}` back
     /// to `L^{-T}` in the buffer, the rows forgotten.
-    fn to_j_form(&mut self) {
+    fn switch_to_j_form(&mut self) {
         let n = self.n;
         for c in 0..n {
             for i in 0..c {
