@@ -255,9 +255,17 @@ impl StagewiseStage {
             // has rows only for limits given at construction), inactive
             // until a schedule gives them a finite limit.
             let ps = &c.per_step;
+            // As on the condensed path (where input limits are simple
+            // bounds), a controller meant for schedules may schedule every
+            // input, listed in `per_step.u` or not.
+            let all_inputs: Vec<usize> = if ps.u.is_empty() && ps.du.is_empty() && ps.y.is_empty() {
+                Vec::new()
+            } else {
+                (0..nu).collect()
+            };
             p.bounds = StageBounds {
-                u_min: reserved(&c.u_min, nu, &ps.u, true),
-                u_max: reserved(&c.u_max, nu, &ps.u, false),
+                u_min: reserved(&c.u_min, nu, &all_inputs, true),
+                u_max: reserved(&c.u_max, nu, &all_inputs, false),
                 du_min: reserved(&c.du_min, nu, &ps.du, true),
                 du_max: reserved(&c.du_max, nu, &ps.du, false),
                 y_min: reserved(&c.y_min, ny, &ps.y, true),
