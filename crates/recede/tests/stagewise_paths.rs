@@ -573,4 +573,17 @@ fn per_step_bound_schedules_agree_on_both_paths() {
         dense.set_bounds(&bad),
         Err(MpcError::Setting { .. })
     ));
+    // A rejected schedule leaves the limits in force: crossing limits
+    // (lower above upper at one step) are a Bounds error, and the next step
+    // gives the same control as before the attempt.
+    let before = sw.control(0.0, x.as_slice(), &r, &[]).unwrap().u[0];
+    let mut crossing = BoundSchedule::unbounded(l, m, 1, 2);
+    crossing.u_min[5] = 2.0;
+    crossing.u_max[5] = 1.0;
+    assert!(matches!(
+        sw.set_bounds(&crossing),
+        Err(MpcError::Bounds { .. })
+    ));
+    let after = sw.control(0.0, x.as_slice(), &r, &[]).unwrap().u[0];
+    assert!((after - before).abs() < 1e-9, "{before} {after}");
 }

@@ -182,6 +182,10 @@ pub(crate) struct StagewiseStage {
     /// returns to) and the buffer a [`BoundSchedule`] is expanded into.
     static_bounds: StageBounds,
     scheduled: StageBounds,
+    /// The schedule being checked (becomes `scheduled` when accepted).
+    candidate: StageBounds,
+    /// Whether `scheduled` (else `static_bounds`) is in force.
+    schedule_active: bool,
 }
 
 /// `v` (empty: no limit, else `n` entries) with a finite placeholder on the
@@ -278,7 +282,8 @@ impl StagewiseStage {
             solver.set_bounds(&static_bounds)?;
         }
         let cap = |n: usize| Vec::with_capacity(n);
-        let scheduled = StageBounds {
+        // (a clone would not keep the capacity)
+        let buffer = || StageBounds {
             u_min: cap(m * nu),
             u_max: cap(m * nu),
             du_min: cap(m * nu),
@@ -289,7 +294,9 @@ impl StagewiseStage {
         Ok(StagewiseStage {
             solver,
             static_bounds,
-            scheduled,
+            candidate: buffer(),
+            scheduled: buffer(),
+            schedule_active: false,
             nx,
             nu,
             ny,
@@ -328,7 +335,7 @@ impl StagewiseStage {
     pub(crate) fn set_schedule(&mut self, s: &BoundSchedule) -> Result<()> {
         let (l, m, nu, ny) = (self.l, self.m, self.nu, self.ny);
         let st = &self.static_bounds;
-        let b = &mut self.scheduled;
+        let b = &mut self.candidate;
         for (what, dst, given, fixed, n) in [
             ("u_min", &mut b.u_min, &s.u_min, &st.u_min, m * nu),
             ("u_max", &mut b.u_max, &s.u_max, &st.u_max, m * nu),
@@ -347,13 +354,31 @@ impl StagewiseStage {
             dst.clear();
             dst.extend_from_slice(if given.is_empty() { fixed } else { given });
         }
-        self.solver.set_bounds(&self.scheduled)
+        match self.solver.set_bounds(&self.candidate) {
+            Ok(()) => {
+                std::mem::swap(&mut self.candidate, &mut self.scheduled);
+                self.schedule_active = true;
+                Ok(())
+            }
+            Err(e) => {
+                // The solver may hold part of the rejected limits: put back
+                // the ones in force (accepted before, so this succeeds).
+                let keep = if self.schedule_active {
+                    &self.scheduled
+                } else {
+                    &self.static_bounds
+                };
+                let _ = self.solver.set_bounds(keep);
+                Err(e)
+            }
+        }
     }
 
     /// Back to the settings' limits.
     pub(crate) fn clear_schedule(&mut self) {
         // The static limits were accepted at construction.
         let _ = self.solver.set_bounds(&self.static_bounds);
+        self.schedule_active = false;
     }
 
     /// One control step: state `x`, previous control `u_prev`, the

@@ -124,6 +124,10 @@ pub(crate) struct StagewiseLin<S> {
     /// buffer for schedules.
     static_bounds: StageBounds,
     scheduled: StageBounds,
+    /// The schedule being checked (becomes `scheduled` when accepted), and
+    /// whether `scheduled` (else `static_bounds`) is in force.
+    candidate: StageBounds,
+    schedule_active: bool,
     empty: DMatrix<f64>,
 }
 
@@ -241,6 +245,8 @@ impl<S> StagewiseLin<S> {
             ew: vec![0.0; l * ny],
             static_bounds,
             scheduled: cap(l * ny),
+            candidate: cap(l * ny),
+            schedule_active: false,
             empty: DMatrix::zeros(0, 0),
         })
     }
@@ -516,7 +522,7 @@ impl<S> StagewiseLin<S> {
     /// Those of [`StagewiseSolver::set_bounds`].
     pub(crate) fn set_bounds(&mut self, s: &BoundSchedule) -> Result<()> {
         let st = &self.static_bounds;
-        let b = &mut self.scheduled;
+        let b = &mut self.candidate;
         for (dst, given, fixed) in [
             (&mut b.u_min, &s.u_min, &st.u_min),
             (&mut b.u_max, &s.u_max, &st.u_max),
@@ -528,12 +534,30 @@ impl<S> StagewiseLin<S> {
             dst.clear();
             dst.extend_from_slice(if given.is_empty() { fixed } else { given });
         }
-        self.solver.set_bounds(&self.scheduled)
+        match self.solver.set_bounds(&self.candidate) {
+            Ok(()) => {
+                std::mem::swap(&mut self.candidate, &mut self.scheduled);
+                self.schedule_active = true;
+                Ok(())
+            }
+            Err(e) => {
+                // The solver may hold part of the rejected limits: put back
+                // the ones in force (accepted before, so this succeeds).
+                let keep = if self.schedule_active {
+                    &self.scheduled
+                } else {
+                    &self.static_bounds
+                };
+                let _ = self.solver.set_bounds(keep);
+                Err(e)
+            }
+        }
     }
 
     /// Back to the settings' limits.
     pub(crate) fn clear_bounds(&mut self) {
         // The static limits were accepted at construction.
         let _ = self.solver.set_bounds(&self.static_bounds);
+        self.schedule_active = false;
     }
 }
