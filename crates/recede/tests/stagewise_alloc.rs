@@ -6,7 +6,9 @@
 
 use nalgebra::{dmatrix, DMatrix};
 use recede::linear::{SoftPenalty, Weights};
-use recede::qp::stagewise::{RiccatiSettings, StageBounds, StagewiseProblem, StagewiseSolver};
+use recede::qp::stagewise::{
+    RiccatiSettings, StageBounds, StagewiseProblem, StagewiseSolver, PROBE_FROM_HORIZON,
+};
 use recede::qp::QpStatus;
 
 #[path = "support/counting_alloc.rs"]
@@ -17,7 +19,14 @@ static GLOBAL: counting_alloc::Counting = counting_alloc::Counting;
 
 #[test]
 fn setters_and_solves_do_not_allocate() {
-    // one test in this binary, so no other thread allocates meanwhile
+    // the counter is per thread; l = 130 has the feasibility probe of a
+    // softened solve (PROBE_FROM_HORIZON = 128), l = 30 has none
+    for l in [30, 130] {
+        solves_do_not_allocate(l);
+    }
+}
+
+fn solves_do_not_allocate(l: usize) {
     let a = dmatrix![1.0, 0.1; 0.0, 1.0];
     let b = dmatrix![0.005; 0.1];
     let mut p = StagewiseProblem::lti(
@@ -25,7 +34,7 @@ fn setters_and_solves_do_not_allocate() {
         b.clone(),
         DMatrix::identity(2, 2),
         DMatrix::zeros(2, 1),
-        30,
+        l,
         Weights::diagonal(&[1.0, 0.1], &[0.1]).with_move_penalty(&[0.5]),
     );
     p.control_horizon = 10;
@@ -40,11 +49,11 @@ fn setters_and_solves_do_not_allocate() {
     p.bounds = bounds.clone();
     p.soft_outputs = Some(SoftPenalty::default());
     let mut s = StagewiseSolver::new(&p, RiccatiSettings::default()).unwrap();
-    let reference = vec![0.3; 60];
+    let reference = vec![0.3; 2 * l];
     let a2 = &a * 1.01;
     let before = counting_alloc::this_thread();
     let mut statuses = [QpStatus::NumericalError; 3];
-    let mut softened = false;
+    let (mut softened, mut probed) = (false, false);
     for (i, x0) in [[0.5, 0.0], [2.0, 0.0], [0.2, -0.3]].iter().enumerate() {
         s.set_initial(x0, &[0.1]).unwrap();
         s.set_reference(&reference).unwrap();
@@ -54,11 +63,13 @@ fn setters_and_solves_do_not_allocate() {
         let info = s.solve();
         statuses[i] = info.status;
         softened |= info.softened;
+        probed |= info.probe_infeasible;
     }
     let after = counting_alloc::this_thread();
     assert_eq!(after - before, 0, "allocations during set/solve");
     assert!(statuses.iter().all(|s| s.is_solved()), "{statuses:?}");
     assert!(softened, "x0 = [2, 0] needs the soft limits");
+    assert_eq!(probed, l >= PROBE_FROM_HORIZON, "l = {l}: the probe");
 }
 
 #[test]

@@ -107,3 +107,121 @@ fn helicopter_soft_roll_limit_from_a_roll_it_cannot_stop() {
         "a softened step took {max_soft_it} iterations"
     );
 }
+
+/// The helicopter of the realtime experiment on the stagewise solver itself
+/// at horizon `l` (soft roll limits, default penalty, |u| <= 1.25 N): roll
+/// within +-35 deg, or within `roll[k]` at stage `k` when given.
+fn heli_solver(l: usize, roll: &[(f64, f64)]) -> recede::qp::stagewise::StagewiseSolver {
+    use recede::qp::stagewise::{RiccatiSettings, StageBounds, StagewiseProblem, StagewiseSolver};
+    let mut p = StagewiseProblem::lti(
+        DMatrix::from_column_slice(6, 6, &HELI_A),
+        DMatrix::from_column_slice(6, 2, &HELI_B),
+        DMatrix::identity(6, 6),
+        DMatrix::zeros(6, 2),
+        l,
+        Weights::diagonal(&[100.0, 0.0, 50.0, 0.0, 0.1, 0.0], &[0.25, 0.25]),
+    );
+    let r = 35f64.to_radians();
+    let inf = f64::INFINITY;
+    let limits = |lo: f64, hi: f64| {
+        (
+            [-inf, -inf, -inf, -inf, lo, -inf],
+            [inf, inf, inf, inf, hi, inf],
+        )
+    };
+    let (mut y_min, mut y_max) = (Vec::new(), Vec::new());
+    if roll.is_empty() {
+        let (lo, hi) = limits(-r, r);
+        y_min.extend_from_slice(&lo);
+        y_max.extend_from_slice(&hi);
+    }
+    for &(a, b) in roll {
+        let (lo, hi) = limits(a, b);
+        y_min.extend_from_slice(&lo);
+        y_max.extend_from_slice(&hi);
+    }
+    p.bounds = StageBounds {
+        u_min: vec![-1.25, -1.25],
+        u_max: vec![1.25, 1.25],
+        y_min,
+        y_max,
+        ..Default::default()
+    };
+    p.soft_outputs = Some(SoftPenalty::default());
+    StagewiseSolver::new(&p, RiccatiSettings::default()).unwrap()
+}
+
+#[test]
+fn the_feasibility_probe_skips_the_hard_solve_and_changes_no_solution() {
+    use recede::qp::stagewise::{PROBE_FROM_HORIZON, PROBE_STAGES};
+    // l = 200 >= PROBE_FROM_HORIZON: the solver probes the first
+    // PROBE_STAGES stages before a hard solve. Three situations, each
+    // against the same solver with the probe off (set_probe_stages(0)),
+    // which is the hard-then-soft sequence of the dense path:
+    // (1) rolling at 4 rad/s from 23 deg: stage 1 cannot stay below 35 deg,
+    //     the probe proves it and the hard solve is skipped;
+    // (2) at rest, +-35 deg: feasible, the probe finds nothing;
+    // (3) roll within [34.9, 35] deg at stage 150 and within [-35, -34.9]
+    //     deg at stage 151 (a 70 deg roll in one sample): infeasible only
+    //     far beyond the probe, which finds nothing; the hard solve proves
+    //     it and the soft one follows, as without the probe.
+    let l = 200;
+    assert!(l >= PROBE_FROM_HORIZON && PROBE_STAGES < 150);
+    let d = |v: f64| v.to_radians();
+    let mut late = vec![(d(-35.0), d(35.0)); l];
+    late[150] = (d(34.9), d(35.0));
+    late[151] = (d(-35.0), d(-34.9));
+    let reference = vec![0.0; l * 6];
+    // (name, x0, roll limits per stage, probe proves infeasible, softened)
+    type Case<'a> = (&'a str, [f64; 6], &'a [(f64, f64)], bool, bool);
+    let cases: [Case; 3] = [
+        ("early", [0.0, 0.0, 0.0, 0.0, 0.4, 4.0], &[], true, true),
+        ("feasible", [0.0; 6], &[], false, false),
+        ("late", [0.0; 6], &late, false, true),
+    ];
+    for (name, x0, roll, probe_proves, softened) in cases {
+        let mut with = heli_solver(l, roll);
+        let mut without = heli_solver(l, roll);
+        without.set_probe_stages(0).unwrap();
+        for s in [&mut with, &mut without] {
+            s.set_initial(&x0, &[0.0, 0.0]).unwrap();
+            s.set_reference(&reference).unwrap();
+        }
+        let a = with.solve();
+        let b = without.solve();
+        println!(
+            "{name}: probe {} iterations (infeasible: {}), then {} iterations; without \
+             the probe {} iterations (softened: {})",
+            a.probe_iterations, a.probe_infeasible, a.iterations, b.iterations, b.softened
+        );
+        assert!(
+            a.status.is_solved() && b.status.is_solved(),
+            "{name}: {a:?} / {b:?}"
+        );
+        assert_eq!(a.probe_infeasible, probe_proves, "{name}: {a:?}");
+        assert!(a.probe_iterations > 0, "{name}: the probe did not run");
+        assert_eq!(b.probe_iterations, 0, "{name}: probe off");
+        assert_eq!((a.softened, b.softened), (softened, softened), "{name}");
+        assert_eq!(a.relaxed, b.relaxed, "{name}");
+        if probe_proves {
+            // One solve instead of two: the hard one that ends in the
+            // certificate is gone (it took 15-16 iterations here).
+            assert!(a.iterations < b.iterations, "{name}: {a:?} vs {b:?}");
+        } else {
+            // The probe only reads the problem: the same iterations and
+            // bit for bit the same plan.
+            assert_eq!(a.iterations, b.iterations, "{name}");
+            assert_eq!(with.inputs(), without.inputs(), "{name}");
+        }
+        // Both are the soft problem's solution (or the hard one's) to the
+        // interior point's tolerance: 1e-9 relative on the residuals, so
+        // 1e-6 on inputs of size 1 leaves room for the conditioning.
+        let worst = with
+            .inputs()
+            .iter()
+            .zip(without.inputs())
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0f64, f64::max);
+        assert!(worst < 1e-6, "{name}: plans differ by {worst:e}");
+    }
+}

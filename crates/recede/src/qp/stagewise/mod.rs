@@ -40,4 +40,7 @@ mod mpc;
 mod ocp;
 
 pub use ipm::{RiccatiInfo, RiccatiSettings};
-pub use mpc::{StageBounds, StagewiseInfo, StagewiseProblem, StagewiseSolver, MAX_HORIZON};
+pub use mpc::{
+    StageBounds, StagewiseInfo, StagewiseProblem, StagewiseSolver, MAX_HORIZON, PROBE_FROM_HORIZON,
+    PROBE_STAGES,
+};

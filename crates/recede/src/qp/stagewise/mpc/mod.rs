@@ -9,8 +9,10 @@ use crate::weights::{SoftPenalty, Weights};
 use nalgebra::DMatrix;
 
 mod nonlinear;
+mod probe;
 mod solve;
 mod update;
+pub use probe::{PROBE_FROM_HORIZON, PROBE_STAGES};
 #[allow(unused_imports)]
 pub use solve::*;
 #[allow(unused_imports)]
@@ -266,6 +268,12 @@ pub struct StagewiseInfo {
     pub max_relaxation: f64,
     /// Whether the soft problem was solved (the hard one was infeasible).
     pub softened: bool,
+    /// Interior-point iterations of the feasibility probe (0 without one;
+    /// not in `iterations`, which counts those on the whole problem).
+    pub probe_iterations: usize,
+    /// The probe proved the hard problem infeasible, so the hard solve was
+    /// skipped.
+    pub probe_infeasible: bool,
 }
 
 /// Where the rows of a stage are.
@@ -286,6 +294,11 @@ struct StageRows {
 #[derive(Debug, Clone)]
 pub struct StagewiseSolver {
     ipm: RiccatiIpm,
+    /// The short-horizon feasibility probe of a softened solve
+    /// ([`probe`](self::probe)); `None` without soft output limits or on
+    /// short horizons.
+    probe: Option<probe::Probe>,
+    settings: RiccatiSettings,
     l: usize,
     m: usize,
     nx: usize,
@@ -493,6 +506,8 @@ impl StagewiseSolver {
         let ipm = RiccatiIpm::new(Ocp { stages }, settings)?;
         let mut out = StagewiseSolver {
             ipm,
+            probe: None,
+            settings,
             l,
             m,
             nx,
@@ -534,7 +549,27 @@ impl StagewiseSolver {
             out.write_dynamics(k);
         }
         out.set_bounds(&problem.bounds)?;
+        if problem.soft_outputs.is_some() && l >= PROBE_FROM_HORIZON {
+            out.set_probe_stages(PROBE_STAGES)?;
+        }
         Ok(out)
+    }
+
+    /// Sets the stages of the feasibility probe of a softened solve (see
+    /// [`PROBE_STAGES`]; the default is that many from a horizon of
+    /// [`PROBE_FROM_HORIZON`] when output limits are soft, else none); 0
+    /// turns it off. The probe never changes a solution, only how quickly
+    /// an infeasible hard problem is recognised.
+    ///
+    /// # Errors
+    /// Those of the interior point's construction (none for valid sizes).
+    pub fn set_probe_stages(&mut self, stages: usize) -> Result<()> {
+        self.probe = if self.soft.is_some() {
+            probe::Probe::new(&self.ipm, stages, self.settings)?
+        } else {
+            None
+        };
+        Ok(())
     }
 
     /// `(l, m, nx, nu, ny)`.

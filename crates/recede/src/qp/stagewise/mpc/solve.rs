@@ -1,5 +1,6 @@
 //! Loading, solving and reading out the stagewise solver - inputs, states, outputs and multipliers.
 
+use super::probe::ProbeOutcome;
 use super::*;
 
 impl StagewiseSolver {
@@ -90,16 +91,32 @@ impl StagewiseSolver {
         self.load();
         self.start_from_warm();
         self.ipm.soft_on = false;
-        let hard = self.ipm.solve();
+        // With soft limits, the first stages alone first: when they are
+        // infeasible, so is the whole hard problem (see `probe`).
+        let probe = match &mut self.probe {
+            Some(p) => p.run(&self.ipm),
+            None => ProbeOutcome {
+                infeasible: false,
+                iterations: 0,
+            },
+        };
         let mut info = StagewiseInfo {
-            status: hard.status,
-            iterations: hard.iterations,
-            objective: hard.objective,
+            status: QpStatus::Infeasible,
+            iterations: 0,
+            objective: f64::INFINITY,
             relaxed: 0,
             max_relaxation: 0.0,
             softened: false,
+            probe_iterations: probe.iterations,
+            probe_infeasible: probe.infeasible,
         };
-        if hard.status == QpStatus::Infeasible && self.soft.is_some() {
+        if !probe.infeasible {
+            let hard = self.ipm.solve();
+            info.status = hard.status;
+            info.iterations = hard.iterations;
+            info.objective = hard.objective;
+        }
+        if info.status == QpStatus::Infeasible && self.soft.is_some() {
             self.ipm.restore_start();
             self.ipm.soft_on = true;
             let soft: RiccatiInfo = self.ipm.solve();
