@@ -67,9 +67,16 @@ fn long_settings(l: usize, dt: f64, basis: bool) -> Ch6Settings {
     }
 }
 
+/// The interior-point tolerance of the second stagewise search: HPIPM's
+/// "speed" mode (the acados figures issue 15 compares with) stops at
+/// stationarity residuals of 1e-6; the default, 1e-9, is what the tests of
+/// both paths' agreement use.
+const SPEED_TOL: f64 = 1e-6;
+
 /// `recede_sim::helicopter::ch6_mpc` on the QP path `path` (the same
-/// model, weights and limits).
-fn long_mpc(s: &Ch6Settings, path: QpPath) -> Result<LinearMpc> {
+/// model, weights and limits); `tol` the stagewise interior point's
+/// tolerance (`None`: the default).
+fn long_mpc(s: &Ch6Settings, path: QpPath, tol: Option<f64>) -> Result<LinearMpc> {
     let model = Helicopter::new(s.params)?.hover_model(s.dt)?;
     let mut c = Constraints::input_limits(&[CH6_U_MAX, CH6_U_MAX]);
     if let Some(deg) = s.roll_limit_deg {
@@ -79,18 +86,21 @@ fn long_mpc(s: &Ch6Settings, path: QpPath) -> Result<LinearMpc> {
         c.y_max = vec![inf, inf, inf, inf, r, inf];
         c.soft_outputs = Some(SoftPenalty::default());
     }
-    let settings = LinearMpcSettings {
+    let mut settings = LinearMpcSettings {
         constraints: Some(c),
         basis: s.basis.clone(),
         qp_path: path,
         ..LinearMpcSettings::new(s.horizon, Weights::diagonal(&s.q, &[CH6_R, CH6_R]))
     };
+    if let Some(t) = tol {
+        settings.stagewise.tol = t;
+    }
     Ok(LinearMpc::new(model, settings)?)
 }
 
 /// p99.9 of the per-step compute time of Q3 simulated offline for `PROBE_S`.
-fn offline_p999(s: &Ch6Settings, path: QpPath) -> Result<(Stats, f64)> {
-    let mut mpc = long_mpc(s, path)?;
+fn offline_p999(s: &Ch6Settings, path: QpPath, tol: Option<f64>) -> Result<(Stats, f64)> {
+    let mut mpc = long_mpc(s, path, tol)?;
     let mut plant = HelicopterPlant::at_rest();
     let reference = |t: f64, r: &mut [f64]| Run::Q3.reference(t, r);
     let res = simulate(&mut plant, &mut mpc, &reference, PROBE_S)?;
@@ -100,8 +110,8 @@ fn offline_p999(s: &Ch6Settings, path: QpPath) -> Result<(Stats, f64)> {
 }
 
 /// The real-time loop at `rate` Hz for `RT_S` seconds of Q3 with a local plant.
-fn rt_run(s: &Ch6Settings, path: QpPath) -> Result<RtReport> {
-    let mpc = long_mpc(s, path)?;
+fn rt_run(s: &Ch6Settings, path: QpPath, tol: Option<f64>) -> Result<RtReport> {
+    let mpc = long_mpc(s, path, tol)?;
     let mut plant = LocalPlant::new(HelicopterPlant::at_rest());
     let reference = |t: f64, r: &mut [f64]| Run::Q3.reference(t, r);
     let settings = RtSettings {
@@ -146,7 +156,7 @@ fn next_probe(path: QpPath, l: usize, p999: f64) -> usize {
 /// deadline ([`deadline_40hz`]), then bisection steps between the last pass and the first fail;
 /// every probe is skipped when its predicted cost exceeds the time left of
 /// `budget`.
-fn search(basis: bool, path: QpPath, budget: f64) -> Result<Search> {
+fn search(basis: bool, path: QpPath, budget: f64, tol: Option<f64>) -> Result<Search> {
     let start = std::time::Instant::now();
     let growth = if path == QpPath::Condensed { 3 } else { 1 };
     let mut tried = Vec::new();
@@ -159,7 +169,7 @@ fn search(basis: bool, path: QpPath, budget: f64) -> Result<Search> {
             return Ok(None);
         }
         let t0 = std::time::Instant::now();
-        let (st, roll) = offline_p999(&long_settings(l, PERIOD_40HZ, basis), path)?;
+        let (st, roll) = offline_p999(&long_settings(l, PERIOD_40HZ, basis), path, tol)?;
         last = Some((l, t0.elapsed().as_secs_f64()));
         tried.push((l, st, roll));
         Ok(Some(st.p999 < deadline_40hz()))
@@ -240,20 +250,34 @@ fn rt_values(r: &RtReport) -> Value {
 /// # Errors
 /// Controller construction or simulation errors.
 pub fn realtime() -> Result<Experiment> {
-    let plain = search(false, QpPath::Condensed, BUDGET_CONDENSED_S)?;
-    let stagewise = search(false, QpPath::Stagewise, BUDGET_STAGEWISE_S)?;
-    let basis = search(true, QpPath::Condensed, BUDGET_CONDENSED_S)?;
+    let plain = search(false, QpPath::Condensed, BUDGET_CONDENSED_S, None)?;
+    let stagewise = search(false, QpPath::Stagewise, BUDGET_STAGEWISE_S, None)?;
+    let speed = search(
+        false,
+        QpPath::Stagewise,
+        BUDGET_STAGEWISE_S,
+        Some(SPEED_TOL),
+    )?;
+    let basis = search(true, QpPath::Condensed, BUDGET_CONDENSED_S, None)?;
     let rt_plain = rt_run(
         &long_settings(plain.longest.max(10), PERIOD_40HZ, false),
         QpPath::Condensed,
+        None,
     )?;
     let rt_stagewise = rt_run(
         &long_settings(stagewise.longest.max(10), PERIOD_40HZ, false),
         QpPath::Stagewise,
+        None,
+    )?;
+    let rt_speed = rt_run(
+        &long_settings(speed.longest.max(10), PERIOD_40HZ, false),
+        QpPath::Stagewise,
+        Some(SPEED_TOL),
     )?;
     let rt_basis = rt_run(
         &long_settings(basis.longest.max(10), PERIOD_40HZ, true),
         QpPath::Condensed,
+        None,
     )?;
     let mut rates = Vec::new();
     for hz in [40.0, 200.0, 1000.0] {
@@ -261,7 +285,7 @@ pub fn realtime() -> Result<Experiment> {
             dt: 1.0 / hz,
             ..Default::default()
         };
-        rates.push((hz, rt_run(&s, QpPath::Condensed)?));
+        rates.push((hz, rt_run(&s, QpPath::Condensed, None)?));
     }
     let mut e = Experiment::new("realtime", "Real-time loop: long horizons and higher rates")
         .summary(format!(
@@ -274,7 +298,10 @@ pub fn realtime() -> Result<Experiment> {
              (the thesis's; pulses and the basis; doubled, bisected {BISECT_CONDENSED} times) \
              and stagewise (pulses; Riccati interior point, nothing condensed; its cost is \
              linear in l, so each next probe is 0.9 of the horizon the last pass extrapolates \
-             to the deadline, 2 to 8 times the last; bisected {BISECT_STAGEWISE} times). \
+             to the deadline, 2 to 8 times the last; bisected {BISECT_STAGEWISE} times), at \
+             the interior point's default tolerance (1e-9) and at {SPEED_TOL:e} (the \
+             stationarity tolerance of HPIPM's speed mode, which the acados figures of \
+             issue 15 used). \
              Each search has a time budget ({BUDGET_CONDENSED_S} s condensed, \
              {BUDGET_STAGEWISE_S} s stagewise): a probe whose predicted cost exceeds what is \
              left is skipped and the search reports its time cap. Each winner is then run \
@@ -305,8 +332,22 @@ pub fn realtime() -> Result<Experiment> {
             num(stagewise.longest_p999),
         )
         .value(
+            "longest_horizon_40hz_stagewise_speed",
+            Value::from(speed.longest),
+        )
+        .value(
+            "longest_horizon_40hz_stagewise_speed_capped",
+            Value::from(speed.capped),
+        )
+        .value(
+            "longest_horizon_40hz_stagewise_speed_p999_s",
+            num(speed.longest_p999),
+        )
+        .value("stagewise_speed_tol", num(SPEED_TOL))
+        .value(
             "search_seconds",
-            json!({"condensed": plain.seconds, "stagewise": stagewise.seconds, "basis": basis.seconds}),
+            json!({"condensed": plain.seconds, "stagewise": stagewise.seconds,
+                "stagewise_speed": speed.seconds, "basis": basis.seconds}),
         )
         .value("longest_horizon_40hz_basis", Value::from(basis.longest))
         .value("longest_horizon_40hz_capped", Value::from(plain.capped))
@@ -316,6 +357,10 @@ pub fn realtime() -> Result<Experiment> {
         )
         .value("rt_at_longest_horizon", rt_values(&rt_plain))
         .value("rt_at_longest_horizon_stagewise", rt_values(&rt_stagewise))
+        .value(
+            "rt_at_longest_horizon_stagewise_speed",
+            rt_values(&rt_speed),
+        )
         .value("rt_at_longest_horizon_basis", rt_values(&rt_basis))
         .thesis("longest_horizon_40hz", Value::from(10))
         .thesis("longest_horizon_40hz_basis", Value::from(15));
@@ -327,6 +372,7 @@ pub fn realtime() -> Result<Experiment> {
     for (what, s) in [
         ("pulses, condensed", &plain),
         ("pulses, stagewise", &stagewise),
+        ("pulses, stagewise, tol 1e-6", &speed),
         ("Legendre basis, condensed", &basis),
     ] {
         for (l, st, roll) in &s.tried {
@@ -360,6 +406,10 @@ pub fn realtime() -> Result<Experiment> {
         (
             format!("l = {} pulses, stagewise, 40 Hz", stagewise.longest),
             &rt_stagewise,
+        ),
+        (
+            format!("l = {} pulses, stagewise, tol 1e-6, 40 Hz", speed.longest),
+            &rt_speed,
         ),
         (format!("l = {} basis, 40 Hz", basis.longest), &rt_basis),
     ];
@@ -445,6 +495,12 @@ pub fn realtime() -> Result<Experiment> {
             "longest 40 Hz horizon, pulses, stagewise QP",
             "/longest_horizon_40hz_stagewise",
             "the thesis had only the condensed QP (issue 15: target at least 1500 steps)",
+        ))
+        .check(Check::beyond(
+            "longest 40 Hz horizon, pulses, stagewise QP, tolerance 1e-6",
+            "/longest_horizon_40hz_stagewise_speed",
+            "the thesis had only the condensed QP (issue 15: acados with HPIPM's speed mode \
+             extrapolates to about 1400 steps)",
         ))
         .check(Check::beyond(
             "real-time p99.9 compute at the longest stagewise horizon",
