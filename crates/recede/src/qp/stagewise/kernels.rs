@@ -62,6 +62,18 @@ pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     }
 }
 
+/// `dst = src` over `dst.len()` entries (short copies unrolled instead of
+/// a call to `memcpy`).
+#[inline(always)]
+pub(crate) fn copy(dst: &mut [f64], src: &[f64]) {
+    by_size!(dst.len(), copy_impl(dst, src))
+}
+
+#[inline(always)]
+fn copy_impl(n: usize, dst: &mut [f64], src: &[f64]) {
+    dst[..n].copy_from_slice(&src[..n]);
+}
+
 /// `y = beta y + A x`, `A` (rows x cols) column-major.
 pub(crate) fn gemv_n(a: &[f64], rows: usize, cols: usize, x: &[f64], beta: f64, y: &mut [f64]) {
     by_size!(rows, gemv_n_impl(a, cols, x, beta, y))
@@ -82,6 +94,68 @@ fn gemv_n_impl(rows: usize, a: &[f64], cols: usize, x: &[f64], beta: f64, y: &mu
     // costs more than the few multiplications it saves on these sizes.
     for (col, &xc) in a.chunks_exact(rows).zip(&x[..cols]) {
         axpy(xc, col, y);
+    }
+}
+
+/// `y -= A x` for the `rows x cols` block of `a` at row `off` (leading
+/// dimension `ld`): column by column, `y += (-x_c) A[:, c]`.
+pub(crate) fn gemv_n_sub_ld(
+    a: &[f64],
+    ld: usize,
+    off: usize,
+    rows: usize,
+    cols: usize,
+    x: &[f64],
+    y: &mut [f64],
+) {
+    by_size!(rows, gemv_n_sub_ld_impl(a, ld, off, cols, x, y))
+}
+
+#[inline(always)]
+fn gemv_n_sub_ld_impl(
+    rows: usize,
+    a: &[f64],
+    ld: usize,
+    off: usize,
+    cols: usize,
+    x: &[f64],
+    y: &mut [f64],
+) {
+    let y = &mut y[..rows];
+    for (c, &xc) in x[..cols].iter().enumerate() {
+        let s = c * ld + off;
+        axpy(-xc, &a[s..s + rows], y);
+    }
+}
+
+/// `y_c = -(v_c + A[:, c]' x)` for the `rows x cols` block of `a` at row
+/// `off` (leading dimension `ld`), `x` of `rows` entries.
+pub(crate) fn neg_gemv_t_add_ld(
+    a: &[f64],
+    ld: usize,
+    off: usize,
+    rows: usize,
+    v: &[f64],
+    x: &[f64],
+    y: &mut [f64],
+) {
+    by_size!(rows, neg_gemv_t_add_ld_impl(a, ld, off, v, x, y))
+}
+
+#[inline(always)]
+fn neg_gemv_t_add_ld_impl(
+    rows: usize,
+    a: &[f64],
+    ld: usize,
+    off: usize,
+    v: &[f64],
+    x: &[f64],
+    y: &mut [f64],
+) {
+    let x = &x[..rows];
+    for (c, (yc, &vc)) in y.iter_mut().zip(v).enumerate() {
+        let s = c * ld + off;
+        *yc = -(vc + dot(&a[s..s + rows], x));
     }
 }
 
@@ -110,7 +184,7 @@ fn gemv_t_impl(rows: usize, a: &[f64], cols: usize, x: &[f64], beta: f64, y: &mu
 
 /// Column `c` of the `n x n` lower block of `fac` at `(off, off)` (leading
 /// dimension `ld`), from the diagonal down: `n - c` entries.
-#[inline]
+#[inline(always)]
 fn lcol(fac: &[f64], ld: usize, off: usize, n: usize, c: usize) -> &[f64] {
     let s = off + c + (off + c) * ld;
     &fac[s..s + (n - c)]
@@ -237,8 +311,12 @@ fn chol_lower_impl(n: usize, m: &mut [f64], nu: usize) -> Chol {
 
 /// Solves `L v = b` in place for the leading `k x k` block of the lower
 /// factor `l` (leading dimension `ld`).
-#[inline]
 pub(crate) fn trsv_lower(l: &[f64], ld: usize, k: usize, v: &mut [f64]) {
+    by_size!(k, trsv_lower_impl(l, ld, v))
+}
+
+#[inline(always)]
+fn trsv_lower_impl(k: usize, l: &[f64], ld: usize, v: &mut [f64]) {
     let v = &mut v[..k];
     for j in 0..k {
         let col = &l[j * ld + j..j * ld + k];
@@ -251,8 +329,12 @@ pub(crate) fn trsv_lower(l: &[f64], ld: usize, k: usize, v: &mut [f64]) {
 }
 
 /// Solves `L' v = b` in place for the leading `k x k` block of `l`.
-#[inline]
 pub(crate) fn trsv_lower_t(l: &[f64], ld: usize, k: usize, v: &mut [f64]) {
+    by_size!(k, trsv_lower_t_impl(l, ld, v))
+}
+
+#[inline(always)]
+fn trsv_lower_t_impl(k: usize, l: &[f64], ld: usize, v: &mut [f64]) {
     let v = &mut v[..k];
     for j in (0..k).rev() {
         let col = &l[j * ld + j..j * ld + k];

@@ -392,13 +392,13 @@ impl RiccatiIpm {
             if r.lambda_max > 1e6 * sd && self.infeasibility_certificate() {
                 return self.info(QpStatus::Infeasible, it, res);
             }
-            let zmax = match self.factorize() {
-                Ok(z) => z,
+            // Factorisation and predictor (affine scaling) in one backward
+            // pass, the predictor's slack and multiplier steps recovered on
+            // the forward pass.
+            let (zmax, a_aff) = match self.factorize_and_predict() {
+                Ok(v) => v,
                 Err(()) => return self.info(QpStatus::NumericalError, it, res),
             };
-            // Predictor (affine scaling), its slack and multiplier steps
-            // recovered on the forward pass.
-            let a_aff = self.solve_lq(Rhs::Newton(None), true);
             let mu_aff = self.mu_after(a_aff);
             let sigma = if r.mu > 0.0 {
                 (mu_aff / r.mu).clamp(0.0, 1.0).powi(3)

@@ -87,7 +87,7 @@ impl RiccatiIpm {
                 take_stage_step(st, wk, soft_on, alpha);
             }
             // r0 = H w + h - G' (ll - lu)
-            wk.r0.copy_from_slice(&st.lin);
+            kernels::copy(&mut wk.r0, &st.lin);
             kernels::gemv_n(&st.hess, nw, nw, &wk.w, 1.0, &mut wk.r0);
             // w'(H w + h) + w'h = 2 (1/2 w'Hw + h'w)
             r.obj += 0.5 * (kernels::dot(&wk.w, &wk.r0) + kernels::dot(&wk.w, &st.lin));
@@ -151,7 +151,7 @@ impl RiccatiIpm {
             // Dynamics: rdyn = BA w + b - x_{k+1}; the last term once the
             // next stage has taken its step.
             if nx1 > 0 {
-                wk.rdyn.copy_from_slice(&st.b);
+                kernels::copy(&mut wk.rdyn, &st.b);
                 kernels::gemv_n(&st.ba, nx1, nw, &wk.w, 1.0, &mut wk.rdyn);
             }
             if k > 0 {
@@ -173,58 +173,23 @@ impl RiccatiIpm {
 
     /// Backward Riccati factorisation of the Newton matrix, with the
     /// barrier weights `z` (and the soft elimination weights) from the
-    /// current duals; returns the largest `z`.
-    pub(super) fn factorize(&mut self) -> std::result::Result<f64, ()> {
+    /// current duals, fused with the predictor
+    /// `solve_lq(Rhs::Newton(None), true)`: stage `k` is factorised, then
+    /// its backward solve step taken, before stage `k - 1` (one pass over
+    /// the stages fewer). Returns the largest `z` and the predictor's step
+    /// bound.
+    pub(super) fn factorize_and_predict(&mut self) -> std::result::Result<(f64, f64), ()> {
         let n = self.work.len();
         let soft_on = self.soft_on;
         let mut zmax = 0.0f64;
         for k in (0..n).rev() {
             let (head, tail) = self.work.split_at_mut(k + 1);
-            let st = &self.ocp.stages[k];
-            let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
-            let wk = &mut head[k];
-            wk.fac.copy_from_slice(&st.hess);
-            for i in 0..st.ng {
-                let row = &mut wk.rows[i];
-                let zl = if has(st.lg[i]) { row.ll / row.tl } else { 0.0 };
-                let zu = if has(st.ug[i]) { row.lu / row.tu } else { 0.0 };
-                let z = if soft_on && st.soft[i] {
-                    let ws = st.wq[i] + zl + zu + row.ls / row.s;
-                    row.wsoft = ws;
-                    zl + zu - (zl - zu) * (zl - zu) / ws
-                } else {
-                    zl + zu
-                };
-                row.z = z;
-                zmax = zmax.max(z);
-                if z == 0.0 {
-                    continue;
-                }
-                let gr = wk.grow[i];
-                if gr.idx != usize::MAX {
-                    wk.fac[gr.idx * (nw + 1)] += z * gr.val * gr.val;
-                    continue;
-                }
-                let g = &st.gt[i * nw..(i + 1) * nw];
-                for (b, fcol) in wk.fac.chunks_exact_mut(nw).enumerate() {
-                    let zb = z * g[b];
-                    kernels::axpy(zb, &g[b..], &mut fcol[b..]);
-                }
-            }
-            if nx1 > 0 {
-                let next = &tail[0];
-                let nst = &self.ocp.stages[k + 1];
-                let nw1 = nst.nw();
-                let tt = &mut self.tt[..nx1 * nw];
-                kernels::lt_times(&next.fac, nw1, nst.nu, nx1, &st.ba, nw, tt);
-                kernels::syrk_lower_add(tt, nx1, nw, &mut wk.fac);
-            }
-            match kernels::chol_lower(&mut wk.fac, nw, nu) {
-                Chol::Ok => {}
-                Chol::NotPositive => return Err(()),
-            }
+            let (st, nst) = (&self.ocp.stages[k], self.ocp.stages.get(k + 1));
+            let (wk, next) = (&mut head[k], tail.first());
+            zmax = zmax.max(factor_stage(st, nst, wk, next, &mut self.tt, soft_on)?);
+            backward_stage(st, nst, wk, next, soft_on, Rhs::Newton(None));
         }
-        Ok(zmax)
+        Ok((zmax, self.forward(true)))
     }
 
     /// Solves the LQ problem with the stored factorisation; writes `dw` and
@@ -237,38 +202,19 @@ impl RiccatiIpm {
     pub(super) fn solve_lq(&mut self, rhs: Rhs, recover: bool) -> f64 {
         let n = self.work.len();
         let soft_on = self.soft_on;
-        // Backward: v_u = Luu^{-1} m_u, p_k = m_x - Lxu v_u with
-        // m = ell + BA' (P_{k+1} rdyn + p_{k+1}).
         for k in (0..n).rev() {
             let (head, tail) = self.work.split_at_mut(k + 1);
-            let st = &self.ocp.stages[k];
-            let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
-            let wk = &mut head[k];
-            if let Rhs::Newton(corrector) = rhs {
-                stage_linear_terms(st, wk, soft_on, corrector);
-            }
-            // m into dw (as scratch).
-            wk.dw.copy_from_slice(&wk.ell);
-            if nx1 > 0 {
-                let next = &tail[0];
-                let nst = &self.ocp.stages[k + 1];
-                let (nu1, nw1) = (nst.nu, nst.nw());
-                // tmp = L' rdyn; pb = L tmp + p
-                let t1 = &mut wk.tmp[..nx1];
-                kernels::lt_vec(&next.fac, nw1, nu1, nx1, &wk.rdyn, t1);
-                wk.pin.copy_from_slice(&next.p);
-                kernels::l_vec_add(&next.fac, nw1, nu1, nx1, t1, &mut wk.pin);
-                kernels::gemv_t(&st.ba, nx1, nw, &wk.pin, 1.0, &mut wk.dw);
-            }
-            kernels::trsv_lower(&wk.fac, nw, nu, &mut wk.dw);
-            wk.vu.copy_from_slice(&wk.dw[..nu]);
-            wk.p.copy_from_slice(&wk.dw[nu..]);
-            for (c, &v) in wk.vu.iter().enumerate() {
-                kernels::axpy(-v, &wk.fac[c * nw + nu..(c + 1) * nw], &mut wk.p);
-            }
+            let (st, nst) = (&self.ocp.stages[k], self.ocp.stages.get(k + 1));
+            backward_stage(st, nst, &mut head[k], tail.first(), soft_on, rhs);
         }
-        // Forward: u = -Luu'^{-1} (Lxu' x + v_u); x_{k+1} = BA w + rdyn;
-        // pi_k = P_{k+1} x_{k+1} + p_{k+1}.
+        self.forward(recover)
+    }
+
+    /// The forward pass of [`RiccatiIpm::solve_lq`]: u = -Luu'^{-1} (Lxu' x
+    /// + v_u); x_{k+1} = BA w + rdyn; pi_k = P_{k+1} x_{k+1} + p_{k+1}.
+    fn forward(&mut self, recover: bool) -> f64 {
+        let n = self.work.len();
+        let soft_on = self.soft_on;
         let mut alpha = 1.0f64;
         for k in 0..n {
             let (head, tail) = self.work.split_at_mut(k + 1);
@@ -276,20 +222,18 @@ impl RiccatiIpm {
             let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
             let wk = &mut head[k];
             let (du, dx) = wk.dw.split_at_mut(nu);
-            for (c, d) in du.iter_mut().enumerate() {
-                *d = -(wk.vu[c] + kernels::dot(&wk.fac[c * nw + nu..(c + 1) * nw], dx));
-            }
+            kernels::neg_gemv_t_add_ld(&wk.fac, nw, nu, nw - nu, &wk.vu, dx, du);
             kernels::trsv_lower_t(&wk.fac, nw, nu, &mut wk.dw);
             if nx1 > 0 {
                 let next = &mut tail[0];
                 let nst = &self.ocp.stages[k + 1];
                 let (nu1, nw1) = (nst.nu, nst.nw());
                 let x1 = &mut next.dw[nu1..nu1 + nx1];
-                x1.copy_from_slice(&wk.rdyn);
+                kernels::copy(x1, &wk.rdyn);
                 kernels::gemv_n(&st.ba, nx1, nw, &wk.dw, 1.0, x1);
                 let t1 = &mut wk.tmp[..nx1];
                 kernels::lt_vec(&next.fac, nw1, nu1, nx1, x1, t1);
-                wk.pin.copy_from_slice(&next.p);
+                kernels::copy(&mut wk.pin, &next.p);
                 kernels::l_vec_add(&next.fac, nw1, nu1, nx1, t1, &mut wk.pin);
             }
             if recover {
@@ -314,10 +258,10 @@ impl RiccatiIpm {
             let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
             let (before, cur) = head.split_at_mut(k);
             let wk = &mut cur[0];
-            wk.dw0.copy_from_slice(&wk.dw);
-            wk.pin0.copy_from_slice(&wk.pin);
-            wk.rdyn0.copy_from_slice(&wk.rdyn);
-            wk.ell0.copy_from_slice(&wk.ell);
+            kernels::copy(&mut wk.dw0, &wk.dw);
+            kernels::copy(&mut wk.pin0, &wk.pin);
+            kernels::copy(&mut wk.rdyn0, &wk.rdyn);
+            kernels::copy(&mut wk.ell0, &wk.ell);
             // rho_w = H dw + G' Z G dw + ell + BA' pin - [0; pin_prev]
             let rho = &mut wk.ell;
             kernels::gemv_n(&st.hess, nw, nw, &wk.dw, 1.0, rho);
@@ -354,8 +298,93 @@ impl RiccatiIpm {
             for (p, p0) in wk.pin.iter_mut().zip(&wk.pin0) {
                 *p += p0;
             }
-            wk.rdyn.copy_from_slice(&wk.rdyn0);
-            wk.ell.copy_from_slice(&wk.ell0);
+            kernels::copy(&mut wk.rdyn, &wk.rdyn0);
+            kernels::copy(&mut wk.ell, &wk.ell0);
         }
     }
+}
+
+/// One stage of [`RiccatiIpm::factorize_and_predict`]'s factorisation: the barrier weights of its rows
+/// and the Cholesky factor of `H~_k + (L' BA)' (L' BA)` (`L` from the next
+/// stage, already factorised); returns the stage's largest `z`.
+fn factor_stage(
+    st: &OcpStage,
+    nst: Option<&OcpStage>,
+    wk: &mut Work,
+    next: Option<&Work>,
+    tt: &mut [f64],
+    soft_on: bool,
+) -> std::result::Result<f64, ()> {
+    let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
+    let mut zmax = 0.0f64;
+    wk.fac.copy_from_slice(&st.hess);
+    for i in 0..st.ng {
+        let row = &mut wk.rows[i];
+        let zl = if has(st.lg[i]) { row.ll / row.tl } else { 0.0 };
+        let zu = if has(st.ug[i]) { row.lu / row.tu } else { 0.0 };
+        let z = if soft_on && st.soft[i] {
+            let ws = st.wq[i] + zl + zu + row.ls / row.s;
+            row.wsoft = ws;
+            zl + zu - (zl - zu) * (zl - zu) / ws
+        } else {
+            zl + zu
+        };
+        row.z = z;
+        zmax = zmax.max(z);
+        if z == 0.0 {
+            continue;
+        }
+        let gr = wk.grow[i];
+        if gr.idx != usize::MAX {
+            wk.fac[gr.idx * (nw + 1)] += z * gr.val * gr.val;
+            continue;
+        }
+        let g = &st.gt[i * nw..(i + 1) * nw];
+        for (b, fcol) in wk.fac.chunks_exact_mut(nw).enumerate() {
+            let zb = z * g[b];
+            kernels::axpy(zb, &g[b..], &mut fcol[b..]);
+        }
+    }
+    if let (true, Some(next), Some(nst)) = (nx1 > 0, next, nst) {
+        let nw1 = nst.nw();
+        let tt = &mut tt[..nx1 * nw];
+        kernels::lt_times(&next.fac, nw1, nst.nu, nx1, &st.ba, nw, tt);
+        kernels::syrk_lower_add(tt, nx1, nw, &mut wk.fac);
+    }
+    match kernels::chol_lower(&mut wk.fac, nw, nu) {
+        Chol::Ok => Ok(zmax),
+        Chol::NotPositive => Err(()),
+    }
+}
+
+/// One stage of the backward pass of [`RiccatiIpm::solve_lq`]:
+/// `v_u = Luu^{-1} m_u`, `p_k = m_x - Lxu v_u` with
+/// `m = ell + BA' (P_{k+1} rdyn + p_{k+1})`.
+fn backward_stage(
+    st: &OcpStage,
+    nst: Option<&OcpStage>,
+    wk: &mut Work,
+    next: Option<&Work>,
+    soft_on: bool,
+    rhs: Rhs,
+) {
+    let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
+    if let Rhs::Newton(corrector) = rhs {
+        stage_linear_terms(st, wk, soft_on, corrector);
+    }
+    // m into dw (as scratch).
+    kernels::copy(&mut wk.dw, &wk.ell);
+    if let (true, Some(next), Some(nst)) = (nx1 > 0, next, nst) {
+        let (nu1, nw1) = (nst.nu, nst.nw());
+        // tmp = L' rdyn; pb = L tmp + p
+        let t1 = &mut wk.tmp[..nx1];
+        kernels::lt_vec(&next.fac, nw1, nu1, nx1, &wk.rdyn, t1);
+        kernels::copy(&mut wk.pin, &next.p);
+        kernels::l_vec_add(&next.fac, nw1, nu1, nx1, t1, &mut wk.pin);
+        kernels::gemv_t(&st.ba, nx1, nw, &wk.pin, 1.0, &mut wk.dw);
+    }
+    kernels::trsv_lower(&wk.fac, nw, nu, &mut wk.dw);
+    kernels::copy(&mut wk.vu, &wk.dw[..nu]);
+    kernels::copy(&mut wk.p, &wk.dw[nu..]);
+    kernels::gemv_n_sub_ld(&wk.fac, nw, nu, nw - nu, nu, &wk.vu, &mut wk.p);
 }

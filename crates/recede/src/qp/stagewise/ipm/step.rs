@@ -12,7 +12,7 @@ pub(super) fn stage_linear_terms(
     corrector: Option<f64>,
 ) {
     let nw = st.nw();
-    wk.ell.copy_from_slice(&wk.r0);
+    kernels::copy(&mut wk.ell, &wk.r0);
     for i in 0..st.ng {
         let row = &mut wk.rows[i];
         let (add_l, add_u, add_s) = match corrector {
