@@ -2,13 +2,15 @@
 //! allocate: unconstrained and constrained (input, move and soft output
 //! limits), forward and central differences, Gauss-Newton iterations, a
 //! move penalty with move blocking, a state-dependent disturbance preview,
-//! a bound schedule, counted by a global allocator.
+//! a bound schedule, multiple shooting (a real-time iteration and
+//! Gauss-Newton iterations with the line search on the defect penalty),
+//! counted by a global allocator.
 #![allow(unsafe_code)] // the counting GlobalAlloc impl is unsafe by definition
 
 use recede::integrate::IntegratorKind;
 use recede::linear::{BoundSchedule, Constraints, QpPath, SoftPenalty, Weights};
 use recede::nonlinear::{
-    Hessian, Iterations, NonlinearMpc, NonlinearMpcSettings, Parallelism, Sensitivity,
+    Hessian, Iterations, NonlinearMpc, NonlinearMpcSettings, Parallelism, Sensitivity, Shooting,
 };
 use recede::{Controller, Dynamics};
 
@@ -90,7 +92,34 @@ fn stagewise_control_steps_do_not_allocate() {
             applied: 2,
             substeps: 3,
             integrator: IntegratorKind::Radau2,
+            constraints: Some(limits.clone()),
+            ..base.clone()
+        },
+        NonlinearMpcSettings {
+            shooting: Shooting::Multiple,
+            ..base.clone()
+        },
+        NonlinearMpcSettings {
+            constraints: Some(limits.clone()),
+            iterations: Iterations {
+                max_iterations: 4,
+                step_tolerance: 0.0,
+                hessian: Hessian::GaussNewton,
+                ..Iterations::default()
+            },
+            shooting: Shooting::Multiple,
+            ..base.clone()
+        },
+        NonlinearMpcSettings {
+            control_horizon: 20,
+            applied: 2,
             constraints: Some(limits),
+            iterations: Iterations {
+                max_iterations: 3,
+                hessian: Hessian::GaussNewton,
+                ..Iterations::default()
+            },
+            shooting: Shooting::Multiple,
             ..base
         },
     ];

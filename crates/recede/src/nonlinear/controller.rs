@@ -6,7 +6,7 @@ use super::lsq::LeastSquares;
 use super::model::{DisturbancePreview, NoPreview, PredictionModel};
 use super::predict::Lane;
 use super::settings::{
-    Hessian, InitialControl, NonlinearMpcSettings, Parallelism, PerturbationUnits,
+    Hessian, InitialControl, NonlinearMpcSettings, Parallelism, PerturbationUnits, Shooting,
     AUTO_PARALLEL_WORK,
 };
 use super::stagewise::{auto_path, unsupported, StageJacobians, StagewiseLin};
@@ -23,8 +23,28 @@ use crate::mpc_common::{weights_or_default, StepBuffers};
 use nalgebra::{DMatrix, DVector};
 use std::f64::consts::PI;
 
+/// The data shared by the trajectories of one linearisation, borrowed
+/// field by field (so that the lanes and `G` can be borrowed mutably).
+macro_rules! shared {
+    ($w:ident, $model:expr, $preview:expr, $t:expr) => {
+        $crate::nonlinear::predict::Shared {
+            model: $model,
+            preview: $preview,
+            t0: $t,
+            dt: $w.settings.dt,
+            substeps: $w.settings.substeps,
+            horizon: $w.settings.horizon,
+            control_horizon: $w.settings.control_horizon,
+            x0: &$w.x,
+            ubar: $w.ubar.as_slice(),
+            v_fixed: if $w.use_fixed_v { &$w.v_fixed } else { &[] },
+        }
+    };
+}
+
 mod condensed;
 mod limits;
+mod shooting;
 mod step;
 pub(crate) use condensed::*;
 pub(crate) use limits::*;
@@ -111,6 +131,8 @@ struct Work<S> {
     limits: Option<Limits>,
     /// Penalty parameter of the merit function (kept across steps).
     mu: f64,
+    /// The multiple-shooting iterates ([`Shooting::Multiple`]), if chosen.
+    shots: Option<Box<shooting::Shots<S>>>,
 }
 
 /// The QP path of a [`NonlinearMpc`] (see [`QpPath`]).
@@ -329,6 +351,34 @@ impl<M: PredictionModel, P: DisturbancePreview> NonlinearMpc<M, P> {
         }
     }
 
+    /// Multiple shooting ([`Shooting::Multiple`]): the largest defect
+    /// `max |f(xbar_k, ubar_k) - xbar_{k+1}|_i / s_x,i` (state-scaled) of the
+    /// iterate of the last linearisation of the last control step, the
+    /// defect the convergence test checks; `None` for single shooting
+    /// (whose nominal is simulated: no defects) or before the first step.
+    pub fn shooting_defect(&self) -> Option<f64> {
+        self.w
+            .shots
+            .as_ref()
+            .map(|ms| ms.defect())
+            .filter(|d| !d.is_nan())
+    }
+
+    /// Multiple shooting: the state trajectory `x_0..x_{l-1}` (l·nx) of the
+    /// plan the last control step returned (the QP's states after a full
+    /// step, else the accepted iterate), the warm start of the next step;
+    /// `None` for single shooting.
+    pub fn planned_states(&self) -> Option<&[f64]> {
+        self.w.shots.as_ref().map(|ms| ms.states())
+    }
+
+    /// Multiple shooting: the penalty `nu` on the defects (L1) of the merit
+    /// function of the last control step (0 when no line search ran);
+    /// `None` for single shooting.
+    pub fn defect_penalty(&self) -> Option<f64> {
+        self.w.shots.as_ref().map(|ms| ms.penalty())
+    }
+
     /// Sets the previous control `u(k-1)` used by the move penalty.
     ///
     /// # Errors
@@ -353,6 +403,9 @@ impl<M: PredictionModel, P: DisturbancePreview> NonlinearMpc<M, P> {
         // `control` shifts the plan by N: pre-shift backwards is not
         // possible, so mark the plan as "already shifted".
         w.plan_is_nominal = true;
+        if let Some(ms) = &mut w.shots {
+            ms.forget();
+        }
         Ok(())
     }
 }
@@ -390,19 +443,40 @@ impl<S> Work<S> {
             check::len("state_scale", &settings.state_scale, nx)?;
             settings.state_scale.clone()
         };
-        let stagewise = match settings.qp_path {
-            QpPath::Auto => auto_path(&settings, &weights) == QpPath::Stagewise,
-            QpPath::Condensed => false,
-            QpPath::Stagewise => {
-                if let Some((field, why)) = unsupported(&settings, &weights) {
-                    return Err(MpcError::setting(
-                        "qp_path",
-                        format!("stagewise: {why} (setting {field})"),
-                    ));
+        let multiple = settings.shooting == Shooting::Multiple;
+        let stagewise =
+            match settings.qp_path {
+                // Multiple shooting is an outer loop of the stagewise path: Auto
+                // takes that path wherever it fits.
+                QpPath::Auto if multiple => {
+                    if let Some((field, why)) = unsupported(&settings, &weights) {
+                        return Err(MpcError::setting(
+                            "shooting",
+                            format!(
+                            "multiple shooting needs the stagewise path, which cannot be used: \
+                             {why} (setting {field})"
+                        ),
+                        ));
+                    }
+                    true
                 }
-                true
-            }
-        };
+                QpPath::Auto => auto_path(&settings, &weights) == QpPath::Stagewise,
+                QpPath::Condensed if multiple => return Err(MpcError::setting(
+                    "shooting",
+                    "multiple shooting is an outer loop of the stagewise path; the condensed path \
+                     is single shooting: set qp_path = stagewise (or auto), or shooting = single",
+                )),
+                QpPath::Condensed => false,
+                QpPath::Stagewise => {
+                    if let Some((field, why)) = unsupported(&settings, &weights) {
+                        return Err(MpcError::setting(
+                            "qp_path",
+                            format!("stagewise: {why} (setting {field})"),
+                        ));
+                    }
+                    true
+                }
+            };
         let (path, eps, nz) = if stagewise {
             let s = StagewiseLin::new(model, &settings, &weights, &u_scale, &x_scale)?;
             let eps = (0..m * nu).map(|r| s.input_step(r % nu)).collect();
@@ -446,6 +520,7 @@ impl<S> Work<S> {
                 .as_ref()
                 .map(|c| Limits::new(c, nu, ny)),
             mu: 0.0,
+            shots: multiple.then(|| Box::new(shooting::Shots::new(model, &settings))),
             io,
             path,
             nominal,

@@ -112,7 +112,7 @@ pub use model::{
 };
 pub use settings::{
     Hessian, InitialControl, Iterations, NonlinearMpcSettings, Parallelism, PerturbationUnits,
-    Sensitivity, AUTO_PARALLEL_WORK,
+    Sensitivity, Shooting, AUTO_PARALLEL_WORK,
 };
 pub use stagewise::{StageJacobians, NONLINEAR_STAGEWISE_FROM_HORIZON};
 pub use status::IterationStatus;

@@ -73,6 +73,21 @@ impl<S> Lane<S> {
     pub(crate) fn recorded_stepper(&self, i: usize) -> &S {
         &self.snap[i]
     }
+
+    /// Records `x` as the state at the start of sample `i`, with a restarted
+    /// integrator workspace (multiple shooting: the states are iterates, not
+    /// a simulation; the stagewise path has one-step integrators only, whose
+    /// step depends on nothing before the sample). Does not allocate.
+    pub(crate) fn record_state<M: PredictionModel<Stepper = S>>(
+        &mut self,
+        model: &M,
+        i: usize,
+        x: &[f64],
+    ) {
+        let nx = self.x.len();
+        self.snap_x[i * nx..(i + 1) * nx].copy_from_slice(x);
+        model.restart(&mut self.snap[i]);
+    }
 }
 
 /// Propagates `x0` over the horizon with `u(i) = ubar(i) + eps·dir(i)`

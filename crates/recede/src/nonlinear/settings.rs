@@ -129,6 +129,29 @@ impl Default for Iterations {
     }
 }
 
+/// The outer loop of the stagewise QP path ([`NonlinearMpcSettings::shooting`],
+/// scenario key `controller.shooting`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Shooting {
+    /// Single shooting (the default, the thesis's outer loop): the nominal
+    /// states are re-simulated from the measured state with the input plan
+    /// at every linearisation, so the only iterates are the inputs and the
+    /// defects are zero. Over a long horizon of an unstable plant the
+    /// simulated nominal diverges and its linearisation is of no use.
+    #[default]
+    Single,
+    /// Multiple shooting (stagewise path only): the states `xbar_1..xbar_{l-1}`
+    /// are iterates too, the stages are linearised about `(xbar_k, ubar_k)`,
+    /// the step is taken on states and inputs, and the defects
+    /// `d_k = f(xbar_k, ubar_k) - xbar_{k+1}` go into the affine terms of
+    /// the QP; the line search is on the cost plus an exact L1 penalty on
+    /// the defects, and a converged plan has defects below the step
+    /// tolerance (see [`Iterations`]). The state trajectory is warm-started
+    /// across control steps (shifted, the new last states simulated).
+    Multiple,
+}
+
 /// The units of [`NonlinearMpcSettings::perturbation`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -228,6 +251,12 @@ pub struct NonlinearMpcSettings {
     /// forced stagewise path the problem does not fit is an
     /// [`MpcError::Setting`] naming `qp_path` and the setting in the way.
     pub qp_path: QpPath,
+    /// The outer loop of the stagewise path (scenario key
+    /// `controller.shooting`): [`Shooting::Single`] (the default, and the
+    /// only loop of the condensed path) or [`Shooting::Multiple`]. Multiple
+    /// shooting on the condensed path is an [`MpcError::Setting`] naming
+    /// `shooting`.
+    pub shooting: Shooting,
 }
 
 impl Default for NonlinearMpcSettings {
@@ -253,6 +282,7 @@ impl Default for NonlinearMpcSettings {
             parallel: Parallelism::Auto,
             preview: true,
             qp_path: QpPath::Auto,
+            shooting: Shooting::Single,
         }
     }
 }

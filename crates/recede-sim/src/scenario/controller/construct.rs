@@ -155,6 +155,7 @@ pub fn build(
                 angle_outputs: s.angle_outputs.clone().unwrap_or(angle_default),
                 preview: s.preview,
                 qp_path: s.qp_path,
+                shooting: s.shooting,
                 basis: c.basis.cloned(),
                 iterations: Iterations {
                     max_iterations: s.max_iterations,

@@ -196,6 +196,10 @@ pub struct NonlinearSpec {
     /// `recede::nonlinear::NonlinearMpcSettings::qp_path`).
     #[serde(default)]
     pub qp_path: recede::linear::QpPath,
+    /// Single (default) or multiple shooting on the stagewise path:
+    /// `recede::nonlinear::NonlinearMpcSettings::shooting`.
+    #[serde(default)]
+    pub shooting: recede::nonlinear::Shooting,
 }
 
 /// Limits of a constrained controller; `inf`/`-inf` and absent mean none.

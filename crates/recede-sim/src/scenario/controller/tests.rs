@@ -59,3 +59,35 @@ fn the_nonlinear_qp_path_key_selects_the_stagewise_path() {
     let src = with("qp_path = \"riccati\"");
     assert!(build(&src).is_err(), "an unknown path is rejected");
 }
+
+#[test]
+fn the_nonlinear_shooting_key_selects_multiple_shooting() {
+    // Multiple shooting on the stagewise path: the first control is the
+    // single shooting one (both are at the rate limit, see above).
+    for extra in [
+        "qp_path = \"stagewise\"\nshooting = \"multiple\"",
+        "shooting = \"multiple\"",
+        "shooting = \"single\"",
+    ] {
+        let src = with(extra);
+        let mut b = build(&src).unwrap_or_else(|e| panic!("{extra}: {e}"));
+        let x = [0.877252946080967, 324.475443431599];
+        let u = b
+            .controller
+            .control(0.0, &x, &[0.4999182859586551, 350.00552869021277], &[])
+            .unwrap()
+            .u[0];
+        assert!((u - 305.0).abs() < 1e-6, "{extra}: u = {u}");
+    }
+    // The condensed path is single shooting.
+    let src = with("qp_path = \"condensed\"\nshooting = \"multiple\"");
+    match build(&src) {
+        Err(SimError::Scenario { key, reason, .. }) => {
+            assert_eq!(key, "controller.shooting", "{reason}");
+            assert!(reason.contains("condensed"), "{reason}");
+        }
+        Err(e) => panic!("not a scenario error: {e}"),
+        Ok(_) => panic!("multiple shooting on the condensed path accepted"),
+    }
+    assert!(build(&with("shooting = \"double\"")).is_err());
+}

@@ -8,31 +8,12 @@ use crate::error::{MpcError, Result};
 use crate::linear::constraints::QpOutcome;
 use crate::mpc_common::shift_hold;
 use crate::nonlinear::model::{DisturbancePreview, PredictionModel};
-use crate::nonlinear::predict::{finite, propagate, Shared};
+use crate::nonlinear::predict::{finite, propagate};
 use crate::nonlinear::status::IterationStatus;
 use crate::nonlinear::trim::TrimProblem;
 use crate::nonlinear::wrap_angle;
 use crate::qp::QpStatus;
 use std::time::Instant;
-
-/// The data shared by the trajectories of one linearisation, borrowed
-/// field by field (so that the lanes and `G` can be borrowed mutably).
-macro_rules! shared {
-    ($w:ident, $model:expr, $preview:expr, $t:expr) => {
-        Shared {
-            model: $model,
-            preview: $preview,
-            t0: $t,
-            dt: $w.settings.dt,
-            substeps: $w.settings.substeps,
-            horizon: $w.settings.horizon,
-            control_horizon: $w.settings.control_horizon,
-            x0: &$w.x,
-            ubar: $w.ubar.as_slice(),
-            v_fixed: if $w.use_fixed_v { &$w.v_fixed } else { &[] },
-        }
-    };
-}
 
 impl<S> Work<S> {
     /// Loads the state, the reference and the time-indexed preview.
@@ -152,7 +133,7 @@ impl<S> Work<S> {
 
     /// The linearisation about the nominal: the sensitivity matrix
     /// (condensed) or the stage Jacobians (stagewise).
-    fn linearise<M: PredictionModel<Stepper = S>, P: DisturbancePreview>(
+    pub(super) fn linearise<M: PredictionModel<Stepper = S>, P: DisturbancePreview>(
         &mut self,
         model: &M,
         preview: &P,
@@ -185,7 +166,7 @@ impl<S> Work<S> {
     }
 
     /// Solves the subproblem for the step `dU` (and its coefficients `z`).
-    fn solve(&mut self) -> Result<QpOutcome> {
+    pub(super) fn solve(&mut self) -> Result<QpOutcome> {
         match &mut self.path {
             Path::Condensed(c) => c.solve(
                 &self.e,
@@ -205,7 +186,7 @@ impl<S> Work<S> {
     }
 
     /// `U = base + du`, `Y = ybar + G z` (the linearised prediction).
-    fn finish(&mut self, from_prev: bool) {
+    pub(super) fn finish(&mut self, from_prev: bool) {
         let base = if from_prev {
             &self.ubar_prev
         } else {
@@ -226,7 +207,7 @@ impl<S> Work<S> {
 
     /// Drops the step: `dU = 0`, `z = 0` (the plan is then the nominal and
     /// its prediction the exact one).
-    fn clear_step(&mut self) {
+    pub(super) fn clear_step(&mut self) {
         self.du.fill(0.0);
         self.z.fill(0.0);
         if let Path::Stagewise(s) = &mut self.path {
@@ -237,7 +218,7 @@ impl<S> Work<S> {
 
 impl<S> Work<S> {
     /// The scaled step `max |dU_i| / s_i` and the scaled size of `U + dU`.
-    fn scaled_step(&self) -> (f64, f64) {
+    pub(super) fn scaled_step(&self) -> (f64, f64) {
         let nu = self.io.nu;
         let (mut step, mut size) = (0.0f64, 0.0f64);
         for (i, (u, d)) in self.ubar.iter().zip(self.du.iter()).enumerate() {
@@ -250,7 +231,7 @@ impl<S> Work<S> {
 
     /// The first-order residual `max |B c|` of the step (see
     /// [`IterationStatus`]).
-    fn residual(&mut self) -> f64 {
+    pub(super) fn residual(&mut self) -> f64 {
         match &mut self.path {
             Path::Condensed(c) => c.residual(&self.z),
             Path::Stagewise(s) => s.residual(self.du.as_slice()),
@@ -259,7 +240,7 @@ impl<S> Work<S> {
 
     /// The change of the cost the subproblem predicts for the step (after
     /// [`Work::residual`]).
-    fn predicted_change(&mut self, cost: f64) -> f64 {
+    pub(super) fn predicted_change(&mut self, cost: f64) -> f64 {
         match &mut self.path {
             Path::Condensed(c) => c.predicted_change(cost),
             Path::Stagewise(s) => s.predicted_change(cost, self.io.u_prev.as_slice()),
@@ -267,7 +248,7 @@ impl<S> Work<S> {
     }
 
     /// The violation of the limits by the nominal plan and its prediction.
-    fn violation(&self) -> f64 {
+    pub(super) fn violation(&self) -> f64 {
         match &self.limits {
             Some(l) => l.violation(
                 self.ubar.as_slice(),
@@ -291,6 +272,12 @@ impl<S> Work<S> {
     where
         S: Send,
     {
+        if let Some(mut ms) = self.shots.take() {
+            // (Moves the box out and back: no allocation.)
+            let r = self.iterate_shots(&mut ms, model, preview, t, stats);
+            self.shots = Some(ms);
+            return r;
+        }
         let it = self.settings.iterations;
         let gn = it.max_iterations > 1;
         let mut cost = self.nominal(model, preview, t)?;
@@ -463,6 +450,10 @@ where
             w.trim_now(model, preview, t)?;
         }
         w.shift_plan();
+        if let Some(mut ms) = w.shots.take() {
+            w.shift_states(&mut ms, model, preview, t);
+            w.shots = Some(ms);
+        }
         let mut stats = SolveStats::default();
         if let Err(e) = w.iterate(model, preview, t, &mut stats) {
             w.status = IterationStatus::Failed {
@@ -486,6 +477,9 @@ where
         w.trim_pending = w.trim.is_some();
         if let Path::Stagewise(s) = &mut w.path {
             s.reset();
+        }
+        if let Some(ms) = &mut w.shots {
+            ms.forget();
         }
         match w.settings.initial_control {
             crate::nonlinear::InitialControl::Hold(_) => w.io.u_prev.copy_from_slice(&w.u_init),

@@ -14,7 +14,7 @@ const STATE_STEP: f64 = 6e-6;
 /// The disturbance of sample `k` at the state `x`: the time-indexed
 /// preview, or the preview function evaluated there (as the trajectories
 /// do at the start of every sample).
-fn disturbance<'v, M: PredictionModel, P: DisturbancePreview>(
+pub(crate) fn disturbance<'v, M: PredictionModel, P: DisturbancePreview>(
     sh: &'v Shared<'_, M, P>,
     k: usize,
     t: f64,
@@ -33,7 +33,7 @@ fn disturbance<'v, M: PredictionModel, P: DisturbancePreview>(
 /// One sample of the prediction from `x` (overwritten) with `u` held, from
 /// the integrator workspace `snap` (the nominal's at that sample).
 #[allow(clippy::too_many_arguments)]
-fn one_step<M: PredictionModel, P: DisturbancePreview>(
+pub(crate) fn one_step<M: PredictionModel, P: DisturbancePreview>(
     sh: &Shared<'_, M, P>,
     stepper: &mut M::Stepper,
     snap: &M::Stepper,

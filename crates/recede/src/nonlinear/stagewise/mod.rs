@@ -54,6 +54,8 @@ use nalgebra::{DMatrix, DVector};
 
 mod jacobian;
 mod rules;
+mod shooting;
+pub(crate) use jacobian::{disturbance, one_step};
 pub use rules::*;
 
 /// The stage matrices of one stage of the last linearisation

@@ -6,6 +6,7 @@ mod agreement;
 mod conditioning;
 mod inputs;
 mod iterations;
+mod shooting;
 mod stagewise;
 
 use super::*;
