@@ -50,6 +50,17 @@
 //! same; [`NonlinearMpc::qp_path`] says which path a controller took and
 //! [`NonlinearMpc::stage_jacobians`] returns the stage matrices.
 //!
+//! The stagewise path's outer loop is single shooting by default (the
+//! nominal re-simulated from the measured state at every linearisation);
+//! [`NonlinearMpcSettings::shooting`] = [`Shooting::Multiple`] makes the
+//! states over the horizon iterates too (the stages linearised about their
+//! own states, the defects in the QP's affine terms, a line search on the
+//! cost plus an L1 penalty on the defects, converged only with the defects
+//! below the step tolerance, the state plan warm-started across steps), so
+//! that long horizons of unstable plants, whose simulated nominal diverges,
+//! are possible too ([`NonlinearMpc::shooting_defect`],
+//! [`NonlinearMpc::planned_states`]).
+//!
 //! # Plugging in a plant model
 //!
 //! Any [`Dynamics`](crate::Dynamics) model that is `Sync` is a

@@ -17,6 +17,13 @@ use crate::qp::QpStatus;
 /// stationary point of the difference-quotient model. Both are in the units of the coefficients
 /// (the inputs, for pulses).
 ///
+/// With multiple shooting ([`Shooting::Multiple`](super::Shooting)) the
+/// step norm is the larger of the input step and the state step (state
+/// scaled), the residual is `max |H p|` with `H` the stagewise QP's
+/// Gauss-Newton Hessian and `p` the step on states and inputs, and
+/// converged also requires the defects below the step tolerance
+/// ([`NonlinearMpc::shooting_defect`](super::NonlinearMpc::shooting_defect)).
+///
 /// [`SolveStats::status`](crate::SolveStats) stays the status of the last
 /// subproblem (least squares or QP), except that a Gauss-Newton loop
 /// (`max_iterations > 1`) that did not converge reports

@@ -18,7 +18,8 @@
 //!   in multiple-shooting form, in the absolute variables `(x_k, u_k)`:
 //!   `x_{k+1} = f(xbar_k, ubar_k) + A_k (x_k - xbar_k) + B_k (u_k - ubar_k)`
 //!   (so the defect `f(xbar_k, ubar_k) - xbar_{k+1}` is in the affine term;
-//!   it is zero for the simulated nominal), `y_k = ybar_k + C_k (x_k - xbar_k)
+//!   it is zero for the simulated nominal of single shooting and the
+//!   iterate's defect with multiple shooting, [`Shooting::Multiple`](super::Shooting)), `y_k = ybar_k + C_k (x_k - xbar_k)
 //!   + D_k (u_k - ubar_k)`, and the reference `ybar_k + E_k` with the wrapped
 //!   tracking error `E_k`.
 //!
