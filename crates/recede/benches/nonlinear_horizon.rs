@@ -34,6 +34,11 @@
 //! linearisations; 20 closed-loop steps from 0.1 rad, then each bench
 //! iteration is one control step at the state reached (single shooting
 //! does not converge on this plant at these horizons: not benched).
+//! Measured at commit db93066 (criterion mean [range], load 0.2 to 1.6):
+//! l = 160: 4.12 ms [3.85, 4.53]; l = 640: 22.1 ms [17.5, 26.5]. (Each
+//! iteration re-solves at the same state from a plan shifted once more, so
+//! a step here may take more linearisations than in the closed loop, where
+//! the test of the cart at l = 400 measures one per step after the fourth.)
 #![allow(clippy::unwrap_used)] // bench code: a failed unwrap is a failed bench
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
