@@ -25,6 +25,13 @@ pub mod soft;
 pub mod stagewise;
 mod view;
 
+/// The instruction set of this machine, detected on first use (the QP
+/// solvers dispatch their hot loops on it).
+pub(crate) fn arch() -> pulp::Arch {
+    static ARCH: std::sync::OnceLock<pulp::Arch> = std::sync::OnceLock::new();
+    *ARCH.get_or_init(pulp::Arch::new)
+}
+
 pub use backend::{make_solver, Backend};
 #[cfg(feature = "clarabel")]
 pub use clarabel::{ClarabelSettings, ClarabelSolver};

@@ -8,14 +8,8 @@
 
 use super::kernel::{self, madd};
 use super::{DenseSolver, Infeasibility};
+use crate::qp::arch;
 use crate::qp::{QpInfo, QpStatus};
-use std::sync::OnceLock;
-
-/// The instruction set of this machine, detected on first use.
-fn arch() -> pulp::Arch {
-    static ARCH: OnceLock<pulp::Arch> = OnceLock::new();
-    *ARCH.get_or_init(pulp::Arch::new)
-}
 
 /// A solve, as an operation [`pulp::Arch::dispatch`] compiles per target.
 struct Run<'a>(&'a mut DenseSolver);

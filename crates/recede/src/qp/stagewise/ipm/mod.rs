@@ -18,6 +18,7 @@ use super::ocp::{Ocp, OcpStage};
 use crate::error::{MpcError, Result};
 use crate::qp::QpStatus;
 
+mod fixed;
 mod newton;
 mod step;
 #[allow(unused_imports)]
@@ -189,6 +190,13 @@ struct Work {
     pi: Vec<f64>,
     pin: Vec<f64>,
     fac: Vec<f64>,
+    /// The state block of `fac` (the factor of `P_k`), compact, `nx x nx`.
+    lxx: Vec<f64>,
+    /// `P_k = lxx lxx'` (`nx x nx`, both triangles).
+    pxx: Vec<f64>,
+    /// `BA'` (`nw x nx1`), for the fixed-shape stages: set at the start of
+    /// each solve.
+    bat: Vec<f64>,
     ell: Vec<f64>,
     r0: Vec<f64>,
     vu: Vec<f64>,
@@ -217,6 +225,9 @@ impl Work {
             pi: v(nx1),
             pin: v(nx1),
             fac: v(nw * nw),
+            lxx: v(nx * nx),
+            pxx: v(nx * nx),
+            bat: v(nw * nx1),
             ell: v(nw),
             r0: v(nw),
             vu: v(nu),
@@ -375,6 +386,7 @@ impl RiccatiIpm {
     /// [`RiccatiIpm::rollout`] for making it dynamically consistent).
     pub fn solve(&mut self) -> RiccatiInfo {
         let s = self.settings;
+        self.transpose_dynamics();
         self.init_duals();
         let (sd, sp) = self.scales();
         let mut stalls = 0;

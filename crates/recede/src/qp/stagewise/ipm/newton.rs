@@ -1,6 +1,21 @@
 //! The Newton system of the interior point - starting duals, residuals, barrier weights, the Riccati factorisation and solve, refinement.
 
+use super::fixed;
 use super::*;
+
+/// Runs `fixed::$f::<NU, NX, NU + NX, F>` for the stage shapes with a
+/// fixed-size implementation; `None` for any other shape.
+macro_rules! fixed_shape {
+    ($nu:expr, $nx:expr, $f:ident::<$F:tt>($($a:expr),* $(,)?)) => {
+        match ($nu, $nx) {
+            (2, 6) => fixed::$f::<2, 6, 8, $F>($($a),*),
+            (2, 8) => fixed::$f::<2, 8, 10, $F>($($a),*),
+            (1, 4) => fixed::$f::<1, 4, 5, $F>($($a),*),
+            (1, 5) => fixed::$f::<1, 5, 6, $F>($($a),*),
+            _ => None,
+        }
+    };
+}
 
 impl RiccatiIpm {
     pub(super) fn is_soft(&self, k: usize, i: usize) -> bool {
@@ -70,10 +85,25 @@ impl RiccatiIpm {
         self.ncomp = ncomp;
     }
 
+    /// `BA'` of the fixed-shape stages into `bat` (once per solve: the
+    /// nonlinear controller changes `BA` between solves).
+    pub(super) fn transpose_dynamics(&mut self) {
+        for (st, wk) in self.ocp.stages.iter().zip(self.work.iter_mut()) {
+            if middle(st) {
+                let _ = fixed_shape!(st.nu, st.nx, transpose::<false>(st, wk));
+            }
+        }
+    }
+
     /// Takes the step `alpha` along the current direction when given, then
     /// computes the residuals of the (new) iterate, in one pass over the
     /// stages; fills `r0`, `rdyn`, `rpl`, `rpu`, `rs`.
     pub(super) fn residuals(&mut self, step: Option<f64>) -> Residuals {
+        crate::qp::arch().dispatch(ResidualsPass(self, step))
+    }
+
+    #[inline(always)]
+    fn residuals_k<const F: bool>(&mut self, step: Option<f64>) -> Residuals {
         let n = self.work.len();
         let soft_on = self.soft_on;
         let mut r = Residuals::default();
@@ -87,12 +117,17 @@ impl RiccatiIpm {
                 take_stage_step(st, wk, soft_on, alpha);
             }
             // r0 = H w + h - G' (ll - lu)
-            kernels::copy(&mut wk.r0, &st.lin);
-            kernels::gemv_n(&st.hess, nw, nw, &wk.w, 1.0, &mut wk.r0);
-            // w'(H w + h) + w'h = 2 (1/2 w'Hw + h'w)
-            r.obj += 0.5 * (kernels::dot(&wk.w, &wk.r0) + kernels::dot(&wk.w, &st.lin));
-            for (v, h) in wk.r0.iter().zip(&st.lin) {
-                r.dual_scale = r.dual_scale.max(v.abs()).max(h.abs());
+            if let Some((obj, scale)) = fixed_shape!(nu, nx, cost_residual::<F>(st, wk)) {
+                r.obj += 0.5 * obj;
+                r.dual_scale = r.dual_scale.max(scale);
+            } else {
+                kernels::copy(&mut wk.r0, &st.lin);
+                kernels::gemv_n(&st.hess, nw, nw, &wk.w, 1.0, &mut wk.r0);
+                // w'(H w + h) + w'h = 2 (1/2 w'Hw + h'w)
+                r.obj += 0.5 * (kernels::dot(&wk.w, &wk.r0) + kernels::dot(&wk.w, &st.lin));
+                for (v, h) in wk.r0.iter().zip(&st.lin) {
+                    r.dual_scale = r.dual_scale.max(v.abs()).max(h.abs());
+                }
             }
             for i in 0..st.ng {
                 let gt = &st.gt[i * nw..(i + 1) * nw];
@@ -133,26 +168,36 @@ impl RiccatiIpm {
             }
             // Stationarity with the dynamics multipliers:
             // r_w = r0 + BA' pi_k - [0; pi_{k-1}].
-            let bt = &mut wk.tmp[..nw];
-            kernels::gemv_t(&st.ba, nx1, nw, &wk.pi, 0.0, bt);
             let prev = if k > 0 { &head[k - 1].pi[..] } else { &[][..] };
-            let mut m = 0.0f64;
-            for (j, (&r0, &t)) in wk.r0.iter().zip(bt.iter()).enumerate() {
-                r.dual_scale = r.dual_scale.max(t.abs());
-                let mut v = r0 + t;
-                if j >= nu && k > 0 {
-                    let t = prev[j - nu];
+            let fixed = if middle(st) {
+                fixed_shape!(nu, nx, dynamics_residual::<F>(st, wk, prev))
+            } else {
+                None
+            };
+            if let Some((m, scale)) = fixed {
+                r.stat = r.stat.max(m);
+                r.dual_scale = r.dual_scale.max(scale);
+            } else {
+                let bt = &mut wk.tmp[..nw];
+                kernels::gemv_t(&st.ba, nx1, nw, &wk.pi, 0.0, bt);
+                let mut m = 0.0f64;
+                for (j, (&r0, &t)) in wk.r0.iter().zip(bt.iter()).enumerate() {
                     r.dual_scale = r.dual_scale.max(t.abs());
-                    v -= t;
+                    let mut v = r0 + t;
+                    if j >= nu && k > 0 {
+                        let t = prev[j - nu];
+                        r.dual_scale = r.dual_scale.max(t.abs());
+                        v -= t;
+                    }
+                    m = m.max(v.abs());
                 }
-                m = m.max(v.abs());
-            }
-            r.stat = r.stat.max(m);
-            // Dynamics: rdyn = BA w + b - x_{k+1}; the last term once the
-            // next stage has taken its step.
-            if nx1 > 0 {
-                kernels::copy(&mut wk.rdyn, &st.b);
-                kernels::gemv_n(&st.ba, nx1, nw, &wk.w, 1.0, &mut wk.rdyn);
+                r.stat = r.stat.max(m);
+                // Dynamics: rdyn = BA w + b - x_{k+1}; the last term once
+                // the next stage has taken its step.
+                if nx1 > 0 {
+                    kernels::copy(&mut wk.rdyn, &st.b);
+                    kernels::gemv_n(&st.ba, nx1, nw, &wk.w, 1.0, &mut wk.rdyn);
+                }
             }
             if k > 0 {
                 let prev = &mut head[k - 1];
@@ -179,6 +224,11 @@ impl RiccatiIpm {
     /// the stages fewer). Returns the largest `z` and the predictor's step
     /// bound.
     pub(super) fn factorize_and_predict(&mut self) -> std::result::Result<(f64, f64), ()> {
+        crate::qp::arch().dispatch(FactorPass(self))
+    }
+
+    #[inline(always)]
+    fn factorize_and_predict_k<const F: bool>(&mut self) -> std::result::Result<(f64, f64), ()> {
         let n = self.work.len();
         let soft_on = self.soft_on;
         let mut zmax = 0.0f64;
@@ -186,10 +236,19 @@ impl RiccatiIpm {
             let (head, tail) = self.work.split_at_mut(k + 1);
             let (st, nst) = (&self.ocp.stages[k], self.ocp.stages.get(k + 1));
             let (wk, next) = (&mut head[k], tail.first());
-            zmax = zmax.max(factor_stage(st, nst, wk, next, &mut self.tt, soft_on)?);
-            backward_stage(st, nst, wk, next, soft_on, Rhs::Newton(None));
+            zmax = zmax.max(stage_weights(st, wk, soft_on));
+            let fixed = match next {
+                Some(next) if middle(st) => fixed_shape!(st.nu, st.nx, factor::<F>(st, wk, next)),
+                _ => None,
+            };
+            match fixed {
+                Some(true) => {}
+                Some(false) => return Err(()),
+                None => factor_stage(st, nst, wk, next, &mut self.tt)?,
+            }
+            backward_any::<F>(st, nst, wk, next, soft_on, Rhs::Newton(None));
         }
-        Ok((zmax, self.forward(true)))
+        Ok((zmax, self.forward_k::<F>(true)))
     }
 
     /// Solves the LQ problem with the stored factorisation; writes `dw` and
@@ -200,41 +259,41 @@ impl RiccatiIpm {
     /// stage on the forward pass and the largest step in `(0, 1]` that keeps
     /// them non-negative is returned (else 1).
     pub(super) fn solve_lq(&mut self, rhs: Rhs, recover: bool) -> f64 {
+        crate::qp::arch().dispatch(SolvePass(self, rhs, recover))
+    }
+
+    #[inline(always)]
+    fn solve_lq_k<const F: bool>(&mut self, rhs: Rhs, recover: bool) -> f64 {
         let n = self.work.len();
         let soft_on = self.soft_on;
         for k in (0..n).rev() {
             let (head, tail) = self.work.split_at_mut(k + 1);
             let (st, nst) = (&self.ocp.stages[k], self.ocp.stages.get(k + 1));
-            backward_stage(st, nst, &mut head[k], tail.first(), soft_on, rhs);
+            backward_any::<F>(st, nst, &mut head[k], tail.first(), soft_on, rhs);
         }
-        self.forward(recover)
+        self.forward_k::<F>(recover)
     }
 
     /// The forward pass of [`RiccatiIpm::solve_lq`]: u = -Luu'^{-1} (Lxu' x
     /// + v_u); x_{k+1} = BA w + rdyn; pi_k = P_{k+1} x_{k+1} + p_{k+1}.
-    fn forward(&mut self, recover: bool) -> f64 {
+    #[inline(always)]
+    fn forward_k<const F: bool>(&mut self, recover: bool) -> f64 {
         let n = self.work.len();
         let soft_on = self.soft_on;
         let mut alpha = 1.0f64;
         for k in 0..n {
             let (head, tail) = self.work.split_at_mut(k + 1);
             let st = &self.ocp.stages[k];
-            let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
+            let nst = self.ocp.stages.get(k + 1);
             let wk = &mut head[k];
-            let (du, dx) = wk.dw.split_at_mut(nu);
-            kernels::neg_gemv_t_add_ld(&wk.fac, nw, nu, nw - nu, &wk.vu, dx, du);
-            kernels::trsv_lower_t(&wk.fac, nw, nu, &mut wk.dw);
-            if nx1 > 0 {
-                let next = &mut tail[0];
-                let nst = &self.ocp.stages[k + 1];
-                let (nu1, nw1) = (nst.nu, nst.nw());
-                let x1 = &mut next.dw[nu1..nu1 + nx1];
-                kernels::copy(x1, &wk.rdyn);
-                kernels::gemv_n(&st.ba, nx1, nw, &wk.dw, 1.0, x1);
-                let t1 = &mut wk.tmp[..nx1];
-                kernels::lt_vec(&next.fac, nw1, nu1, nx1, x1, t1);
-                kernels::copy(&mut wk.pin, &next.p);
-                kernels::l_vec_add(&next.fac, nw1, nu1, nx1, t1, &mut wk.pin);
+            let fixed = match (tail.first_mut(), nst) {
+                (Some(next), Some(nst)) if middle(st) => {
+                    fixed_shape!(st.nu, st.nx, forward::<F>(st, wk, next, nst.nu))
+                }
+                _ => None,
+            };
+            if fixed.is_none() {
+                forward_stage(st, nst, wk, tail.first_mut());
             }
             if recover {
                 alpha = alpha.min(stage_recover(st, wk, soft_on));
@@ -304,20 +363,18 @@ impl RiccatiIpm {
     }
 }
 
-/// One stage of [`RiccatiIpm::factorize_and_predict`]'s factorisation: the barrier weights of its rows
-/// and the Cholesky factor of `H~_k + (L' BA)' (L' BA)` (`L` from the next
-/// stage, already factorised); returns the stage's largest `z`.
-fn factor_stage(
-    st: &OcpStage,
-    nst: Option<&OcpStage>,
-    wk: &mut Work,
-    next: Option<&Work>,
-    tt: &mut [f64],
-    soft_on: bool,
-) -> std::result::Result<f64, ()> {
-    let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
+/// A middle stage: states on both sides, as many as the next stage has
+/// (the shapes of [`fixed`] need `BA` to be `nx x nw`).
+#[inline(always)]
+fn middle(st: &OcpStage) -> bool {
+    st.nx1 > 0 && st.nx1 == st.nx
+}
+
+/// The barrier weights `z` of a stage's rows (and the soft elimination
+/// weights) from the current duals; returns the largest.
+#[inline(always)]
+pub(super) fn stage_weights(st: &OcpStage, wk: &mut Work, soft_on: bool) -> f64 {
     let mut zmax = 0.0f64;
-    wk.fac.copy_from_slice(&st.hess);
     for i in 0..st.ng {
         let row = &mut wk.rows[i];
         let zl = if has(st.lg[i]) { row.ll / row.tl } else { 0.0 };
@@ -331,6 +388,26 @@ fn factor_stage(
         };
         row.z = z;
         zmax = zmax.max(z);
+    }
+    zmax
+}
+
+/// One stage of [`RiccatiIpm::factorize_and_predict`]'s factorisation
+/// (any shape; the barrier weights already in the rows): the Cholesky
+/// factor of `H~_k + (L' BA)' (L' BA)` (`L` from the next stage, already
+/// factorised), and its state block into `lxx`.
+#[inline(never)]
+pub(super) fn factor_stage(
+    st: &OcpStage,
+    nst: Option<&OcpStage>,
+    wk: &mut Work,
+    next: Option<&Work>,
+    tt: &mut [f64],
+) -> std::result::Result<(), ()> {
+    let (nu, nx, nw, nx1) = (st.nu, st.nx, st.nw(), st.nx1);
+    wk.fac.copy_from_slice(&st.hess);
+    for i in 0..st.ng {
+        let z = wk.rows[i].z;
         if z == 0.0 {
             continue;
         }
@@ -352,15 +429,33 @@ fn factor_stage(
         kernels::syrk_lower_add(tt, nx1, nw, &mut wk.fac);
     }
     match kernels::chol_lower(&mut wk.fac, nw, nu) {
-        Chol::Ok => Ok(zmax),
-        Chol::NotPositive => Err(()),
+        Chol::Ok => {}
+        Chol::NotPositive => return Err(()),
     }
+    // The factor of P_k, compact (lower triangle; the upper stays zero),
+    // and P_k itself, for the previous stage's fixed-shape operations.
+    for c in 0..nx {
+        let s = (nu + c) * nw + nu;
+        wk.lxx[c * nx + c..(c + 1) * nx].copy_from_slice(&wk.fac[s + c..s + nx]);
+    }
+    wk.pxx.fill(0.0);
+    for j in 0..nx {
+        for c in 0..=j {
+            let s = wk.lxx[c * nx + j];
+            let (lc, pj) = (
+                &wk.lxx[c * nx..(c + 1) * nx],
+                &mut wk.pxx[j * nx..(j + 1) * nx],
+            );
+            kernels::axpy(s, lc, pj);
+        }
+    }
+    Ok(())
 }
 
-/// One stage of the backward pass of [`RiccatiIpm::solve_lq`]:
-/// `v_u = Luu^{-1} m_u`, `p_k = m_x - Lxu v_u` with
-/// `m = ell + BA' (P_{k+1} rdyn + p_{k+1})`.
-fn backward_stage(
+/// [`backward_stage`] with the linear terms of a Newton right-hand side
+/// formed first, on a stage of a [`fixed`] shape when it is one.
+#[inline(always)]
+fn backward_any<const F: bool>(
     st: &OcpStage,
     nst: Option<&OcpStage>,
     wk: &mut Work,
@@ -368,10 +463,29 @@ fn backward_stage(
     soft_on: bool,
     rhs: Rhs,
 ) {
-    let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
     if let Rhs::Newton(corrector) = rhs {
         stage_linear_terms(st, wk, soft_on, corrector);
     }
+    let fixed = match next {
+        Some(next) if middle(st) => fixed_shape!(st.nu, st.nx, backward::<F>(st, wk, next)),
+        _ => None,
+    };
+    if fixed.is_none() {
+        backward_stage(st, nst, wk, next);
+    }
+}
+
+/// One stage of the backward pass of [`RiccatiIpm::solve_lq`] (any shape):
+/// `v_u = Luu^{-1} m_u`, `p_k = m_x - Lxu v_u` with
+/// `m = ell + BA' (P_{k+1} rdyn + p_{k+1})`.
+#[inline(never)]
+pub(super) fn backward_stage(
+    st: &OcpStage,
+    nst: Option<&OcpStage>,
+    wk: &mut Work,
+    next: Option<&Work>,
+) {
+    let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
     // m into dw (as scratch).
     kernels::copy(&mut wk.dw, &wk.ell);
     if let (true, Some(next), Some(nst)) = (nx1 > 0, next, nst) {
@@ -387,4 +501,80 @@ fn backward_stage(
     kernels::copy(&mut wk.vu, &wk.dw[..nu]);
     kernels::copy(&mut wk.p, &wk.dw[nu..]);
     kernels::gemv_n_sub_ld(&wk.fac, nw, nu, nw - nu, nu, &wk.vu, &mut wk.p);
+}
+
+/// One stage of the forward pass (any shape): the input step, the next
+/// stage's state step and the dynamics multipliers.
+#[inline(never)]
+pub(super) fn forward_stage(
+    st: &OcpStage,
+    nst: Option<&OcpStage>,
+    wk: &mut Work,
+    next: Option<&mut Work>,
+) {
+    let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
+    let (du, dx) = wk.dw.split_at_mut(nu);
+    kernels::neg_gemv_t_add_ld(&wk.fac, nw, nu, nw - nu, &wk.vu, dx, du);
+    kernels::trsv_lower_t(&wk.fac, nw, nu, &mut wk.dw);
+    if let (true, Some(next), Some(nst)) = (nx1 > 0, next, nst) {
+        let (nu1, nw1) = (nst.nu, nst.nw());
+        let x1 = &mut next.dw[nu1..nu1 + nx1];
+        kernels::copy(x1, &wk.rdyn);
+        kernels::gemv_n(&st.ba, nx1, nw, &wk.dw, 1.0, x1);
+        let t1 = &mut wk.tmp[..nx1];
+        kernels::lt_vec(&next.fac, nw1, nu1, nx1, x1, t1);
+        kernels::copy(&mut wk.pin, &next.p);
+        kernels::l_vec_add(&next.fac, nw1, nu1, nx1, t1, &mut wk.pin);
+    }
+}
+
+/// The passes over the stages, each compiled for the baseline target
+/// (`F = false`: separate multiply and add) and for the vector targets
+/// with hardware FMA (`F = true`), and dispatched once per pass on the
+/// machine's features: a dispatch per pass, not per kernel (a dispatch per
+/// kernel cost more than it saved; one per solve multiplied the compile
+/// time by the inlined generic kernels).
+struct FactorPass<'a>(&'a mut RiccatiIpm);
+
+impl pulp::WithSimd for FactorPass<'_> {
+    type Output = std::result::Result<(f64, f64), ()>;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Self::Output {
+        if S::IS_SCALAR {
+            self.0.factorize_and_predict_k::<false>()
+        } else {
+            self.0.factorize_and_predict_k::<true>()
+        }
+    }
+}
+
+struct SolvePass<'a>(&'a mut RiccatiIpm, Rhs, bool);
+
+impl pulp::WithSimd for SolvePass<'_> {
+    type Output = f64;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> f64 {
+        if S::IS_SCALAR {
+            self.0.solve_lq_k::<false>(self.1, self.2)
+        } else {
+            self.0.solve_lq_k::<true>(self.1, self.2)
+        }
+    }
+}
+
+struct ResidualsPass<'a>(&'a mut RiccatiIpm, Option<f64>);
+
+impl pulp::WithSimd for ResidualsPass<'_> {
+    type Output = Residuals;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Residuals {
+        if S::IS_SCALAR {
+            self.0.residuals_k::<false>(self.1)
+        } else {
+            self.0.residuals_k::<true>(self.1)
+        }
+    }
 }
