@@ -162,8 +162,8 @@ pub(super) fn transpose<const NU: usize, const NX: usize, const NW: usize, const
 
 /// The factorisation of a middle stage (see `newton::factor_stage`), the
 /// barrier weights already in `wk.rows[..].z` and `BA'` in `wk.bat`:
-/// `fac = chol(H + G' Z G + (L' BA)' (L' BA))` with `L` the next stage's
-/// `lxx`; writes this stage's `lxx` and `pxx = lxx lxx'`. `Some(false)` for
+/// `fac = chol(H + G' Z G + (L' BA)' (L' BA))` with `L` the state block of
+/// the next stage's `fac`; writes this stage's `pxx = L_k L_k'`. `Some(false)` for
 /// a non-positive input pivot. The strict upper triangle of `fac` is
 /// scratch (see [`chol`]).
 #[inline(always)]
@@ -174,7 +174,9 @@ pub(super) fn factor<const NU: usize, const NX: usize, const NW: usize, const F:
 ) -> Option<bool> {
     let hess = mat::<NW, NW>(&st.hess)?;
     let bat = mat::<NW, NX>(&wk.bat)?;
-    let ln = mat::<NX, NX>(&next.lxx)?;
+    // The next stage's factor, its state block `L` at (NU, NU): a next
+    // stage with another number of inputs takes the generic code.
+    let nfac = mat::<NW, NW>(&next.fac)?;
     if st.gt.len() < st.ng * NW || wk.rows.len() < st.ng || wk.grow.len() < st.ng {
         return None;
     }
@@ -201,7 +203,7 @@ pub(super) fn factor<const NU: usize, const NX: usize, const NW: usize, const F:
     let mut ttt = [[0.0f64; NW]; NX];
     for (c, t) in ttt.iter_mut().enumerate() {
         for r in c..NX {
-            let l = ln[c][r];
+            let l = nfac[NU + c][NU + r];
             for i in 0..NW {
                 t[i] = madd::<F>(l, bat[r][i], t[i]);
             }
@@ -219,16 +221,20 @@ pub(super) fn factor<const NU: usize, const NX: usize, const NW: usize, const F:
     if let Chol::NotPositive = chol::<NW, F>(fac, NU) {
         return Some(false);
     }
-    let lxx = mat_mut::<NX, NX>(&mut wk.lxx)?;
-    for c in 0..NX {
-        for r in 0..NX {
-            lxx[c][r] = if r >= c { fac[NU + c][NU + r] } else { 0.0 };
+    // P_k = L L' from the state block L of this factor (its strict upper
+    // triangle is scratch, so L is masked).
+    let mut l = [[0.0f64; NX]; NX];
+    for (c, lc) in l.iter_mut().enumerate() {
+        for (r, v) in lc.iter_mut().enumerate() {
+            if r >= c {
+                *v = fac[NU + c][NU + r];
+            }
         }
     }
     let pxx = mat_mut::<NX, NX>(&mut wk.pxx)?;
     *pxx = [[0.0; NX]; NX];
     for (j, pj) in pxx.iter_mut().enumerate() {
-        for lc in &lxx[..=j] {
+        for lc in &l[..=j] {
             let s = lc[j];
             for r in 0..NX {
                 pj[r] = madd::<F>(lc[r], s, pj[r]);
@@ -423,8 +429,8 @@ mod tests {
         (st, wk)
     }
 
-    /// The next stage, factorised by the generic code (its `lxx`, `pxx`,
-    /// `p` and `fac` set).
+    /// The next stage, factorised by the generic code (its `pxx`, `p` and
+    /// `fac` set).
     fn next_stage(nu: usize, nx: usize, seed: &mut u64) -> (OcpStage, Work) {
         let (mut st, mut wk) = stage(nu, nx, seed);
         st.nx1 = 0;
@@ -474,7 +480,6 @@ mod tests {
         let mut tt = vec![0.0; NX * NW];
         assert!(factor_stage(&st, Some(&nst), &mut generic, Some(&next), &mut tt).is_ok());
         close(&lower(&fixed.fac, NW), &lower(&generic.fac, NW), "fac");
-        close(&fixed.lxx, &generic.lxx, "lxx");
         close(&fixed.pxx, &generic.pxx, "pxx");
         // Backward solve step.
         assert_eq!(backward::<NU, NX, NW, F>(&st, &mut fixed, &next), Some(()));

@@ -190,9 +190,8 @@ struct Work {
     pi: Vec<f64>,
     pin: Vec<f64>,
     fac: Vec<f64>,
-    /// The state block of `fac` (the factor of `P_k`), compact, `nx x nx`.
-    lxx: Vec<f64>,
-    /// `P_k = lxx lxx'` (`nx x nx`, both triangles).
+    /// `P_k = L L'` with `L` the state block of `fac` (`nx x nx`, both
+    /// triangles).
     pxx: Vec<f64>,
     /// `BA'` (`nw x nx1`), for the fixed-shape stages: set at the start of
     /// each solve.
@@ -225,7 +224,6 @@ impl Work {
             pi: v(nx1),
             pin: v(nx1),
             fac: v(nw * nw),
-            lxx: v(nx * nx),
             pxx: v(nx * nx),
             bat: v(nw * nx1),
             ell: v(nw),

@@ -395,7 +395,7 @@ pub(super) fn stage_weights(st: &OcpStage, wk: &mut Work, soft_on: bool) -> f64 
 /// One stage of [`RiccatiIpm::factorize_and_predict`]'s factorisation
 /// (any shape; the barrier weights already in the rows): the Cholesky
 /// factor of `H~_k + (L' BA)' (L' BA)` (`L` from the next stage, already
-/// factorised), and its state block into `lxx`.
+/// factorised), and `P_k` into `pxx`.
 #[inline(never)]
 pub(super) fn factor_stage(
     st: &OcpStage,
@@ -432,21 +432,15 @@ pub(super) fn factor_stage(
         Chol::Ok => {}
         Chol::NotPositive => return Err(()),
     }
-    // The factor of P_k, compact (lower triangle; the upper stays zero),
-    // and P_k itself, for the previous stage's fixed-shape operations.
-    for c in 0..nx {
-        let s = (nu + c) * nw + nu;
-        wk.lxx[c * nx + c..(c + 1) * nx].copy_from_slice(&wk.fac[s + c..s + nx]);
-    }
+    // P_k = L L' (L the state block of the factor) for the previous stage's
+    // fixed-shape operations: column j is sum_{c <= j} L[j, c] L[c.., c]
+    // (the strict upper triangle of `fac` is not read).
     wk.pxx.fill(0.0);
     for j in 0..nx {
         for c in 0..=j {
-            let s = wk.lxx[c * nx + j];
-            let (lc, pj) = (
-                &wk.lxx[c * nx..(c + 1) * nx],
-                &mut wk.pxx[j * nx..(j + 1) * nx],
-            );
-            kernels::axpy(s, lc, pj);
+            let lc = &wk.fac[(nu + c) * nw + nu..(nu + c + 1) * nw];
+            let s = lc[j];
+            kernels::axpy(s, &lc[c..], &mut wk.pxx[j * nx + c..(j + 1) * nx]);
         }
     }
     Ok(())
