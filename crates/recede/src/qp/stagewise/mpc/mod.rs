@@ -343,6 +343,8 @@ pub struct StagewiseSolver {
     u_plan: Vec<f64>,
     x_traj: Vec<f64>,
     y_traj: Vec<f64>,
+    /// The outcome of the last solve (`None` before the first).
+    last_info: Option<StagewiseInfo>,
 }
 
 fn nw_of(k: usize, m: usize, nx: usize, nu: usize, aug: bool) -> (usize, usize) {
@@ -544,6 +546,7 @@ impl StagewiseSolver {
             u_plan: vec![0.0; m * nu],
             x_traj: vec![0.0; l * nx],
             y_traj: vec![0.0; l * ny],
+            last_info: None,
         };
         for k in 0..l.saturating_sub(1) {
             out.write_dynamics(k);
@@ -570,6 +573,12 @@ impl StagewiseSolver {
             None
         };
         Ok(())
+    }
+
+    /// The outcome of the last [`StagewiseSolver::solve`] (`None` before
+    /// the first), with the probe's iterations.
+    pub fn last_info(&self) -> Option<StagewiseInfo> {
+        self.last_info
     }
 
     /// `(l, m, nx, nu, ny)`.

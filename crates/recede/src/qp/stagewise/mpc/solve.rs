@@ -136,6 +136,7 @@ impl StagewiseSolver {
         }
         self.extract();
         self.last_ok = info.status.is_solved();
+        self.last_info = Some(info);
         info
     }
 
