@@ -744,3 +744,113 @@ fn the_unstable_pendulum_solves_at_l_320_without_prestabilisation() {
         "the pendulum is caught: {x:?}"
     );
 }
+
+/// The cold start scaled to the row width and the small soft slack start
+/// (issue 15) change the path of the interior point, not its solution: on
+/// the random problems, hard and with soft output limits, every start
+/// reaches the same solution.
+#[test]
+fn the_scaled_start_reaches_the_plain_starts_solution() {
+    // The soft start 0.1 alone, and with the start scaled to the row width.
+    let soft01 = RiccatiSettings {
+        tol: 1e-10,
+        soft_init: 0.1,
+        ..Default::default()
+    };
+    let scaled = RiccatiSettings {
+        tol: 1e-10,
+        init_range: Some(0.1),
+        soft_init: 0.1,
+        ..Default::default()
+    };
+    let plain = RiccatiSettings {
+        tol: 1e-10,
+        init_range: None,
+        soft_init: 1.0,
+        ..Default::default()
+    };
+    let mut its = [0usize; 3];
+    for seed in 0..60u64 {
+        let (mut p, s) = random_problem(seed);
+        for (soft, new) in [
+            (false, soft01),
+            (true, soft01),
+            (false, scaled),
+            (true, scaled),
+        ] {
+            p.soft_outputs = soft.then(SoftPenalty::default);
+            let mut a = StagewiseSolver::new(&p, new).unwrap();
+            let mut b = StagewiseSolver::new(&p, plain).unwrap();
+            load(&mut a, &s);
+            load(&mut b, &s);
+            let (ia, ib) = (a.solve(), b.solve());
+            assert_eq!(
+                ia.status, ib.status,
+                "seed {seed} soft {soft}: {ia:?} {ib:?}"
+            );
+            if !ia.status.is_solved() {
+                continue;
+            }
+            its[if new == scaled { 1 } else { 0 }] += ia.iterations;
+            its[2] += ib.iterations;
+            // 1e-7 as against Clarabel: both at 1e-10 on QPs of condition
+            // up to ~1e4.
+            let scale = 1.0 + b.inputs().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let du = max_diff(a.inputs(), b.inputs());
+            assert!(
+                du < 1e-7 * scale,
+                "seed {seed} soft {soft}: inputs differ by {du}"
+            );
+            let dx = max_diff(a.states(), b.states());
+            let xs = 1.0 + b.states().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(
+                dx < 1e-7 * xs,
+                "seed {seed} soft {soft}: states differ by {dx}"
+            );
+            let dobj = (ia.objective - ib.objective).abs();
+            assert!(
+                dobj < 1e-8 * (1.0 + ib.objective.abs()),
+                "seed {seed} soft {soft}: objective {} vs {}",
+                ia.objective,
+                ib.objective
+            );
+        }
+    }
+    eprintln!(
+        "iterations: soft start 0.1 {}, scaled start {}, plain start {} (twice)",
+        its[0], its[1], its[2]
+    );
+}
+
+#[test]
+fn start_settings_are_validated() {
+    for bad in [
+        RiccatiSettings {
+            init_range: Some(0.0),
+            ..Default::default()
+        },
+        RiccatiSettings {
+            init_range: Some(f64::NAN),
+            ..Default::default()
+        },
+        RiccatiSettings {
+            init_range: Some(f64::INFINITY),
+            ..Default::default()
+        },
+        RiccatiSettings {
+            soft_init: 0.0,
+            ..Default::default()
+        },
+        RiccatiSettings {
+            soft_init: f64::INFINITY,
+            ..Default::default()
+        },
+    ] {
+        assert!(bad.validate().is_err(), "{bad:?}");
+    }
+    let some = RiccatiSettings {
+        init_range: Some(0.1),
+        ..Default::default()
+    };
+    assert!(some.validate().is_ok());
+}

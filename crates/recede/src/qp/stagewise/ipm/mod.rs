@@ -39,6 +39,26 @@ pub struct RiccatiSettings {
     /// Slacks start at least this far from their bound; multipliers start at
     /// `init / slack` (so `mu = init` at the start). Default `1.0`.
     pub init: f64,
+    /// With `Some(r)`, on a row with both bounds the slacks start at least
+    /// `min(init, r (ug - lg))` (but not below `init / 100`) from
+    /// their bound instead of `init` (multipliers `init / slack` as
+    /// before). A start of `init` on a narrow row (the helicopter's roll
+    /// limit of +-0.61 rad) puts both slacks far outside the row, and the
+    /// near-active solves spend their first iterations undoing it: with
+    /// `0.1` the realtime helicopter of issue 15 (l = 1500) takes at most 12
+    /// instead of 16 iterations on a hard solve at tol 1e-9, 9 instead of 12
+    /// at 1e-6 (sums 15-20 % lower). It is problem dependent: on the random
+    /// problems of `tests/stagewise.rs` `0.1` takes 18 % more iterations and
+    /// `0.05` fails to converge on one. Default `None` (the plain `init`).
+    pub init_range: Option<f64>,
+    /// A soft row's slack `s` starts at its violation plus this (its
+    /// multiplier where its stationarity holds, about the penalty `rho`).
+    /// Default `1.0` (the start of `init`). With `init_range: Some(0.1)`,
+    /// `0.1` helps: the softened realtime helicopter steps of issue 15 took
+    /// 18 / 14 / 13 instead of 22 / 19 / 14 soft iterations (l = 640 and
+    /// 1500 at tol 1e-9, 1500 at 1e-6); alone it is a wash (18 / 20 / 13
+    /// against 20 / 17 / 15 with the plain start).
+    pub soft_init: f64,
 }
 
 impl Default for RiccatiSettings {
@@ -48,6 +68,8 @@ impl Default for RiccatiSettings {
             max_iter: 100,
             step_fraction: 0.995,
             init: 1.0,
+            init_range: None,
+            soft_init: 1.0,
         }
     }
 }
@@ -80,6 +102,20 @@ impl RiccatiSettings {
             return Err(MpcError::setting(
                 "init",
                 format!("must be finite and > 0, got {}", self.init),
+            ));
+        }
+        if let Some(r) = self.init_range {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(MpcError::setting(
+                    "init_range",
+                    format!("must be finite and > 0, got {r}"),
+                ));
+            }
+        }
+        if !(self.soft_init.is_finite() && self.soft_init > 0.0) {
+            return Err(MpcError::setting(
+                "soft_init",
+                format!("must be finite and > 0, got {}", self.soft_init),
             ));
         }
         Ok(())

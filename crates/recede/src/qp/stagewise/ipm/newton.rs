@@ -7,9 +7,12 @@ impl RiccatiIpm {
         self.soft_on && self.ocp.stages[k].soft[i]
     }
 
-    /// Slacks and multipliers from the current primal (cold dual start).
+    /// Slacks and multipliers from the current primal (cold dual start):
+    /// slacks at least `init` from their bound (`min(init, init_range (ug -
+    /// lg))` on a row with both bounds), multipliers `init / slack`.
     pub(super) fn init_duals(&mut self) {
         let t0 = self.settings.init;
+        let (range, s0) = (self.settings.init_range, self.settings.soft_init);
         let mut ncomp = 0;
         for k in 0..self.work.len() {
             let soft_on = self.soft_on;
@@ -23,6 +26,20 @@ impl RiccatiIpm {
                 let g = wk.grow[i].dot(&st.gt[i * nw..(i + 1) * nw], &wk.w);
                 wk.rows[i].gw = g;
                 let soft = soft_on && st.soft[i];
+                // The least slack: the row's width limits it, to no less
+                // than `init / 100` (a nearly fixed row would start with
+                // multipliers and barrier weights of 1e10 and more), and not
+                // at all on a fixed row (`lg = ug`, width 0).
+                let tmin = if let (Some(range), true) = (range, has(st.lg[i]) && has(st.ug[i])) {
+                    let wd = range * (st.ug[i] - st.lg[i]);
+                    if wd > 0.0 {
+                        t0.min(wd.max(1e-2 * t0))
+                    } else {
+                        t0
+                    }
+                } else {
+                    t0
+                };
                 let s = if soft {
                     let mut viol = 0.0f64;
                     if has(st.lg[i]) {
@@ -32,14 +49,14 @@ impl RiccatiIpm {
                         viol = viol.max(g - st.ug[i]);
                     }
                     ncomp += 1;
-                    viol + t0
+                    viol + s0
                 } else {
                     0.0
                 };
                 wk.rows[i].s = s;
                 wk.rows[i].ls = if soft { t0 / s } else { 0.0 };
                 if has(st.lg[i]) {
-                    wk.rows[i].tl = (g - st.lg[i] + s).max(t0);
+                    wk.rows[i].tl = (g - st.lg[i] + s).max(tmin);
                     wk.rows[i].ll = t0 / wk.rows[i].tl;
                     ncomp += 1;
                 } else {
@@ -47,7 +64,7 @@ impl RiccatiIpm {
                     wk.rows[i].ll = 0.0;
                 }
                 if has(st.ug[i]) {
-                    wk.rows[i].tu = (st.ug[i] - g + s).max(t0);
+                    wk.rows[i].tu = (st.ug[i] - g + s).max(tmin);
                     wk.rows[i].lu = t0 / wk.rows[i].tu;
                     ncomp += 1;
                 } else {
