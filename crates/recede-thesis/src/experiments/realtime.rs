@@ -73,6 +73,11 @@ fn long_settings(l: usize, dt: f64, basis: bool) -> Ch6Settings {
 /// both paths' agreement use.
 const SPEED_TOL: f64 = 1e-6;
 
+/// The speed search's interior-point start (`init_range` and `soft_init`
+/// of `RiccatiSettings`): slacks at most 0.1 of the row's width from their
+/// bound, soft slacks 0.1 beyond the violation.
+const SPEED_INIT_RANGE: f64 = 0.1;
+
 /// `recede_sim::helicopter::ch6_mpc` on the QP path `path` (the same
 /// model, weights and limits); `tol` the stagewise interior point's
 /// tolerance (`None`: the default).
@@ -94,6 +99,13 @@ fn long_mpc(s: &Ch6Settings, path: QpPath, tol: Option<f64>) -> Result<LinearMpc
     };
     if let Some(t) = tol {
         settings.stagewise.tol = t;
+        if t == SPEED_TOL {
+            // Speed mode: also the cold start scaled to the narrow roll row
+            // (`RiccatiSettings::init_range`, opt-in: it helps this problem
+            // and not every problem).
+            settings.stagewise.init_range = Some(SPEED_INIT_RANGE);
+            settings.stagewise.soft_init = SPEED_INIT_RANGE;
+        }
     }
     Ok(LinearMpc::new(model, settings)?)
 }
@@ -318,7 +330,8 @@ pub fn realtime() -> Result<Experiment> {
              to the deadline, 2 to 8 times the last; bisected {BISECT_STAGEWISE} times), at \
              the interior point's default tolerance (1e-9) and at {SPEED_TOL:e} (the \
              stationarity tolerance of HPIPM's speed mode, which the acados figures of \
-             issue 15 used). \
+             issue 15 used), the latter with the interior point's start scaled to the \
+             row widths (init_range = soft_init = {SPEED_INIT_RANGE}). \
              Each search has a time budget ({BUDGET_CONDENSED_S} s condensed, \
              {BUDGET_STAGEWISE_S} s stagewise): a probe whose predicted cost exceeds what is \
              left is skipped and the search reports its time cap. Each winner is then run \
@@ -361,6 +374,7 @@ pub fn realtime() -> Result<Experiment> {
             num(speed.longest_p999),
         )
         .value("stagewise_speed_tol", num(SPEED_TOL))
+        .value("stagewise_speed_init_range", num(SPEED_INIT_RANGE))
         .value(
             "search_seconds",
             json!({"condensed": plain.seconds, "stagewise": stagewise.seconds,
