@@ -754,19 +754,19 @@ fn the_scaled_start_reaches_the_plain_starts_solution() {
     // The soft start 0.1 alone, and with the start scaled to the row width.
     let soft01 = RiccatiSettings {
         tol: 1e-10,
-        soft_init: 0.1,
+        soft_init: Some(0.1),
         ..Default::default()
     };
     let scaled = RiccatiSettings {
         tol: 1e-10,
         init_range: Some(0.1),
-        soft_init: 0.1,
+        soft_init: Some(0.1),
         ..Default::default()
     };
     let plain = RiccatiSettings {
         tol: 1e-10,
         init_range: None,
-        soft_init: 1.0,
+        soft_init: None,
         ..Default::default()
     };
     let mut its = [0usize; 3];
@@ -838,11 +838,11 @@ fn start_settings_are_validated() {
             ..Default::default()
         },
         RiccatiSettings {
-            soft_init: 0.0,
+            soft_init: Some(0.0),
             ..Default::default()
         },
         RiccatiSettings {
-            soft_init: f64::INFINITY,
+            soft_init: Some(f64::INFINITY),
             ..Default::default()
         },
     ] {

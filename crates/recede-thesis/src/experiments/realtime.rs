@@ -104,7 +104,7 @@ fn long_mpc(s: &Ch6Settings, path: QpPath, tol: Option<f64>) -> Result<LinearMpc
             // (`RiccatiSettings::init_range`, opt-in: it helps this problem
             // and not every problem).
             settings.stagewise.init_range = Some(SPEED_INIT_RANGE);
-            settings.stagewise.soft_init = SPEED_INIT_RANGE;
+            settings.stagewise.soft_init = Some(SPEED_INIT_RANGE);
         }
     }
     Ok(LinearMpc::new(model, settings)?)

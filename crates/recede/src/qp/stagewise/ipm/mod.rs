@@ -52,14 +52,14 @@ pub struct RiccatiSettings {
     /// problems of `tests/stagewise.rs` `0.1` takes 18 % more iterations and
     /// `0.05` fails to converge on one. Default `None` (the plain `init`).
     pub init_range: Option<f64>,
-    /// A soft row's slack `s` starts at its violation plus this (its
-    /// multiplier where its stationarity holds, about the penalty `rho`).
-    /// Default `1.0` (the start of `init`). With `init_range: Some(0.1)`,
+    /// With `Some(s0)`, a soft row's slack `s` starts at its violation plus
+    /// `s0` (its multiplier where its stationarity holds, about the penalty
+    /// `rho`). Default `None`: plus `init`. With `init_range: Some(0.1)`,
     /// `0.1` helps: the softened realtime helicopter steps of issue 15 took
     /// 18 / 14 / 13 instead of 22 / 19 / 14 soft iterations (l = 640 and
     /// 1500 at tol 1e-9, 1500 at 1e-6); alone it is a wash (18 / 20 / 13
     /// against 20 / 17 / 15 with the plain start).
-    pub soft_init: f64,
+    pub soft_init: Option<f64>,
 }
 
 impl Default for RiccatiSettings {
@@ -70,7 +70,7 @@ impl Default for RiccatiSettings {
             step_fraction: 0.995,
             init: 1.0,
             init_range: None,
-            soft_init: 1.0,
+            soft_init: None,
         }
     }
 }
@@ -113,11 +113,13 @@ impl RiccatiSettings {
                 ));
             }
         }
-        if !(self.soft_init.is_finite() && self.soft_init > 0.0) {
-            return Err(MpcError::setting(
-                "soft_init",
-                format!("must be finite and > 0, got {}", self.soft_init),
-            ));
+        if let Some(s0) = self.soft_init {
+            if !(s0.is_finite() && s0 > 0.0) {
+                return Err(MpcError::setting(
+                    "soft_init",
+                    format!("must be finite and > 0, got {s0}"),
+                ));
+            }
         }
         Ok(())
     }

@@ -27,7 +27,10 @@ impl RiccatiIpm {
     /// lg))` on a row with both bounds), multipliers `init / slack`.
     pub(super) fn init_duals(&mut self) {
         let t0 = self.settings.init;
-        let (range, s0) = (self.settings.init_range, self.settings.soft_init);
+        let (range, s0) = (
+            self.settings.init_range,
+            self.settings.soft_init.unwrap_or(self.settings.init),
+        );
         let mut ncomp = 0;
         for k in 0..self.work.len() {
             let soft_on = self.soft_on;
