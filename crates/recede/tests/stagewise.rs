@@ -854,3 +854,82 @@ fn start_settings_are_validated() {
     };
     assert!(some.validate().is_ok());
 }
+
+/// Partial condensing (`cond_block`, issue 15) solves the same problem:
+/// on the random problems, hard and with soft output limits, blocks of 2,
+/// 3, 4 and 7 stages (dividing the horizon evenly or not) give the plain
+/// solve's status, inputs, states and objective (both at tol 1e-10, each
+/// within 1e-7 relative of the solution as against Clarabel on QPs of
+/// condition up to ~1e4, so 2e-7 between them), and the
+/// multipliers expanded from the block problem satisfy the KKT conditions
+/// of the independently written sparse QP.
+#[test]
+fn partial_condensing_gives_the_plain_solution() {
+    let plain = RiccatiSettings {
+        tol: 1e-10,
+        ..Default::default()
+    };
+    let mut its = [0usize; 2];
+    let rel = |a: &[f64], b: &[f64]| {
+        let scale = 1.0 + b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        max_diff(a, b) / scale
+    };
+    for seed in 0..60u64 {
+        let (mut p, s) = random_problem(seed);
+        let (nx, _, _) = p.sizes();
+        for soft in [false, true] {
+            p.soft_outputs = soft.then(SoftPenalty::default);
+            let mut b = StagewiseSolver::new(&p, plain).unwrap();
+            load(&mut b, &s);
+            let ib = b.solve();
+            for block in [2usize, 3, 4, 7] {
+                let blocked = RiccatiSettings {
+                    cond_block: block,
+                    ..plain
+                };
+                let mut a = StagewiseSolver::new(&p, blocked).unwrap();
+                load(&mut a, &s);
+                let ia = a.solve();
+                let what = format!("seed {seed} soft {soft} block {block}");
+                assert_eq!(ia.status, ib.status, "{what}: {ia:?} {ib:?}");
+                if !ia.status.is_solved() {
+                    continue;
+                }
+                its[0] += ia.iterations;
+                its[1] += ib.iterations;
+                let du = rel(a.inputs(), b.inputs());
+                assert!(du < 2e-7, "{what}: inputs differ by {du}");
+                let dx = rel(a.states(), b.states());
+                assert!(dx < 2e-7, "{what}: states differ by {dx}");
+                let dobj = (ia.objective - ib.objective).abs();
+                assert!(
+                    dobj < 1e-8 * (1.0 + ib.objective.abs()),
+                    "{what}: objective {} vs {}",
+                    ia.objective,
+                    ib.objective
+                );
+                if !soft {
+                    // The multipliers, expanded from the block problem:
+                    // the KKT residuals of the primal-dual pair on the
+                    // sparse QP, as for the plain solve against Clarabel
+                    // (1e-8; multipliers of degenerate rows are not
+                    // unique, so they are not compared entry by entry).
+                    let qp = sparse_qp(&p, &s);
+                    let v: Vec<f64> = a
+                        .inputs()
+                        .iter()
+                        .chain(&a.states()[nx..])
+                        .copied()
+                        .collect();
+                    let y = sparse_multipliers(&p, &a, &qp);
+                    let kkt = kkt_residuals(&qp, &v, &y);
+                    assert!(kkt.max() < 1e-8, "{what}: {kkt:?}");
+                }
+            }
+        }
+    }
+    eprintln!(
+        "iterations: blocked {} against plain {} (4 block sizes)",
+        its[0], its[1]
+    );
+}

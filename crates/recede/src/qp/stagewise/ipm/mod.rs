@@ -20,11 +20,16 @@ use crate::qp::QpStatus;
 
 mod fixed;
 mod newton;
+mod pcond;
 mod step;
 #[allow(unused_imports)]
 pub use newton::*;
 #[allow(unused_imports)]
 pub use step::*;
+
+/// Largest [`RiccatiSettings::cond_block`]: a block of `M` stages is one
+/// dense stage of `M nu + nx` variables, factorised in `O((M nu + nx)^3)`.
+pub const MAX_COND_BLOCK: usize = 64;
 
 /// Settings of the Riccati interior-point solver.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -60,6 +65,12 @@ pub struct RiccatiSettings {
     /// 1500 at tol 1e-9, 1500 at 1e-6); alone it is a wash (18 / 20 / 13
     /// against 20 / 17 / 15 with the plain start).
     pub soft_init: Option<f64>,
+    /// Stages per block of the partial condensing (see `pcond`): with `M >
+    /// 1` the interior point runs on the problem of `ceil(N / M)` blocks,
+    /// each with the inputs of `M` stages and the first state of the
+    /// block, and the states inside the blocks are expanded afterwards
+    /// (the same solution). `1` (the default): no condensing.
+    pub cond_block: usize,
 }
 
 impl Default for RiccatiSettings {
@@ -71,6 +82,7 @@ impl Default for RiccatiSettings {
             init: 1.0,
             init_range: None,
             soft_init: None,
+            cond_block: 1,
         }
     }
 }
@@ -112,6 +124,12 @@ impl RiccatiSettings {
                     format!("must be finite and > 0, got {r}"),
                 ));
             }
+        }
+        if self.cond_block == 0 || self.cond_block > MAX_COND_BLOCK {
+            return Err(MpcError::setting(
+                "cond_block",
+                format!("must be in 1..={MAX_COND_BLOCK}, got {}", self.cond_block),
+            ));
         }
         if let Some(s0) = self.soft_init {
             if !(s0.is_finite() && s0 > 0.0) {
@@ -318,6 +336,8 @@ pub(crate) struct RiccatiIpm {
     /// stages no longer fit in cache).
     tt: Vec<f64>,
     ncomp: usize,
+    /// The partial condensing, when [`RiccatiSettings::cond_block`] > 1.
+    cond: Option<pcond::Cond>,
 }
 
 #[inline]
@@ -330,6 +350,11 @@ impl RiccatiIpm {
         settings.validate()?;
         let work = ocp.stages.iter().map(Work::new).collect();
         let tt_len = ocp.stages.iter().map(|s| s.nx1 * s.nw()).max().unwrap_or(0);
+        let cond = if settings.cond_block > 1 && ocp.stages.len() > 1 {
+            Some(pcond::Cond::new(&ocp, settings.cond_block, settings)?)
+        } else {
+            None
+        };
         Ok(RiccatiIpm {
             ocp,
             work,
@@ -337,6 +362,7 @@ impl RiccatiIpm {
             soft_on: false,
             tt: vec![0.0; tt_len],
             ncomp: 0,
+            cond,
         })
     }
 
@@ -420,7 +446,41 @@ impl RiccatiIpm {
 impl RiccatiIpm {
     /// Runs the interior-point method from the current primal (see
     /// [`RiccatiIpm::rollout`] for making it dynamically consistent).
+    ///
+    /// With partial condensing ([`RiccatiSettings::cond_block`]) the
+    /// block problem is solved and expanded; when that ends in a numerical
+    /// error the uncondensed problem is solved from the same start (the
+    /// iterations of both counted). Condensing folds the rows on the states
+    /// inside a block into dense rows over the block's inputs: near the end
+    /// of a tight solve their barrier weights (1e13 and more) can leave the
+    /// input pivots of the block's factorisation without a correct digit,
+    /// where the stagewise factorisation of the same problem keeps them.
     pub fn solve(&mut self) -> RiccatiInfo {
+        let mut blocked = 0;
+        if let Some(mut cond) = self.cond.take() {
+            cond.condense(&self.ocp);
+            cond.load_start(&self.ocp, &self.work);
+            let inner = cond.inner();
+            inner.soft_on = self.soft_on;
+            let info = inner.solve();
+            if info.status != QpStatus::NumericalError {
+                cond.expand(&self.ocp, &mut self.work);
+                let objective = info.objective + cond.objective_constant();
+                self.cond = Some(cond);
+                return RiccatiInfo { objective, ..info };
+            }
+            blocked = info.iterations;
+            self.cond = Some(cond);
+        }
+        let info = self.solve_stagewise();
+        RiccatiInfo {
+            iterations: info.iterations + blocked,
+            ..info
+        }
+    }
+
+    /// [`RiccatiIpm::solve`] on the stages themselves (no condensing).
+    fn solve_stagewise(&mut self) -> RiccatiInfo {
         let s = self.settings;
         self.transpose_dynamics();
         self.init_duals();

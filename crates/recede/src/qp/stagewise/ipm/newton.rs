@@ -12,6 +12,9 @@ macro_rules! fixed_shape {
             (2, 8) => fixed::$f::<2, 8, 10, $F>($($a),*),
             (1, 4) => fixed::$f::<1, 4, 5, $F>($($a),*),
             (1, 5) => fixed::$f::<1, 5, 6, $F>($($a),*),
+            // Blocks of 4 stages of the shapes above (partial condensing).
+            (8, 6) => fixed::$f::<8, 6, 14, $F>($($a),*),
+            (4, 4) => fixed::$f::<4, 4, 8, $F>($($a),*),
             _ => None,
         }
     };
