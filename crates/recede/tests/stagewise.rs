@@ -845,6 +845,14 @@ fn start_settings_are_validated() {
             soft_init: Some(f64::INFINITY),
             ..Default::default()
         },
+        RiccatiSettings {
+            cond_block: 0,
+            ..Default::default()
+        },
+        RiccatiSettings {
+            cond_block: recede::qp::stagewise::MAX_COND_BLOCK + 1,
+            ..Default::default()
+        },
     ] {
         assert!(bad.validate().is_err(), "{bad:?}");
     }

@@ -39,7 +39,7 @@ mod kernels;
 mod mpc;
 mod ocp;
 
-pub use ipm::{RiccatiInfo, RiccatiSettings};
+pub use ipm::{RiccatiInfo, RiccatiSettings, MAX_COND_BLOCK};
 pub use mpc::{
     StageBounds, StagewiseInfo, StagewiseProblem, StagewiseSolver, MAX_HORIZON, PROBE_FROM_HORIZON,
     PROBE_STAGES,
