@@ -24,6 +24,14 @@
 //! l = 320 for the helicopter (its build is O(l^3): 3 s at 320, about a
 //! minute at 640; `HORIZON_CONDENSED_MAX=640` raises it) and l = 80 for the
 //! pendulum. `HORIZON_L=640` runs one horizon only.
+//!
+//! `HORIZON_DUMP=<path>` (for comparing with other QP solvers, e.g. HPIPM)
+//! records helicopter Q3 at horizon `HORIZON_L` (default 640) as the bench
+//! does, writes to `<path>` everything needed to rebuild the stagewise QP
+//! of each step (see [`dump`] for the format), then times three replays of
+//! the recording on the stagewise path (each `control` call, as above: a
+//! `horizon-stats` line of wall time per step) and skips criterion:
+//! `HORIZON_DUMP=/tmp/q3_640.txt HORIZON_L=640 target/release/deps/horizon-* --bench`.
 #![allow(clippy::unwrap_used)] // bench code: a failed unwrap is a failed bench
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
@@ -128,11 +136,14 @@ fn pendulum() -> Case {
     }
 }
 
-/// A recorded closed loop: states, previous inputs, times.
+/// A recorded closed loop: states, previous inputs, times, and the first
+/// control and QP iterations of each step.
 struct Recording {
     x: Vec<Vec<f64>>,
     u_prev: Vec<Vec<f64>>,
     t: Vec<f64>,
+    u0: Vec<Vec<f64>>,
+    iterations: Vec<usize>,
 }
 
 const STEPS: usize = 120;
@@ -173,6 +184,8 @@ fn record(case: &Case, l: usize) -> Recording {
         x: vec![],
         u_prev: vec![],
         t: vec![],
+        u0: vec![],
+        iterations: vec![],
     };
     for k in 0..STEPS {
         let t = k as f64 * case.dt;
@@ -189,6 +202,8 @@ fn record(case: &Case, l: usize) -> Recording {
             out.stats
         );
         u_prev.copy_from_slice(&out.u[..nu]);
+        rec.u0.push(u_prev.clone());
+        rec.iterations.push(out.stats.iterations);
         x = &case.a * &x + &case.b * DVector::from_column_slice(&u_prev);
     }
     rec
@@ -339,7 +354,93 @@ fn profile(l: usize) {
     );
 }
 
+/// Writes `values` after `key` on one line (shortest round-trip decimals).
+fn dump_line(out: &mut String, key: &str, values: &[f64]) {
+    use std::fmt::Write;
+    out.push_str(key);
+    for v in values {
+        write!(out, " {v:e}").unwrap();
+    }
+    out.push('\n');
+}
+
+/// `HORIZON_DUMP=path`: records helicopter Q3 at horizon `l`, writes the
+/// recording to `path` and times three replays on the stagewise path.
+///
+/// The file is plain text, one keyword and its numbers per line, matrices
+/// column-major: `nx`, `nu`, `ny`, `l` (= m), `steps`, `dt`, `A` (nx·nx),
+/// `B` (nx·nu), `C` (ny·nx, identity), `D` (ny·nu, zero), `Q` (ny·ny),
+/// `R` (nu·nu), `u_min`, `u_max` (nu each, held over the horizon), then
+/// per step `step k`, `x0` (nx), `u_prev` (nu), `ref` (l·ny, the reference
+/// preview `r_0..r_{l-1}` as passed to `control`), `u0` (nu, recede's first
+/// control) and `iterations` (recede's IPM iterations in the recorded loop).
+/// The QP of a step, as recede solves it (no move penalty, no terminal
+/// weight, no state limits): over `u_0..u_{l-1}`, `x_1..x_{l-1}` with
+/// `x_{k+1} = A x_k + B u_k` from the given `x_0`, minimise
+/// `1/2 sum_{k<l} [(x_k - r_k)' Q (x_k - r_k) + u_k' R u_k]` subject to
+/// `u_min <= u_k <= u_max`. Without a move penalty or move limits `u_prev`
+/// does not enter the QP; `u_{l-1}` enters only its own cost (so it is
+/// zero) and `r_0` only a constant.
+fn dump(path: &str, l: usize) {
+    let case = helicopter();
+    let rec = record(&case, l);
+    let refs: Vec<Vec<f64>> = rec
+        .t
+        .iter()
+        .map(|&t| (case.reference)(t, case.dt, l))
+        .collect();
+    use std::fmt::Write;
+    let (nx, nu) = (case.a.nrows(), case.b.ncols());
+    let mut out = String::new();
+    writeln!(
+        out,
+        "# recede horizon bench: helicopter_q3, Stagewise\nnx {nx}\nnu {nu}\nny {nx}\nl {l}\nsteps {STEPS}"
+    )
+    .unwrap();
+    dump_line(&mut out, "dt", &[case.dt]);
+    dump_line(&mut out, "A", case.a.as_slice());
+    dump_line(&mut out, "B", case.b.as_slice());
+    dump_line(&mut out, "C", DMatrix::<f64>::identity(nx, nx).as_slice());
+    dump_line(&mut out, "D", DMatrix::<f64>::zeros(nx, nu).as_slice());
+    dump_line(&mut out, "Q", case.weights.q.as_slice());
+    dump_line(&mut out, "R", case.weights.r.as_slice());
+    dump_line(&mut out, "u_min", &case.bounds.u_min);
+    dump_line(&mut out, "u_max", &case.bounds.u_max);
+    for (k, r) in refs.iter().enumerate() {
+        writeln!(out, "step {k}").unwrap();
+        dump_line(&mut out, "x0", &rec.x[k]);
+        dump_line(&mut out, "u_prev", &rec.u_prev[k]);
+        dump_line(&mut out, "ref", r);
+        dump_line(&mut out, "u0", &rec.u0[k]);
+        writeln!(out, "iterations {}", rec.iterations[k]).unwrap();
+    }
+    std::fs::write(path, out).unwrap();
+    println!("horizon-dump helicopter_q3/Stagewise/{l}: {STEPS} steps written to {path}");
+    let mut mpc = controller(&case, l, QpPath::Stagewise);
+    let (mut times, mut cpu, mut iters) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..3 {
+        for k in 0..STEPS {
+            let it = timed(&mut times, &mut cpu, || step(&mut mpc, &rec, &refs, k));
+            iters.push(it);
+        }
+    }
+    stats(
+        &format!("helicopter_q3/Stagewise/{l} wall"),
+        &mut times,
+        Some(&iters),
+    );
+    cpu_mean(&format!("helicopter_q3/Stagewise/{l}"), &cpu);
+}
+
 fn horizons(c: &mut Criterion) {
+    if let Ok(path) = std::env::var("HORIZON_DUMP") {
+        let l = std::env::var("HORIZON_L")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(640);
+        dump(&path, l);
+        return;
+    }
     if let Some(l) = std::env::var("HORIZON_PROFILE")
         .ok()
         .and_then(|v| v.parse().ok())
