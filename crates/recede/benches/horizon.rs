@@ -25,6 +25,9 @@
 //! minute at 640; `HORIZON_CONDENSED_MAX=640` raises it) and l = 80 for the
 //! pendulum. `HORIZON_L=640` runs one horizon only.
 //!
+//! `HORIZON_COND_BLOCK=4` runs the stagewise path with partial condensing
+//! in blocks of 4 stages (`RiccatiSettings::cond_block`; default 1, none).
+//!
 //! `HORIZON_DUMP=<path>` (for comparing with other QP solvers, e.g. HPIPM)
 //! records helicopter Q3 at horizon `HORIZON_L` (default 640) as the bench
 //! does, writes to `<path>` everything needed to rebuild the stagewise QP
@@ -148,6 +151,14 @@ struct Recording {
 
 const STEPS: usize = 120;
 
+/// `HORIZON_COND_BLOCK` (default 1: no partial condensing).
+fn cond_block() -> usize {
+    std::env::var("HORIZON_COND_BLOCK")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1)
+}
+
 /// The controller of `case` at horizon `l = m` on `path`.
 fn controller(case: &Case, l: usize, path: QpPath) -> LinearMpc {
     let nx = case.a.nrows();
@@ -169,6 +180,7 @@ fn controller(case: &Case, l: usize, path: QpPath) -> LinearMpc {
         ..Default::default()
     });
     s.qp_path = path;
+    s.stagewise.cond_block = cond_block();
     let mpc = LinearMpc::new(model, s).unwrap();
     assert_eq!(mpc.qp_path(), path);
     mpc
