@@ -491,8 +491,8 @@ pub fn realtime() -> Result<Experiment> {
         );
     }
     e = e.figure(fig.columns(2)).note(
-        "Measured on a shared 2-core machine with other builds running: treat the \
-         timings as upper bounds of what the code needs, not as properties of the code.",
+        "Measured on a shared 2-core machine (other processes may run meanwhile): treat \
+         the timings as upper bounds of what the code needs, not as properties of the code.",
     );
     let e = e
         .value("period_40hz_s", num(PERIOD_40HZ))
@@ -534,9 +534,11 @@ pub fn realtime() -> Result<Experiment> {
              extrapolates to about 1400 steps)",
         ))
         .check(Check::beyond(
-            "real-time p99.9 compute at the longest stagewise horizon",
-            "/rt_at_longest_horizon_stagewise/compute_p999_s",
-            "the thesis had only the condensed QP (must stay under the 25 ms period)",
+            "real-time p99.9 solve time at the longest stagewise horizon",
+            "/rt_at_longest_horizon_stagewise/solve_p999_s",
+            "the thesis had only the condensed QP (on-time and late solves together: \
+             a horizon at the offline search's edge can miss deadlines in the loop, see \
+             deadline_misses)",
         ))
         .check(Check::beyond(
             "deadline misses at 1 kHz",
