@@ -20,13 +20,17 @@ static GLOBAL: counting_alloc::Counting = counting_alloc::Counting;
 #[test]
 fn setters_and_solves_do_not_allocate() {
     // the counter is per thread; l = 130 has the feasibility probe of a
-    // softened solve (PROBE_FROM_HORIZON = 128), l = 30 has none
+    // softened solve (PROBE_FROM_HORIZON = 128), l = 30 has none; partial
+    // condensing (blocks of 4; `set_dynamics` changes a block's matrices,
+    // which are condensed again) allocates nothing either
     for l in [30, 130] {
-        solves_do_not_allocate(l);
+        for cond_block in [1, 4] {
+            solves_do_not_allocate(l, cond_block);
+        }
     }
 }
 
-fn solves_do_not_allocate(l: usize) {
+fn solves_do_not_allocate(l: usize, cond_block: usize) {
     let a = dmatrix![1.0, 0.1; 0.0, 1.0];
     let b = dmatrix![0.005; 0.1];
     let mut p = StagewiseProblem::lti(
@@ -48,7 +52,11 @@ fn solves_do_not_allocate(l: usize) {
     };
     p.bounds = bounds.clone();
     p.soft_outputs = Some(SoftPenalty::default());
-    let mut s = StagewiseSolver::new(&p, RiccatiSettings::default()).unwrap();
+    let settings = RiccatiSettings {
+        cond_block,
+        ..Default::default()
+    };
+    let mut s = StagewiseSolver::new(&p, settings).unwrap();
     let reference = vec![0.3; 2 * l];
     let a2 = &a * 1.01;
     let before = counting_alloc::this_thread();
