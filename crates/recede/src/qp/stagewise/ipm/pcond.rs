@@ -19,7 +19,7 @@
 //! and the rows keep their order, soft flags and penalties, so the row
 //! multipliers and slacks of the block problem are those of the original
 //! rows. After the solve the states inside each block are re-expanded
-//! (`x_j = S_j W + c_j`) and the dynamics multipliers inside a block are
+//! (by the dynamics from `x_k0`, which is `x_j = S_j W + c_j`) and the dynamics multipliers inside a block are
 //! recovered backwards from the stationarity of the next stage's states,
 //! `pi_j = [H_j+1 w_j+1 + h_j+1 - G_j+1'(ll - lu) + BA_j+1' pi_j+1]_x`.
 //!
@@ -38,6 +38,13 @@
 
 use super::*;
 
+/// The two slices hold the same bits (a `memcmp`, several times faster than
+/// the float comparison of each entry; a changed NaN payload or the sign
+/// of a zero counts as a change, which only costs a recondensing).
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    bytemuck::cast_slice::<f64, u64>(a) == bytemuck::cast_slice::<f64, u64>(b)
+}
+
 /// The blocks, the solver on the block problem and the condensing buffers.
 #[derive(Debug, Clone)]
 pub(super) struct Cond {
@@ -52,6 +59,9 @@ pub(super) struct Cond {
     /// Per stage `j`: `S_j` (`nx_j x nw_block`, column-major) and `c_j`.
     s: Vec<Vec<f64>>,
     c: Vec<Vec<f64>>,
+    /// Per stage `j`: `g_j = H_j [0; c_j] + h_j` (see
+    /// [`Cond::condense_vectors`]).
+    g: Vec<Vec<f64>>,
     /// The stage matrices the blocks were condensed from.
     hess0: Vec<Vec<f64>>,
     ba0: Vec<Vec<f64>>,
@@ -103,6 +113,7 @@ impl Cond {
             .map(|j| vec![0.0; ocp.stages[j].nx * nwb(j)])
             .collect();
         let c = (0..n).map(|j| vec![0.0; ocp.stages[j].nx]).collect();
+        let g = ocp.stages.iter().map(|st| vec![0.0; st.nw()]).collect();
         let inner_settings = RiccatiSettings {
             cond_block: 1,
             ..settings
@@ -116,6 +127,7 @@ impl Cond {
             r_off,
             s,
             c,
+            g,
             hess0: ocp.stages.iter().map(|st| st.hess.clone()).collect(),
             ba0: ocp.stages.iter().map(|st| st.ba.clone()).collect(),
             gt0: ocp.stages.iter().map(|st| st.gt.clone()).collect(),
@@ -215,29 +227,28 @@ impl Cond {
 
     /// The vectors of block `b` (linear term, row bounds, affine dynamics,
     /// soft rows) and the `c_j` of its stages.
+    ///
+    /// The `c_j` forward (`c_j+1 = BA_j [0; c_j] + b_j`), with `g_j = H_j
+    /// [0; c_j] + h_j` per stage; then `h = sum_j T_j' g_j` backward by the
+    /// adjoint of the block's dynamics, `[h_uj; a_j] = g_j + BA_j' a_j+1`
+    /// (`a_k1 = 0`, `h_x = a_k0`): `O(nw nx)` per stage instead of the
+    /// `O(nx nw_block)` of `S_j' g_j`.
     fn condense_vectors(&mut self, ocp: &Ocp, b: usize) {
         let (k0, k1) = self.blocks[b];
-        let nwb = self.inner.ocp.stages[b].nw();
+        let nub = self.inner.ocp.stages[b].nu;
         self.c[k0].fill(0.0);
         let ist = &mut self.inner.ocp.stages[b];
-        ist.lin.fill(0.0);
         for j in k0..k1 {
             let st = &ocp.stages[j];
-            let (nu, nx, nw, nx1) = (st.nu, st.nx, st.nw(), st.nx1);
-            // v = [0; c_j]; v2 = H_j v + h_j.
+            let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
+            // v = [0; c_j]; g_j = H_j v + h_j.
             let v = &mut self.v[..nw];
             v[..nu].fill(0.0);
             v[nu..].copy_from_slice(&self.c[j]);
-            let v2 = &mut self.v2[..nw];
-            kernels::gemv_n(&st.hess, nw, nw, v, 0.0, v2);
-            self.obj0 += kernels::dot(v, v2) * 0.5 + kernels::dot(v, &st.lin);
-            kernels::axpy(1.0, &st.lin, v2);
-            // h += T_j' v2: the inputs directly, the states through S_j'.
-            let uo = self.u_off[j];
-            kernels::axpy(1.0, &v2[..nu], &mut ist.lin[uo..uo + nu]);
-            if nx > 0 {
-                kernels::gemv_t(&self.s[j], nx, nwb, &v2[nu..], 1.0, &mut ist.lin);
-            }
+            let g = &mut self.g[j];
+            kernels::gemv_n(&st.hess, nw, nw, v, 0.0, g);
+            self.obj0 += kernels::dot(v, g) * 0.5 + kernels::dot(v, &st.lin);
+            kernels::axpy(1.0, &st.lin, g);
             for i in 0..st.ng {
                 let gc = kernels::dot(&st.gt[i * nw + nu..(i + 1) * nw], &v[nu..]);
                 let r = self.r_off[j] + i;
@@ -257,6 +268,23 @@ impl Cond {
                 kernels::gemv_n(&st.ba, nx1, nw, v, 1.0, dst);
             }
         }
+        // Backward: self.v2 holds a_j+1 (empty after the block's last stage,
+        // whose next state is the block problem's).
+        let mut na = 0;
+        for j in (k0..k1).rev() {
+            let st = &ocp.stages[j];
+            let (nu, nw, nx1) = (st.nu, st.nw(), st.nx1);
+            let t = &mut self.v[..nw];
+            t.copy_from_slice(&self.g[j]);
+            if na > 0 {
+                kernels::gemv_t(&st.ba, nx1, nw, &self.v2[..na], 1.0, t);
+            }
+            let uo = self.u_off[j];
+            ist.lin[uo..uo + nu].copy_from_slice(&t[..nu]);
+            na = nw - nu;
+            self.v2[..na].copy_from_slice(&t[nu..]);
+        }
+        ist.lin[nub..].copy_from_slice(&self.v2[..na]);
     }
 
     /// The block problem from `ocp` (matrices only where they changed).
@@ -266,7 +294,9 @@ impl Cond {
             let (k0, k1) = self.blocks[b];
             let changed = (k0..k1).any(|j| {
                 let st = &ocp.stages[j];
-                st.hess != self.hess0[j] || st.ba != self.ba0[j] || st.gt != self.gt0[j]
+                !same_bits(&st.hess, &self.hess0[j])
+                    || !same_bits(&st.ba, &self.ba0[j])
+                    || !same_bits(&st.gt, &self.gt0[j])
             });
             if changed || !self.valid[b] {
                 self.condense_matrices(ocp, b);
@@ -294,17 +324,23 @@ impl Cond {
     /// problem's solution.
     pub(super) fn expand(&mut self, ocp: &Ocp, work: &mut [Work]) {
         for (b, &(k0, k1)) in self.blocks.iter().enumerate() {
-            let nwb = self.inner.ocp.stages[b].nw();
+            let nub = self.inner.ocp.stages[b].nu;
             let wb = self.inner.w(b);
+            // The states by the dynamics from the block's first state (the
+            // same as `S_j W + c_j`, in `O(nx nw)` per stage).
+            let nu0 = ocp.stages[k0].nu;
+            work[k0].w[nu0..].copy_from_slice(&wb[nub..]);
             for j in k0..k1 {
                 let st = &ocp.stages[j];
-                let (nu, nx) = (st.nu, st.nx);
-                let wk = &mut work[j];
+                let nu = st.nu;
+                let (head, tail) = work.split_at_mut(j + 1);
+                let wk = &mut head[j];
                 wk.w[..nu].copy_from_slice(&wb[self.u_off[j]..self.u_off[j] + nu]);
-                let x = &mut wk.w[nu..];
-                x.copy_from_slice(&self.c[j]);
-                if nx > 0 {
-                    kernels::gemv_n(&self.s[j], nx, nwb, wb, 1.0, x);
+                if j + 1 < k1 && st.nx1 > 0 {
+                    let nu1 = ocp.stages[j + 1].nu;
+                    let x1 = &mut tail[0].w[nu1..];
+                    x1.copy_from_slice(&st.b);
+                    kernels::gemv_n(&st.ba, st.nx1, st.nw(), &wk.w, 1.0, x1);
                 }
                 let rows = &self.inner.work[b].rows;
                 for (i, row) in wk.rows.iter_mut().enumerate() {
