@@ -269,6 +269,14 @@ pub(crate) enum Chol {
 /// an interior-point solve a barrier weight of 1e15 on a combination of
 /// inputs leaves a pivot of the size of `R` after elimination, which is
 /// correct and must be kept.
+///
+/// An input pivot that comes out at or below zero but within the
+/// elimination's round-off of its original diagonal (`|d| <= 4 eps n
+/// M_jj`: the cancellation of a barrier weight of 1e16 and more lost every
+/// digit of it) is set to that round-off bound, the size of the pivot the
+/// digits could have held, instead of failing the factorisation of a
+/// nearly converged iterate; the step it gives is checked by the residuals
+/// like any other. A pivot clearly below zero is [`Chol::NotPositive`].
 pub(crate) fn chol_lower(m: &mut [f64], n: usize, nu: usize) -> Chol {
     by_size!(n, chol_lower_impl(m, nu))
 }
@@ -283,14 +291,21 @@ fn chol_lower_impl(n: usize, m: &mut [f64], nu: usize) -> Chol {
         // Column j (rows j..n) and the columns right of it.
         let (left, right) = m.split_at_mut((j + 1) * n);
         let colj = &mut left[j * n + j..];
-        let d = colj[0];
+        let mut d = colj[0];
         if d.is_nan() || d <= 0.0 {
-            if j < nu {
-                return Chol::NotPositive;
+            if j >= nu {
+                colj.fill(0.0);
+                continue;
             }
-            colj.fill(0.0);
-            continue;
+            // The original diagonal: the pivot plus what the columns left
+            // of it took away (row j of L).
+            let taken: f64 = (0..j).map(|k| left[k * n + j] * left[k * n + j]).sum();
+            match round_off_pivot(d, d + taken, n) {
+                Some(v) => d = v,
+                None => return Chol::NotPositive,
+            }
         }
+        let colj = &mut left[j * n + j..];
         let p = d.sqrt();
         colj[0] = p;
         let inv = 1.0 / p;
@@ -307,6 +322,15 @@ fn chol_lower_impl(n: usize, m: &mut [f64], nu: usize) -> Chol {
         }
     }
     Chol::Ok
+}
+
+/// The pivot to use for an input pivot `d <= 0` of an `n x n`
+/// factorisation whose original diagonal was `orig` (see [`chol_lower`]):
+/// the round-off bound `4 eps n orig` when `d` is within it, else `None`.
+#[inline]
+pub(crate) fn round_off_pivot(d: f64, orig: f64, n: usize) -> Option<f64> {
+    let bound = 4.0 * f64::EPSILON * n as f64 * orig;
+    (bound > 0.0 && bound.is_finite() && d >= -bound).then_some(bound)
 }
 
 /// Solves `L v = b` in place for the leading `k x k` block of the lower

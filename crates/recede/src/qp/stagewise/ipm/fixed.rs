@@ -82,20 +82,25 @@ fn gemv_n<const R: usize, const C: usize, const F: bool>(
 
 /// In-place Cholesky factorisation of the lower triangle, with the pivot
 /// rules of `kernels::chol_lower` (a non-positive pivot among the first `nu`
-/// is an error, a later one gives a zero column). The strict upper triangle
+/// is an error unless within round-off, a later one gives a zero column). The strict upper triangle
 /// is scratch: whole columns are scaled and updated (inner loops of constant
 /// length, which the compiler unrolls and vectorises), and the lower
 /// triangle only ever reads the lower triangle.
 #[inline(always)]
 fn chol<const N: usize, const F: bool>(m: &mut [[f64; N]; N], nu: usize) -> Chol {
     for j in 0..N {
-        let d = m[j][j];
+        let mut d = m[j][j];
         if d.is_nan() || d <= 0.0 {
-            if j < nu {
-                return Chol::NotPositive;
+            if j >= nu {
+                m[j] = [0.0; N];
+                continue;
             }
-            m[j] = [0.0; N];
-            continue;
+            // Row j of L is m[k][j], k < j (see kernels::chol_lower).
+            let taken: f64 = (0..j).map(|k| m[k][j] * m[k][j]).sum();
+            match kernels::round_off_pivot(d, d + taken, N) {
+                Some(v) => d = v,
+                None => return Chol::NotPositive,
+            }
         }
         let p = d.sqrt();
         let inv = 1.0 / p;
