@@ -118,7 +118,8 @@ pub enum QpStatus {
     Unbounded,
     /// The iteration limit was reached; the solution is the last iterate.
     MaxIterations,
-    /// A numerical breakdown (e.g. a singular factorisation).
+    /// A numerical breakdown (e.g. a singular factorisation), or progress
+    /// stalled at the round-off floor above the tolerance.
     NumericalError,
 }
 

@@ -31,6 +31,15 @@ pub use step::*;
 /// dense stage of `M nu + nx` variables, factorised in `O((M nu + nx)^3)`.
 pub const MAX_COND_BLOCK: usize = 64;
 
+/// Iterations at the centring floor without halving the residual after
+/// which a solve stops with [`QpStatus::NumericalError`]: the residual
+/// sits at the round-off floor of the steps above `tol` (seen on random
+/// QPs at tol 1e-10, where the stationarity wanders between 3e-10 and
+/// 1e-6 for the rest of the iteration budget instead of converging), so
+/// the caller learns it in a few iterations instead of at `max_iter`, and
+/// a partially condensed solve falls back to the stagewise one.
+const FLOOR_STALL: usize = 8;
+
 /// Settings of the Riccati interior-point solver.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
@@ -174,7 +183,15 @@ struct Row {
     ds: f64,
     dls: f64,
     z: f64,
-    wsoft: f64,
+    /// `1 / wsoft` with `wsoft = wq + zl + zu + ls / s` (the soft
+    /// elimination weight) and the inverses of the slacks `tl`, `tu`, `s`
+    /// (0 for an absent side), all set by `stage_weights` once per
+    /// iteration so that the two right-hand sides and step recoveries of
+    /// an iteration multiply instead of divide.
+    iws: f64,
+    itl: f64,
+    itu: f64,
+    is: f64,
     c: f64,
     gw: f64,
     rpl: f64,
@@ -486,6 +503,11 @@ impl RiccatiIpm {
         self.init_duals();
         let (sd, sp) = self.scales();
         let mut stalls = 0;
+        // Round-off floor: the residual the last halving reached and the
+        // iterations since, counted while the complementarity sits at the
+        // centring floor below (see `FLOOR_STALL`).
+        let mut anchor = f64::INFINITY;
+        let mut flat = 0;
         // The step of the previous iteration, taken in the residual pass.
         let mut pending: Option<f64> = None;
         for it in 0..s.max_iter {
@@ -496,6 +518,24 @@ impl RiccatiIpm {
             }
             if res <= s.tol {
                 return self.info(QpStatus::Solved, it, res);
+            }
+            // The centring target is kept above the complementarity the
+            // tolerance needs (1e-2 of it): driving it further only inflates
+            // the barrier weights (z = lambda / t ~ 1e20) until round-off
+            // breaks the step.
+            let mu_floor = if self.ncomp > 0 {
+                1e-2 * s.tol * r.obj.abs().max(1.0) / self.ncomp as f64
+            } else {
+                0.0
+            };
+            if res < 0.5 * anchor {
+                anchor = res;
+                flat = 0;
+            } else if r.mu <= 2.0 * mu_floor {
+                flat += 1;
+                if flat >= FLOOR_STALL {
+                    return self.info(QpStatus::NumericalError, it, res);
+                }
             }
             if r.lambda_max > 1e6 * sd && self.infeasibility_certificate() {
                 return self.info(QpStatus::Infeasible, it, res);
@@ -513,21 +553,16 @@ impl RiccatiIpm {
             } else {
                 0.0
             };
-            // Corrector (centring plus second-order term). The centring
-            // target is kept above the complementarity the tolerance needs
-            // (1e-2 of it): driving it further only inflates the barrier
-            // weights (z = lambda / t ~ 1e20) until round-off breaks the step.
-            let mu_floor = if self.ncomp > 0 {
-                1e-2 * s.tol * r.obj.abs().max(1.0) / self.ncomp as f64
-            } else {
-                0.0
-            };
+            // Corrector (centring plus second-order term), centred no lower
+            // than the floor.
             let target = Rhs::Newton(Some((sigma * r.mu).max(mu_floor)));
             // Refinement only once the barrier weights are large enough to
             // cost digits (1e8: about half the digits of the factors).
             let a_max = if zmax > 1e8 {
                 self.solve_lq(target, false);
-                self.refine();
+                for _ in 0..if zmax > 1e11 { 3 } else { 1 } {
+                    self.refine();
+                }
                 self.recover()
             } else {
                 self.solve_lq(target, true)

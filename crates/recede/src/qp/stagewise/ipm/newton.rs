@@ -400,12 +400,14 @@ pub(super) fn stage_weights(st: &OcpStage, wk: &mut Work, soft_on: bool) -> f64 
     let mut zmax = 0.0f64;
     for i in 0..st.ng {
         let row = &mut wk.rows[i];
-        let zl = if has(st.lg[i]) { row.ll / row.tl } else { 0.0 };
-        let zu = if has(st.ug[i]) { row.lu / row.tu } else { 0.0 };
+        row.itl = if has(st.lg[i]) { 1.0 / row.tl } else { 0.0 };
+        row.itu = if has(st.ug[i]) { 1.0 / row.tu } else { 0.0 };
+        let (zl, zu) = (row.ll * row.itl, row.lu * row.itu);
         let z = if soft_on && st.soft[i] {
-            let ws = st.wq[i] + zl + zu + row.ls / row.s;
-            row.wsoft = ws;
-            zl + zu - (zl - zu) * (zl - zu) / ws
+            row.is = 1.0 / row.s;
+            let iws = 1.0 / (st.wq[i] + zl + zu + row.ls * row.is);
+            row.iws = iws;
+            zl + zu - (zl - zu) * (zl - zu) * iws
         } else {
             zl + zu
         };

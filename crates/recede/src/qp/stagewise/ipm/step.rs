@@ -5,6 +5,7 @@ use super::*;
 /// The complementarity right-hand sides `rc* = lambda t` plus, for the
 /// corrector, `dlambda_aff dt_aff - sigma mu`; from them the row
 /// corrections `c` and the LQ linear terms `ell = r0 - G' c` of one stage.
+/// Reads the inverses `stage_weights` set this iteration.
 pub(super) fn stage_linear_terms(
     st: &OcpStage,
     wk: &mut Work,
@@ -26,23 +27,23 @@ pub(super) fn stage_linear_terms(
         let soft = soft_on && st.soft[i];
         let (el, zl) = if has(st.lg[i]) {
             row.rcl = row.ll * row.tl + add_l;
-            ((row.rcl + row.ll * row.rpl) / row.tl, row.ll / row.tl)
+            ((row.rcl + row.ll * row.rpl) * row.itl, row.ll * row.itl)
         } else {
             row.rcl = 0.0;
             (0.0, 0.0)
         };
         let (eu, zu) = if has(st.ug[i]) {
             row.rcu = row.lu * row.tu + add_u;
-            ((row.rcu + row.lu * row.rpu) / row.tu, row.lu / row.tu)
+            ((row.rcu + row.lu * row.rpu) * row.itu, row.lu * row.itu)
         } else {
             row.rcu = 0.0;
             (0.0, 0.0)
         };
         let c = if soft {
             row.rcs = row.ls * row.s + add_s;
-            let es = row.rcs / row.s;
+            let es = row.rcs * row.is;
             let rr = row.rs + el + eu + es;
-            (zl - zu) * rr / row.wsoft - el + eu
+            (zl - zu) * rr * row.iws - el + eu
         } else {
             row.rcs = 0.0;
             -el + eu
@@ -55,11 +56,15 @@ pub(super) fn stage_linear_terms(
 }
 
 /// Slack and multiplier steps of one stage from its `dw`; returns the
-/// largest step in `(0, 1]` that keeps them non-negative.
+/// largest step in `(0, 1]` that keeps them non-negative. Reads the
+/// inverses `stage_weights` set this iteration.
 pub(super) fn stage_recover(st: &OcpStage, wk: &mut Work, soft_on: bool) -> f64 {
     let mut alpha = 1.0f64;
+    // The largest a <= alpha with v + a dv >= 0 (v > 0): a division only
+    // where the bound is below the current step (for dv < 0, -v/dv < a is
+    // v + a dv < 0).
     let ratio = |v: f64, dv: f64, a: &mut f64| {
-        if dv < 0.0 {
+        if v + *a * dv < 0.0 {
             *a = a.min(-v / dv);
         }
     };
@@ -70,17 +75,17 @@ pub(super) fn stage_recover(st: &OcpStage, wk: &mut Work, soft_on: bool) -> f64 
         let soft = soft_on && st.soft[i];
         let ds = if soft {
             let (zl, el) = if has(st.lg[i]) {
-                (row.ll / row.tl, (row.rcl + row.ll * row.rpl) / row.tl)
+                (row.ll * row.itl, (row.rcl + row.ll * row.rpl) * row.itl)
             } else {
                 (0.0, 0.0)
             };
             let (zu, eu) = if has(st.ug[i]) {
-                (row.lu / row.tu, (row.rcu + row.lu * row.rpu) / row.tu)
+                (row.lu * row.itu, (row.rcu + row.lu * row.rpu) * row.itu)
             } else {
                 (0.0, 0.0)
             };
-            let es = row.rcs / row.s;
-            -(row.rs + el + eu + es + (zl - zu) * dg) / row.wsoft
+            let es = row.rcs * row.is;
+            -(row.rs + el + eu + es + (zl - zu) * dg) * row.iws
         } else {
             0.0
         };
@@ -88,7 +93,7 @@ pub(super) fn stage_recover(st: &OcpStage, wk: &mut Work, soft_on: bool) -> f64 
         if has(st.lg[i]) {
             let dt = dg + ds + row.rpl;
             row.dtl = dt;
-            row.dll = -(row.rcl + row.ll * dt) / row.tl;
+            row.dll = -(row.rcl + row.ll * dt) * row.itl;
             ratio(row.tl, dt, &mut alpha);
             ratio(row.ll, row.dll, &mut alpha);
         } else {
@@ -98,7 +103,7 @@ pub(super) fn stage_recover(st: &OcpStage, wk: &mut Work, soft_on: bool) -> f64 
         if has(st.ug[i]) {
             let dt = -dg + ds + row.rpu;
             row.dtu = dt;
-            row.dlu = -(row.rcu + row.lu * dt) / row.tu;
+            row.dlu = -(row.rcu + row.lu * dt) * row.itu;
             ratio(row.tu, dt, &mut alpha);
             ratio(row.lu, row.dlu, &mut alpha);
         } else {
@@ -106,7 +111,7 @@ pub(super) fn stage_recover(st: &OcpStage, wk: &mut Work, soft_on: bool) -> f64 
             row.dlu = 0.0;
         }
         if soft {
-            row.dls = -(row.rcs + row.ls * ds) / row.s;
+            row.dls = -(row.rcs + row.ls * ds) * row.is;
             ratio(row.s, ds, &mut alpha);
             ratio(row.ls, row.dls, &mut alpha);
         } else {
