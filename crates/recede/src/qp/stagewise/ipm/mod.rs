@@ -557,7 +557,12 @@ impl RiccatiIpm {
             // than the floor.
             let target = Rhs::Newton(Some((sigma * r.mu).max(mu_floor)));
             // Refinement only once the barrier weights are large enough to
-            // cost digits (1e8: about half the digits of the factors).
+            // cost digits (1e8: about half the digits of the factors); three
+            // passes from 1e11, where one left the stationarity of a random
+            // QP (seed 37 of tests/stagewise.rs, tol 1e-10) wandering between
+            // 3e-10 and 1e-6 for the rest of the iteration budget (with
+            // three it converges; these are the last two or three
+            // iterations of a solve).
             let a_max = if zmax > 1e8 {
                 self.solve_lq(target, false);
                 for _ in 0..if zmax > 1e11 { 3 } else { 1 } {
