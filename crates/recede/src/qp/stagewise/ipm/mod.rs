@@ -560,9 +560,10 @@ impl RiccatiIpm {
             // cost digits (1e8: about half the digits of the factors); three
             // passes from 1e11, where one left the stationarity of a random
             // QP (seed 37 of tests/stagewise.rs, tol 1e-10) wandering between
-            // 3e-10 and 1e-6 for the rest of the iteration budget (with
-            // three it converges; these are the last two or three
-            // iterations of a solve).
+            // 3e-10 and 1e-6 for the rest of the iteration budget; with
+            // three it converges). Helicopter Q3 at tol 1e-9 never reaches
+            // 1e8 (counted over the horizon bench's recording at l = 160
+            // and 640), so the long-horizon steps pay nothing for either.
             let a_max = if zmax > 1e8 {
                 self.solve_lq(target, false);
                 for _ in 0..if zmax > 1e11 { 3 } else { 1 } {
