@@ -78,9 +78,18 @@ const SPEED_TOL: f64 = 1e-6;
 /// bound, soft slacks 0.1 beyond the violation.
 const SPEED_INIT_RANGE: f64 = 0.1;
 
+/// Partial condensing of the stagewise searches
+/// (`RiccatiSettings::cond_block`): blocks of 4 stages, as the acados
+/// figures of issue 15 (HPIPM with partial condensing, block 4). Measured
+/// on this problem at l = 1500 (tol 1e-9, five alternated runs of the
+/// 241-step probe): per-step mean 8.1-9.5 ms against 9.6-12.1 ms without,
+/// maximum 17.6-22.2 ms against 22.4-34.3 ms, the same iterations.
+const STAGEWISE_COND_BLOCK: usize = 4;
+
 /// `recede_sim::helicopter::ch6_mpc` on the QP path `path` (the same
 /// model, weights and limits); `tol` the stagewise interior point's
-/// tolerance (`None`: the default).
+/// tolerance (`None`: the default); the stagewise path partially condensed
+/// ([`STAGEWISE_COND_BLOCK`]).
 fn long_mpc(s: &Ch6Settings, path: QpPath, tol: Option<f64>) -> Result<LinearMpc> {
     let model = Helicopter::new(s.params)?.hover_model(s.dt)?;
     let mut c = Constraints::input_limits(&[CH6_U_MAX, CH6_U_MAX]);
@@ -97,6 +106,7 @@ fn long_mpc(s: &Ch6Settings, path: QpPath, tol: Option<f64>) -> Result<LinearMpc
         qp_path: path,
         ..LinearMpcSettings::new(s.horizon, Weights::diagonal(&s.q, &[CH6_R, CH6_R]))
     };
+    settings.stagewise.cond_block = STAGEWISE_COND_BLOCK;
     if let Some(t) = tol {
         settings.stagewise.tol = t;
         if t == SPEED_TOL {
@@ -137,6 +147,48 @@ fn rt_run(s: &Ch6Settings, path: QpPath, tol: Option<f64>) -> Result<RtReport> {
         &reference,
         &settings,
     )?)
+}
+
+/// Real-time runs below the searched horizon when a run misses a deadline
+/// (at most this many), each at [`RT_BACKOFF_FACTOR`] of the last.
+const RT_BACKOFF: usize = 3;
+const RT_BACKOFF_FACTOR: f64 = 0.8;
+
+/// The real loop at the longest horizon that met every deadline.
+struct RtLongest {
+    /// Horizon of the reported run (the searched one, or backed off).
+    horizon: usize,
+    /// The run at `horizon`.
+    report: RtReport,
+    /// Every run as (horizon, deadline misses), from the searched horizon down.
+    tried: Vec<(usize, usize)>,
+}
+
+/// The real-time loop at the searched horizon `longest` and, while a run
+/// misses deadlines, at [`RT_BACKOFF_FACTOR`] of the last horizon (at most
+/// [`RT_BACKOFF`] times, not below 10). In the loop a late solve is adopted
+/// a cycle late, the closed loop leaves the offline trajectory (rolls past
+/// the soft limit, soft solves of twice the iterations) and lateness feeds
+/// itself, so a horizon at the offline search's edge can fail in the loop
+/// (seen: 52 misses in 120 cycles at l = 1406, whose offline p99.9 was 16
+/// ms). The report is the last run: the first without a miss, or the
+/// shortest tried.
+fn rt_longest(longest: usize, basis: bool, path: QpPath, tol: Option<f64>) -> Result<RtLongest> {
+    let mut l = longest.max(10);
+    let mut tried = Vec::new();
+    loop {
+        let report = rt_run(&long_settings(l, PERIOD_40HZ, basis), path, tol)?;
+        tried.push((l, report.deadline_misses));
+        let next = (l as f64 * RT_BACKOFF_FACTOR).round() as usize;
+        if report.deadline_misses == 0 || tried.len() > RT_BACKOFF || next < 10 {
+            return Ok(RtLongest {
+                horizon: l,
+                report,
+                tried,
+            });
+        }
+        l = next;
+    }
 }
 
 struct Search {
@@ -257,6 +309,26 @@ fn search(basis: bool, path: QpPath, budget: f64, tol: Option<f64>) -> Result<Se
     })
 }
 
+/// [`rt_values`] of the reported run, with its horizon, whether it met
+/// every deadline and the back-off runs.
+fn rt_longest_values(r: &RtLongest) -> Value {
+    let mut v = rt_values(&r.report);
+    if let Value::Object(m) = &mut v {
+        m.insert("horizon".into(), Value::from(r.horizon));
+        m.insert(
+            "met_every_deadline".into(),
+            Value::from(r.report.deadline_misses == 0),
+        );
+        let tried: Vec<Value> = r
+            .tried
+            .iter()
+            .map(|(l, misses)| json!({"horizon": l, "deadline_misses": misses}))
+            .collect();
+        m.insert("runs".into(), Value::from(tried));
+    }
+    v
+}
+
 fn rt_values(r: &RtReport) -> Value {
     let c = r.compute_stats();
     let j = r.jitter_stats();
@@ -286,26 +358,10 @@ pub fn realtime() -> Result<Experiment> {
         Some(SPEED_TOL),
     )?;
     let basis = search(true, QpPath::Condensed, BUDGET_CONDENSED_S, None)?;
-    let rt_plain = rt_run(
-        &long_settings(plain.longest.max(10), PERIOD_40HZ, false),
-        QpPath::Condensed,
-        None,
-    )?;
-    let rt_stagewise = rt_run(
-        &long_settings(stagewise.longest.max(10), PERIOD_40HZ, false),
-        QpPath::Stagewise,
-        None,
-    )?;
-    let rt_speed = rt_run(
-        &long_settings(speed.longest.max(10), PERIOD_40HZ, false),
-        QpPath::Stagewise,
-        Some(SPEED_TOL),
-    )?;
-    let rt_basis = rt_run(
-        &long_settings(basis.longest.max(10), PERIOD_40HZ, true),
-        QpPath::Condensed,
-        None,
-    )?;
+    let rt_plain = rt_longest(plain.longest, false, QpPath::Condensed, None)?;
+    let rt_stagewise = rt_longest(stagewise.longest, false, QpPath::Stagewise, None)?;
+    let rt_speed = rt_longest(speed.longest, false, QpPath::Stagewise, Some(SPEED_TOL))?;
+    let rt_basis = rt_longest(basis.longest, true, QpPath::Condensed, None)?;
     let mut rates = Vec::new();
     for hz in [40.0, 200.0, 1000.0] {
         let s = Ch6Settings {
@@ -325,7 +381,8 @@ pub fn realtime() -> Result<Experiment> {
              passes if the repeat does: with fewer than 1000 steps one preemption by another \
              process fails a probe), on each QP path of LinearMpc: condensed \
              (the thesis's; pulses and the basis; doubled, bisected {BISECT_CONDENSED} times) \
-             and stagewise (pulses; Riccati interior point, nothing condensed; its cost is \
+             and stagewise (pulses; Riccati interior point, partially condensed in blocks of \
+             {STAGEWISE_COND_BLOCK} stages as HPIPM in the acados figures; its cost is \
              linear in l, so each next probe is 0.9 of the horizon the last pass extrapolates \
              to the deadline, 2 to 8 times the last; bisected {BISECT_STAGEWISE} times), at \
              the interior point's default tolerance (1e-9) and at {SPEED_TOL:e} (the \
@@ -335,7 +392,11 @@ pub fn realtime() -> Result<Experiment> {
              Each search has a time budget ({BUDGET_CONDENSED_S} s condensed, \
              {BUDGET_STAGEWISE_S} s stagewise): a probe whose predicted cost exceeds what is \
              left is skipped and the search reports its time cap. Each winner is then run \
-             {RT_S} s in the real loop. Long-horizon runs use Q(psidot) = {BASIS_Q_PSIDOT} and \
+             {RT_S} s in the real loop, and while a run misses a deadline the loop is run \
+             again at {RT_BACKOFF_FACTOR} of the horizon (at most {RT_BACKOFF} times): in \
+             the loop a late solve is adopted a cycle late, the closed loop leaves the \
+             offline trajectory and lateness feeds itself, so a horizon at the search's edge \
+             can fail there (rt_at_longest_horizon*: horizon, met_every_deadline, runs). Long-horizon runs use Q(psidot) = {BASIS_Q_PSIDOT} and \
              a soft roll limit of 35 deg; the basis is Legendre, 10 per input. Rates: l = m = \
              10 at 40, 200 and 1000 Hz (prediction 0.25, 0.05, 0.01 s), {RT_S} s each. With \
              fewer than 1000 samples the p99.9 is the maximum (conservative). In the real \
@@ -386,13 +447,16 @@ pub fn realtime() -> Result<Experiment> {
             "longest_horizon_40hz_basis_capped",
             Value::from(basis.capped),
         )
-        .value("rt_at_longest_horizon", rt_values(&rt_plain))
-        .value("rt_at_longest_horizon_stagewise", rt_values(&rt_stagewise))
+        .value("rt_at_longest_horizon", rt_longest_values(&rt_plain))
+        .value(
+            "rt_at_longest_horizon_stagewise",
+            rt_longest_values(&rt_stagewise),
+        )
         .value(
             "rt_at_longest_horizon_stagewise_speed",
-            rt_values(&rt_speed),
+            rt_longest_values(&rt_speed),
         )
-        .value("rt_at_longest_horizon_basis", rt_values(&rt_basis))
+        .value("rt_at_longest_horizon_basis", rt_longest_values(&rt_basis))
         .thesis("longest_horizon_40hz", Value::from(10))
         .thesis("longest_horizon_40hz_basis", Value::from(15));
     for (hz, r) in &rates {
@@ -433,16 +497,25 @@ pub fn realtime() -> Result<Experiment> {
     });
     let mut rrows = Vec::new();
     let mut label_runs: Vec<(String, &RtReport)> = vec![
-        (format!("l = {} pulses, 40 Hz", plain.longest), &rt_plain),
         (
-            format!("l = {} pulses, stagewise, 40 Hz", stagewise.longest),
-            &rt_stagewise,
+            format!("l = {} pulses, 40 Hz", rt_plain.horizon),
+            &rt_plain.report,
         ),
         (
-            format!("l = {} pulses, stagewise, tol 1e-6, 40 Hz", speed.longest),
-            &rt_speed,
+            format!("l = {} pulses, stagewise, 40 Hz", rt_stagewise.horizon),
+            &rt_stagewise.report,
         ),
-        (format!("l = {} basis, 40 Hz", basis.longest), &rt_basis),
+        (
+            format!(
+                "l = {} pulses, stagewise, tol 1e-6, 40 Hz",
+                rt_speed.horizon
+            ),
+            &rt_speed.report,
+        ),
+        (
+            format!("l = {} basis, 40 Hz", rt_basis.horizon),
+            &rt_basis.report,
+        ),
     ];
     for (hz, r) in &rates {
         label_runs.push((format!("l = 10, {hz} Hz"), r));
@@ -534,11 +607,21 @@ pub fn realtime() -> Result<Experiment> {
              extrapolates to about 1400 steps)",
         ))
         .check(Check::beyond(
+            "longest 40 Hz horizon in the real loop, stagewise QP",
+            "/rt_at_longest_horizon_stagewise/horizon",
+            "the thesis had only the condensed QP (the searched horizon, backed off by 0.8 \
+             while a real-time run misses a deadline; see met_every_deadline and runs)",
+        ))
+        .check(Check::beyond(
+            "longest 40 Hz horizon in the real loop, stagewise QP, tolerance 1e-6",
+            "/rt_at_longest_horizon_stagewise_speed/horizon",
+            "the thesis had only the condensed QP (as above)",
+        ))
+        .check(Check::beyond(
             "real-time p99.9 solve time at the longest stagewise horizon",
             "/rt_at_longest_horizon_stagewise/solve_p999_s",
-            "the thesis had only the condensed QP (on-time and late solves together: \
-             a horizon at the offline search's edge can miss deadlines in the loop, see \
-             deadline_misses)",
+            "the thesis had only the condensed QP (on-time and late solves together, at the \
+             real loop's horizon above)",
         ))
         .check(Check::beyond(
             "deadline misses at 1 kHz",
