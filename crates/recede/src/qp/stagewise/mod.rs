@@ -32,7 +32,9 @@
 //! `Infeasible` only with a Farkas certificate from the diverging
 //! multipliers (see the solver's source); `MaxIterations` at the iteration
 //! cap; `NumericalError` for a breakdown (an input block that is not
-//! positive definite, a stalled step without a certificate).
+//! positive definite, a stalled step without a certificate, or a residual
+//! stuck at the round-off floor above the tolerance: 8 iterations at the
+//! centring floor without halving it).
 
 mod ipm;
 mod kernels;
