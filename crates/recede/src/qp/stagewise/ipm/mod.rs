@@ -561,9 +561,12 @@ impl RiccatiIpm {
             // passes from 1e11, where one left the stationarity of a random
             // QP (seed 37 of tests/stagewise.rs, tol 1e-10) wandering between
             // 3e-10 and 1e-6 for the rest of the iteration budget; with
-            // three it converges). Helicopter Q3 at tol 1e-9 never reaches
-            // 1e8 (counted over the horizon bench's recording at l = 160
-            // and 640), so the long-horizon steps pay nothing for either.
+            // three it converges). Helicopter Q3 of the horizon bench at
+            // tol 1e-9 never reaches 1e8 (counted over its recordings at l =
+            // 160 and 640); the realtime experiment's helicopter, with its
+            // soft roll rows, does in the last iterations, and the two extra
+            // passes cost it 1.0 % of the instructions (callgrind, 241 steps
+            // at l = 320: 4.010e9 against 3.971e9 with one pass).
             let a_max = if zmax > 1e8 {
                 self.solve_lq(target, false);
                 for _ in 0..if zmax > 1e11 { 3 } else { 1 } {
