@@ -168,7 +168,8 @@ struct RtLongest {
 /// misses deadlines, at [`RT_BACKOFF_FACTOR`] of the last horizon (at most
 /// [`RT_BACKOFF`] times, not below 10). In the loop a late solve is adopted
 /// a cycle late, the closed loop leaves the offline trajectory (rolls past
-/// the soft limit, soft solves of twice the iterations) and lateness feeds
+/// the soft limit; more steps with the roll rows active, whose solves take
+/// 10-16 interior-point iterations instead of 5) and lateness feeds
 /// itself, so a horizon at the offline search's edge can fail in the loop
 /// (seen: 52 misses in 120 cycles at l = 1406, whose offline p99.9 was 16
 /// ms). The report is the last run: the first without a miss, or the
