@@ -322,6 +322,9 @@ enum Rhs {
     Newton(Option<f64>),
     /// The linear terms already in `ell` (refinement).
     Keep,
+    /// A pure centring step to the target `sigma mu` (no second-order
+    /// term; the safeguard of the corrector in `solve_stagewise`).
+    Centring(f64),
 }
 
 /// Residual norms of the current iterate.
@@ -555,7 +558,8 @@ impl RiccatiIpm {
             };
             // Corrector (centring plus second-order term), centred no lower
             // than the floor.
-            let target = Rhs::Newton(Some((sigma * r.mu).max(mu_floor)));
+            let smu = (sigma * r.mu).max(mu_floor);
+            let target = Rhs::Newton(Some(smu));
             // Refinement only once the barrier weights are large enough to
             // cost digits (1e8: about half the digits of the factors); three
             // passes from 1e11, where one left the stationarity of a random
@@ -567,15 +571,32 @@ impl RiccatiIpm {
             // soft roll rows, does in the last iterations, and the two extra
             // passes cost it 1.0 % of the instructions (callgrind, 241 steps
             // at l = 320: 4.010e9 against 3.971e9 with one pass).
-            let a_max = if zmax > 1e8 {
-                self.solve_lq(target, false);
-                for _ in 0..if zmax > 1e11 { 3 } else { 1 } {
-                    self.refine();
-                }
-                self.recover()
-            } else {
-                self.solve_lq(target, true)
-            };
+            let mut a_max = self.direction(target, zmax);
+            // Safeguard: once the iterate is feasible and stationary to the
+            // tolerance, only the complementarity is left to reduce; when
+            // the corrector's step would raise it (well above the centring
+            // floor), its second-order term, from an affine step that went
+            // nowhere, is the cause, and the pure centring step replaces
+            // it. Without it Mehrotra's step can cycle: seen on the
+            // realtime helicopter with `init` 0.1, period-4 cycles at mu ~
+            // 0.02-0.06 with every other residual at round-off until the
+            // iteration cap (3 probe solves of 100 iterations in 241 steps;
+            // with it they end in 28-30). It never fires there at the
+            // default `init` (iterations unchanged, counted over the 241
+            // steps at l = 640 and 1500). Inside the tolerance because an
+            // infeasible problem (tests/stagewise.rs) also raises the
+            // complementarity on its way to the certificate.
+            let feasible = (r.stat / sd.max(r.dual_scale))
+                .max(r.eq / sp)
+                .max(r.ineq / sp)
+                <= s.tol;
+            if feasible
+                && r.mu > 1e2 * mu_floor
+                && self.ncomp > 0
+                && self.mu_after(s.step_fraction * a_max) > r.mu
+            {
+                a_max = self.direction(Rhs::Centring(smu), zmax);
+            }
             let alpha = (s.step_fraction * a_max).min(1.0);
             if !alpha.is_finite() {
                 return self.info(QpStatus::NumericalError, it, res);
@@ -603,6 +624,21 @@ impl RiccatiIpm {
             QpStatus::MaxIterations
         };
         self.info(st, s.max_iter, res)
+    }
+
+    /// The search direction for the right-hand side `rhs` and its largest
+    /// step in `(0, 1]`, refined when the barrier weights (largest `zmax`)
+    /// cost digits (see the comment at the call in `solve_stagewise`).
+    fn direction(&mut self, rhs: Rhs, zmax: f64) -> f64 {
+        if zmax > 1e8 {
+            self.solve_lq(rhs, false);
+            for _ in 0..if zmax > 1e11 { 3 } else { 1 } {
+                self.refine();
+            }
+            self.recover()
+        } else {
+            self.solve_lq(rhs, true)
+        }
     }
 
     /// The largest scaled residual: stationarity over the dual scale,

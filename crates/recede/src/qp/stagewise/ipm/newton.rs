@@ -482,8 +482,10 @@ fn backward_any<const F: bool>(
     soft_on: bool,
     rhs: Rhs,
 ) {
-    if let Rhs::Newton(corrector) = rhs {
-        stage_linear_terms(st, wk, soft_on, corrector);
+    match rhs {
+        Rhs::Newton(corrector) => stage_linear_terms(st, wk, soft_on, corrector, true),
+        Rhs::Centring(smu) => stage_linear_terms(st, wk, soft_on, Some(smu), false),
+        Rhs::Keep => {}
     }
     let fixed = match next {
         Some(next) if middle(st) => fixed_shape!(st.nu, st.nx, backward::<F>(st, wk, next)),

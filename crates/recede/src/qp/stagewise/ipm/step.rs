@@ -3,20 +3,23 @@
 use super::*;
 
 /// The complementarity right-hand sides `rc* = lambda t` plus, for the
-/// corrector, `dlambda_aff dt_aff - sigma mu`; from them the row
-/// corrections `c` and the LQ linear terms `ell = r0 - G' c` of one stage.
-/// Reads the inverses `stage_weights` set this iteration.
+/// corrector, `dlambda_aff dt_aff - sigma mu` (without the product when
+/// `second_order` is false: pure centring); from them the row corrections
+/// `c` and the LQ linear terms `ell = r0 - G' c` of one stage. Reads the
+/// inverses `stage_weights` set this iteration.
 pub(super) fn stage_linear_terms(
     st: &OcpStage,
     wk: &mut Work,
     soft_on: bool,
     corrector: Option<f64>,
+    second_order: bool,
 ) {
     let nw = st.nw();
     kernels::copy(&mut wk.ell, &wk.r0);
     for i in 0..st.ng {
         let row = &mut wk.rows[i];
         let (add_l, add_u, add_s) = match corrector {
+            Some(sm) if !second_order => (-sm, -sm, -sm),
             Some(sm) => (
                 row.dll * row.dtl - sm,
                 row.dlu * row.dtu - sm,
